@@ -1,1 +1,267 @@
-//! placeholder
+//! Shared numerics: Newmark time integration (linear and nonlinear) and a
+//! banded symmetric positive-definite solver with a dense border.
+//!
+//! Every step function takes the committed state as an argument and returns
+//! the new state; nothing is kept between calls, so a step can be replayed
+//! from its inputs and gives the same bits.
+
+use nalgebra::{DMatrix, DVector};
+
+mod banded;
+pub use banded::{BandedSpd, BorderedSpd};
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DynamicsError {
+    #[error("matrix is not positive definite (pivot {index} = {pivot:e})")]
+    NotPositiveDefinite { index: usize, pivot: f64 },
+    #[error("effective matrix is singular")]
+    Singular,
+    #[error("Newton iterations did not converge in {iterations} iterations (last increment {increment:e})")]
+    NotConverged { iterations: usize, increment: f64 },
+    #[error("non-finite value in the solution")]
+    NonFinite,
+}
+
+/// Newmark's family: γ = 1/2, β = 1/4 is the average-acceleration
+/// (trapezoidal) rule, unconditionally stable and without numerical damping.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Newmark {
+    pub beta: f64,
+    pub gamma: f64,
+}
+
+impl Default for Newmark {
+    fn default() -> Self {
+        Newmark {
+            beta: 0.25,
+            gamma: 0.5,
+        }
+    }
+}
+
+/// The coefficients of one step size (Bathe's a0..a7 notation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NewmarkCoeffs {
+    pub dt: f64,
+    pub a0: f64,
+    pub a1: f64,
+    pub a2: f64,
+    pub a3: f64,
+    pub a4: f64,
+    pub a5: f64,
+    pub a6: f64,
+    pub a7: f64,
+}
+
+impl Newmark {
+    pub fn coeffs(&self, dt: f64) -> NewmarkCoeffs {
+        let (b, g) = (self.beta, self.gamma);
+        NewmarkCoeffs {
+            dt,
+            a0: 1.0 / (b * dt * dt),
+            a1: g / (b * dt),
+            a2: 1.0 / (b * dt),
+            a3: 1.0 / (2.0 * b) - 1.0,
+            a4: g / b - 1.0,
+            a5: dt / 2.0 * (g / b - 2.0),
+            a6: dt * (1.0 - g),
+            a7: g * dt,
+        }
+    }
+}
+
+impl NewmarkCoeffs {
+    /// Acceleration and velocity at n+1 implied by a displacement at n+1 (scalar form).
+    #[inline]
+    pub fn update(&self, u: f64, v: f64, a: f64, u_new: f64) -> (f64, f64) {
+        let a_new = self.a0 * (u_new - u) - self.a2 * v - self.a3 * a;
+        let v_new = v + self.a6 * a + self.a7 * a_new;
+        (v_new, a_new)
+    }
+
+    /// Displacement, velocity and acceleration that the step starts its Newton
+    /// iterations from (constant-acceleration predictor).
+    #[inline]
+    pub fn predict(&self, u: f64, v: f64, a: f64) -> f64 {
+        u + self.dt * v + 0.5 * self.dt * self.dt * a
+    }
+}
+
+/// Displacement, velocity, acceleration of a system.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Kinematics {
+    pub u: DVector<f64>,
+    pub v: DVector<f64>,
+    pub a: DVector<f64>,
+}
+
+impl Kinematics {
+    pub fn zeros(n: usize) -> Self {
+        Kinematics {
+            u: DVector::zeros(n),
+            v: DVector::zeros(n),
+            a: DVector::zeros(n),
+        }
+    }
+
+    /// Velocity and acceleration at n+1 from the displacement at n+1.
+    pub fn advanced_to(&self, c: &NewmarkCoeffs, u_new: DVector<f64>) -> Kinematics {
+        let a_new = (&u_new - &self.u) * c.a0 - &self.v * c.a2 - &self.a * c.a3;
+        let v_new = &self.v + &self.a * c.a6 + &a_new * c.a7;
+        Kinematics {
+            u: u_new,
+            v: v_new,
+            a: a_new,
+        }
+    }
+}
+
+/// Linear system M ü + C u̇ + K u = f(t), stepped with a factorised effective matrix.
+#[derive(Debug, Clone)]
+pub struct LinearNewmark {
+    pub m: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub k: DMatrix<f64>,
+    coeffs: NewmarkCoeffs,
+    k_eff: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+}
+
+impl LinearNewmark {
+    pub fn new(
+        m: DMatrix<f64>,
+        c: DMatrix<f64>,
+        k: DMatrix<f64>,
+        scheme: Newmark,
+        dt: f64,
+    ) -> Result<Self, DynamicsError> {
+        let coeffs = scheme.coeffs(dt);
+        let k_eff = &k + &m * coeffs.a0 + &c * coeffs.a1;
+        let lu = k_eff.lu();
+        if !lu.is_invertible() {
+            return Err(DynamicsError::Singular);
+        }
+        Ok(LinearNewmark {
+            m,
+            c,
+            k,
+            coeffs,
+            k_eff: lu,
+        })
+    }
+
+    /// Consistent initial acceleration: M a₀ = f₀ − C v₀ − K u₀.
+    pub fn initial_acceleration(
+        &self,
+        u: &DVector<f64>,
+        v: &DVector<f64>,
+        f: &DVector<f64>,
+    ) -> DVector<f64> {
+        let rhs = f - &self.c * v - &self.k * u;
+        self.m
+            .clone()
+            .lu()
+            .solve(&rhs)
+            .expect("mass matrix is invertible")
+    }
+
+    /// One step from `state` under the load `f_next` at t_{n+1}.
+    pub fn step(&self, state: &Kinematics, f_next: &DVector<f64>) -> Kinematics {
+        let c = &self.coeffs;
+        let rhs = f_next
+            + &self.m * (&state.u * c.a0 + &state.v * c.a2 + &state.a * c.a3)
+            + &self.c * (&state.u * c.a1 + &state.v * c.a4 + &state.a * c.a5);
+        let u_new = self.k_eff.solve(&rhs).expect("factorised effective matrix");
+        state.advanced_to(c, u_new)
+    }
+
+    pub fn coeffs(&self) -> &NewmarkCoeffs {
+        &self.coeffs
+    }
+}
+
+/// Internal forces of a nonlinear system at a trial state, with their tangents.
+pub struct Internal<Mem> {
+    pub force: DVector<f64>,
+    /// ∂force/∂u
+    pub stiffness: DMatrix<f64>,
+    /// ∂force/∂u̇
+    pub damping: DMatrix<f64>,
+    /// History variables at the trial state (committed only if the step is).
+    pub memory: Mem,
+}
+
+/// A system M ü + g(u, u̇; history) = f(t).
+pub trait NonlinearSystem {
+    /// History variables (friction reversal points, Maxwell forces, …).
+    type Memory: Clone;
+    fn mass(&self) -> &DMatrix<f64>;
+    /// Internal force at the trial (u, u̇) reached from `committed` over one step `dt`.
+    fn internal(
+        &self,
+        u: &DVector<f64>,
+        v: &DVector<f64>,
+        committed: &Self::Memory,
+        dt: f64,
+    ) -> Internal<Self::Memory>;
+}
+
+/// Newton settings: converged when ‖Δu‖∞ ≤ tolerance · max(scale, ‖u‖∞).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NewtonSettings {
+    pub max_iterations: usize,
+    pub tolerance: f64,
+    /// Displacement scale (m) below which the tolerance is absolute.
+    pub scale: f64,
+}
+
+impl Default for NewtonSettings {
+    fn default() -> Self {
+        NewtonSettings {
+            max_iterations: 50,
+            tolerance: 1e-10,
+            scale: 1e-3,
+        }
+    }
+}
+
+/// One Newmark step of a nonlinear system with full Newton iterations.
+/// Returns the new kinematics, the new history and the iteration count.
+pub fn step_nonlinear<S: NonlinearSystem>(
+    system: &S,
+    scheme: Newmark,
+    dt: f64,
+    state: &Kinematics,
+    memory: &S::Memory,
+    f_next: &DVector<f64>,
+    settings: NewtonSettings,
+) -> Result<(Kinematics, S::Memory, usize), DynamicsError> {
+    let c = scheme.coeffs(dt);
+    let mut u = &state.u + &state.v * dt + &state.a * (0.5 * dt * dt);
+    for it in 1..=settings.max_iterations {
+        let trial = state.advanced_to(&c, u.clone());
+        let int = system.internal(&trial.u, &trial.v, memory, dt);
+        let residual = f_next - system.mass() * &trial.a - &int.force;
+        let jac = system.mass() * c.a0 + &int.damping * c.a1 + &int.stiffness;
+        let du = jac.lu().solve(&residual).ok_or(DynamicsError::Singular)?;
+        u += &du;
+        let inc = du.amax();
+        if !inc.is_finite() {
+            return Err(DynamicsError::NonFinite);
+        }
+        if inc <= settings.tolerance * settings.scale.max(u.amax()) {
+            let done = state.advanced_to(&c, u);
+            let int = system.internal(&done.u, &done.v, memory, dt);
+            return Ok((done, int.memory, it));
+        }
+        if it == settings.max_iterations {
+            return Err(DynamicsError::NotConverged {
+                iterations: it,
+                increment: inc,
+            });
+        }
+    }
+    unreachable!("max_iterations >= 1")
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,200 @@
+//! Banded SPD Cholesky, and a bordered variant for "banded track + a few
+//! dense bridge modes".
+//!
+//! Why by hand: nalgebra has dense and general sparse (CSC) Cholesky but no
+//! band storage. A rail on discrete supports gives a matrix of a few thousand
+//! rows with half-bandwidth ~5, refactorised every time step; band storage
+//! makes that O(n·b²) with no symbolic phase. The tests check it against
+//! nalgebra's dense Cholesky.
+
+use crate::DynamicsError;
+use nalgebra::{DMatrix, DVector};
+
+/// Symmetric positive-definite matrix in lower band storage:
+/// entry (i, j) with i − bw ≤ j ≤ i at `data[i * (bw + 1) + (j + bw − i)]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandedSpd {
+    n: usize,
+    bw: usize,
+    data: Vec<f64>,
+    factored: bool,
+}
+
+impl BandedSpd {
+    pub fn zeros(n: usize, half_bandwidth: usize) -> Self {
+        BandedSpd {
+            n,
+            bw: half_bandwidth,
+            data: vec![0.0; n * (half_bandwidth + 1)],
+            factored: false,
+        }
+    }
+
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    pub fn half_bandwidth(&self) -> usize {
+        self.bw
+    }
+
+    #[inline]
+    fn idx(&self, i: usize, j: usize) -> usize {
+        debug_assert!(
+            j <= i && i - j <= self.bw,
+            "({i},{j}) outside band {}",
+            self.bw
+        );
+        i * (self.bw + 1) + (j + self.bw - i)
+    }
+
+    /// Add `v` to entries (i, j) and (j, i).
+    #[inline]
+    pub fn add(&mut self, i: usize, j: usize, v: f64) {
+        let (i, j) = if i >= j { (i, j) } else { (j, i) };
+        let k = self.idx(i, j);
+        self.data[k] += v;
+    }
+
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        let (i, j) = if i >= j { (i, j) } else { (j, i) };
+        if i - j > self.bw {
+            0.0
+        } else {
+            self.data[self.idx(i, j)]
+        }
+    }
+
+    /// y += A x (before factorisation).
+    pub fn mul_add(&self, x: &[f64], y: &mut [f64]) {
+        for i in 0..self.n {
+            let j0 = i.saturating_sub(self.bw);
+            for j in j0..=i {
+                let a = self.data[self.idx(i, j)];
+                y[i] += a * x[j];
+                if j != i {
+                    y[j] += a * x[i];
+                }
+            }
+        }
+    }
+
+    /// In-place Cholesky A = L Lᵀ.
+    pub fn factor(&mut self) -> Result<(), DynamicsError> {
+        let (n, bw) = (self.n, self.bw);
+        let w = bw + 1;
+        for i in 0..n {
+            let j0 = i.saturating_sub(bw);
+            for j in j0..=i {
+                // L(i,j) = (A(i,j) - Σ_k L(i,k) L(j,k)) / L(j,j), k from max(i,j)-bw.. j-1
+                let k0 = j0.max(j.saturating_sub(bw));
+                let mut s = self.data[i * w + (j + bw - i)];
+                for k in k0..j {
+                    s -= self.data[i * w + (k + bw - i)] * self.data[j * w + (k + bw - j)];
+                }
+                if j == i {
+                    if s <= 0.0 || !s.is_finite() {
+                        return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: s });
+                    }
+                    self.data[i * w + bw] = s.sqrt();
+                } else {
+                    self.data[i * w + (j + bw - i)] = s / self.data[j * w + bw];
+                }
+            }
+        }
+        self.factored = true;
+        Ok(())
+    }
+
+    /// Solve A x = b in place (after `factor`).
+    pub fn solve_in_place(&self, b: &mut [f64]) {
+        assert!(self.factored, "BandedSpd::solve before factor");
+        let (n, bw) = (self.n, self.bw);
+        let w = bw + 1;
+        for i in 0..n {
+            let mut s = b[i];
+            for k in i.saturating_sub(bw)..i {
+                s -= self.data[i * w + (k + bw - i)] * b[k];
+            }
+            b[i] = s / self.data[i * w + bw];
+        }
+        for i in (0..n).rev() {
+            let mut s = b[i];
+            for k in (i + 1)..(i + bw + 1).min(n) {
+                s -= self.data[k * w + (i + bw - k)] * b[k];
+            }
+            b[i] = s / self.data[i * w + bw];
+        }
+    }
+
+    pub fn to_dense(&self) -> DMatrix<f64> {
+        DMatrix::from_fn(self.n, self.n, |i, j| self.get(i, j))
+    }
+}
+
+/// [B E; Eᵀ D] with B banded (n×n), E dense (n×m), D dense (m×m), solved by
+/// the Schur complement S = D − Eᵀ B⁻¹ E.
+#[derive(Debug, Clone)]
+pub struct BorderedSpd {
+    pub band: BandedSpd,
+    pub border: DMatrix<f64>,
+    pub corner: DMatrix<f64>,
+    x: DMatrix<f64>,
+    schur: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
+}
+
+impl BorderedSpd {
+    pub fn zeros(n: usize, half_bandwidth: usize, m: usize) -> Self {
+        BorderedSpd {
+            band: BandedSpd::zeros(n, half_bandwidth),
+            border: DMatrix::zeros(n, m),
+            corner: DMatrix::zeros(m, m),
+            x: DMatrix::zeros(n, m),
+            schur: None,
+        }
+    }
+
+    pub fn n(&self) -> usize {
+        self.band.n
+    }
+
+    pub fn m(&self) -> usize {
+        self.corner.nrows()
+    }
+
+    /// Factor B, then form and factor the Schur complement.
+    pub fn factor(&mut self) -> Result<(), DynamicsError> {
+        self.band.factor()?;
+        let m = self.m();
+        let n = self.n();
+        let mut col = vec![0.0; n];
+        for c in 0..m {
+            col.copy_from_slice(self.border.column(c).as_slice());
+            self.band.solve_in_place(&mut col);
+            self.x.column_mut(c).copy_from_slice(&col);
+        }
+        if m > 0 {
+            let s = &self.corner - self.border.transpose() * &self.x;
+            self.schur = Some(s.cholesky().ok_or(DynamicsError::NotPositiveDefinite {
+                index: n,
+                pivot: f64::NAN,
+            })?);
+        }
+        Ok(())
+    }
+
+    /// Solve in place: `top` has n entries, `bottom` m.
+    pub fn solve_in_place(&self, top: &mut [f64], bottom: &mut [f64]) {
+        self.band.solve_in_place(top);
+        if let Some(s) = &self.schur {
+            let y = DVector::from_column_slice(top);
+            let g = DVector::from_column_slice(bottom) - self.border.transpose() * &y;
+            let z = s.solve(&g);
+            let corr = &self.x * &z;
+            for (t, c) in top.iter_mut().zip(corr.iter()) {
+                *t -= c;
+            }
+            bottom.copy_from_slice(z.as_slice());
+        }
+    }
+}

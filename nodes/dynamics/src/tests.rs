@@ -1,0 +1,296 @@
+//! Newmark against exact single-degree-of-freedom solutions.
+use super::*;
+use std::f64::consts::PI;
+
+fn sdof(m: f64, c: f64, k: f64, dt: f64) -> LinearNewmark {
+    LinearNewmark::new(
+        DMatrix::from_element(1, 1, m),
+        DMatrix::from_element(1, 1, c),
+        DMatrix::from_element(1, 1, k),
+        Newmark::default(),
+        dt,
+    )
+    .unwrap()
+}
+
+/// Exact free response of a damped oscillator.
+fn free_exact(omega: f64, zeta: f64, u0: f64, v0: f64, t: f64) -> f64 {
+    let wd = omega * (1.0 - zeta * zeta).sqrt();
+    (-zeta * omega * t).exp()
+        * (u0 * (wd * t).cos() + (v0 + zeta * omega * u0) / wd * (wd * t).sin())
+}
+
+/// (error / initial amplitude, leading-order phase-error bound / initial amplitude)
+fn max_free_error(steps_per_period: usize) -> (f64, f64) {
+    let (m, omega, zeta) = (2.0, 2.0 * PI * 1.5, 0.05);
+    let (k, c) = (m * omega * omega, 2.0 * zeta * m * omega);
+    let period = 2.0 * PI / omega;
+    let dt = period / steps_per_period as f64;
+    let sys = sdof(m, c, k, dt);
+    let (u0, v0) = (1e-3, 0.02);
+    let mut s = Kinematics::zeros(1);
+    s.u[0] = u0;
+    s.v[0] = v0;
+    s.a = sys.initial_acceleration(&s.u, &s.v, &DVector::zeros(1));
+    let f = DVector::zeros(1);
+    let wd = omega * (1.0 - zeta * zeta).sqrt();
+    let amp0 = (u0 * u0 + ((v0 + zeta * omega * u0) / wd).powi(2)).sqrt();
+    let mut err: f64 = 0.0;
+    let mut bound: f64 = 0.0;
+    for n in 1..=(5 * steps_per_period) {
+        s = sys.step(&s, &f);
+        let t = n as f64 * dt;
+        err = err.max((s.u[0] - free_exact(omega, zeta, u0, v0, t)).abs());
+        // Average acceleration has no amplitude error and a relative period
+        // error of (ωΔt)²/12, so the phase lags by ωt·(ωΔt)²/12 at time t.
+        let lag = omega * t * (omega * dt).powi(2) / 12.0;
+        bound = bound.max(amp0 * (-zeta * omega * t).exp() * lag);
+    }
+    (err / amp0, bound / amp0)
+}
+
+#[test]
+fn free_damped_vibration_matches_exact_solution() {
+    // The error must stay within 1.2 times the leading-order phase-error
+    // estimate (a wrong scheme, e.g. with numerical damping, exceeds it).
+    let (e200, b200) = max_free_error(200);
+    assert!(e200 < 1.2 * b200, "error {e200} vs estimate {b200}");
+    assert!(e200 < 2e-3);
+    // Second order: halving dt divides the error by ≈ 4.
+    let (e400, _) = max_free_error(400);
+    let ratio = e200 / e400;
+    assert!((3.5..4.5).contains(&ratio), "convergence ratio {ratio}");
+}
+
+#[test]
+fn forced_damped_vibration_matches_exact_solution() {
+    let (m, omega, zeta) = (1000.0, 2.0 * PI * 2.0, 0.1);
+    let (k, c) = (m * omega * omega, 2.0 * zeta * m * omega);
+    let (f0, big_omega) = (500.0, 0.7 * omega);
+    // Exact: particular X sin(Ωt − θ) plus the free response that cancels it at t = 0.
+    let r = big_omega / omega;
+    let x = f0 / k / ((1.0 - r * r).powi(2) + (2.0 * zeta * r).powi(2)).sqrt();
+    let theta = (2.0 * zeta * r).atan2(1.0 - r * r);
+    let up0 = x * (-theta).sin();
+    let vp0 = x * big_omega * (-theta).cos();
+    let exact = |t: f64| x * (big_omega * t - theta).sin() + free_exact(omega, zeta, -up0, -vp0, t);
+    let period = 2.0 * PI / omega;
+    let dt = period / 400.0;
+    let sys = sdof(m, c, k, dt);
+    let mut s = Kinematics::zeros(1);
+    let mut err: f64 = 0.0;
+    for n in 1..=2000 {
+        let t = n as f64 * dt;
+        s = sys.step(&s, &DVector::from_element(1, f0 * (big_omega * t).sin()));
+        err = err.max((s.u[0] - exact(t)).abs());
+    }
+    // Same phase-error estimate as above over 5 periods at 400 steps: < 2e-3·X.
+    assert!(err < 2e-3 * x, "error {err} vs amplitude {x}");
+}
+
+/// A Duffing oscillator m ü + k u + k3 u³ = 0 through the nonlinear path.
+struct Duffing {
+    m: DMatrix<f64>,
+    k: f64,
+    k3: f64,
+}
+
+impl NonlinearSystem for Duffing {
+    type Memory = ();
+    fn mass(&self) -> &DMatrix<f64> {
+        &self.m
+    }
+    fn internal(&self, u: &DVector<f64>, _v: &DVector<f64>, _: &(), _dt: f64) -> Internal<()> {
+        let x = u[0];
+        Internal {
+            force: DVector::from_element(1, self.k * x + self.k3 * x.powi(3)),
+            stiffness: DMatrix::from_element(1, 1, self.k + 3.0 * self.k3 * x * x),
+            damping: DMatrix::zeros(1, 1),
+            memory: (),
+        }
+    }
+}
+
+#[test]
+fn nonlinear_period_matches_quadrature() {
+    let sys = Duffing {
+        m: DMatrix::from_element(1, 1, 2.0),
+        k: 800.0,
+        k3: 4.0e8,
+    };
+    let amp = 2e-3; // k3·A² = 1600 = 2k: strongly nonlinear
+                    // Exact period T = 4 ∫₀^A dx / sqrt(2(V(A) − V(x))/m); substitute x = A sin φ to
+                    // remove the end singularity and integrate by the midpoint rule.
+    let v = |x: f64| 0.5 * sys.k * x * x + 0.25 * sys.k3 * x.powi(4);
+    let n = 20000;
+    let mut t_exact = 0.0;
+    for i in 0..n {
+        let phi = (i as f64 + 0.5) / n as f64 * PI / 2.0;
+        let x = amp * phi.sin();
+        let dx = amp * phi.cos() * (PI / 2.0 / n as f64);
+        t_exact += 4.0 * dx / (2.0 * (v(amp) - v(x)) / 2.0).sqrt();
+    }
+    let dt = t_exact / 1000.0;
+    let mut s = Kinematics::zeros(1);
+    s.u[0] = amp;
+    s.a[0] = -(sys.k * amp + sys.k3 * amp.powi(3)) / 2.0;
+    let f = DVector::zeros(1);
+    let mut crossings = Vec::new();
+    let mut prev = s.clone();
+    for step in 1..=20000 {
+        let (next, _, _) = step_nonlinear(
+            &sys,
+            Newmark::default(),
+            dt,
+            &s,
+            &(),
+            &f,
+            NewtonSettings::default(),
+        )
+        .unwrap();
+        if prev.v[0] < 0.0 && next.v[0] >= 0.0 {
+            // Linear interpolation of the velocity zero: the turning point at −A.
+            let frac = prev.v[0] / (prev.v[0] - next.v[0]);
+            crossings.push((step as f64 - 1.0 + frac) * dt);
+        }
+        prev = next.clone();
+        s = next;
+    }
+    assert!(crossings.len() >= 10);
+    let t_num = (crossings[9] - crossings[0]) / 9.0;
+    // Period error of average acceleration ~ (ωΔt)²/12 = (2π/1000)²/12 ≈ 3.3e-6,
+    // plus the interpolation of the turning point: 1e-4 relative is safe.
+    assert!((t_num / t_exact - 1.0).abs() < 1e-4, "{t_num} vs {t_exact}");
+}
+
+#[test]
+fn nonlinear_path_reproduces_linear_step() {
+    struct Lin(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
+    impl NonlinearSystem for Lin {
+        type Memory = ();
+        fn mass(&self) -> &DMatrix<f64> {
+            &self.0
+        }
+        fn internal(&self, u: &DVector<f64>, v: &DVector<f64>, _: &(), _dt: f64) -> Internal<()> {
+            Internal {
+                force: &self.1 * v + &self.2 * u,
+                stiffness: self.2.clone(),
+                damping: self.1.clone(),
+                memory: (),
+            }
+        }
+    }
+    let m = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 1.0]);
+    let c = DMatrix::from_row_slice(2, 2, &[3.0, -1.0, -1.0, 1.0]);
+    let k = DMatrix::from_row_slice(2, 2, &[3000.0, -1000.0, -1000.0, 1000.0]);
+    let dt = 1e-3;
+    let lin = LinearNewmark::new(m.clone(), c.clone(), k.clone(), Newmark::default(), dt).unwrap();
+    let nl = Lin(m, c, k);
+    let mut a = Kinematics::zeros(2);
+    a.u[0] = 0.01;
+    let mut b = a.clone();
+    let f = DVector::from_vec(vec![1.0, -2.0]);
+    for _ in 0..500 {
+        a = lin.step(&a, &f);
+        let (nb, _, its) = step_nonlinear(
+            &nl,
+            Newmark::default(),
+            dt,
+            &b,
+            &(),
+            &f,
+            NewtonSettings::default(),
+        )
+        .unwrap();
+        assert!(its <= 3, "a linear system converges at once, took {its}");
+        b = nb;
+    }
+    // Only round-off separates the two paths (Newton's second increment is ~1e-18).
+    assert!((&a.u - &b.u).amax() < 1e-10 * a.u.amax());
+}
+
+#[test]
+fn banded_cholesky_matches_dense() {
+    let (n, bw) = (40, 4);
+    let mut a = BandedSpd::zeros(n, bw);
+    // Deterministic pseudo-random SPD band: diagonally dominant.
+    let mut seed = 12345u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    for i in 0..n {
+        for j in i.saturating_sub(bw)..i {
+            a.add(i, j, rnd());
+        }
+        a.add(i, i, 5.0 + rnd());
+    }
+    let dense = a.to_dense();
+    let b: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+    let expected = dense
+        .clone()
+        .cholesky()
+        .unwrap()
+        .solve(&DVector::from_vec(b.clone()));
+    let mut y = vec![0.0; n];
+    a.mul_add(&expected.as_slice().to_vec(), &mut y);
+    assert!(y.iter().zip(&b).all(|(p, q)| (p - q).abs() < 1e-12));
+    let mut f = a.clone();
+    f.factor().unwrap();
+    let mut x = b.clone();
+    f.solve_in_place(&mut x);
+    for i in 0..n {
+        assert!(
+            (x[i] - expected[i]).abs() < 1e-12,
+            "{i}: {} vs {}",
+            x[i],
+            expected[i]
+        );
+    }
+
+    // Bordered: two dense columns coupling rows 10..20.
+    let m = 2;
+    let mut bs = BorderedSpd::zeros(n, bw, m);
+    bs.band = a.clone();
+    for r in 10..20 {
+        bs.border[(r, 0)] = 0.1 * rnd();
+        bs.border[(r, 1)] = 0.1 * rnd();
+    }
+    bs.corner = DMatrix::from_row_slice(2, 2, &[4.0, 0.5, 0.5, 3.0]);
+    let mut full = DMatrix::zeros(n + m, n + m);
+    full.view_mut((0, 0), (n, n)).copy_from(&dense);
+    full.view_mut((0, n), (n, m)).copy_from(&bs.border);
+    full.view_mut((n, 0), (m, n))
+        .copy_from(&bs.border.transpose());
+    full.view_mut((n, n), (m, m)).copy_from(&bs.corner);
+    let rhs: Vec<f64> = (0..n + m).map(|i| (0.3 * i as f64).cos()).collect();
+    let expected = full
+        .cholesky()
+        .unwrap()
+        .solve(&DVector::from_vec(rhs.clone()));
+    bs.factor().unwrap();
+    let mut top = rhs[..n].to_vec();
+    let mut bottom = rhs[n..].to_vec();
+    bs.solve_in_place(&mut top, &mut bottom);
+    for i in 0..n {
+        assert!((top[i] - expected[i]).abs() < 1e-12);
+    }
+    for j in 0..m {
+        assert!((bottom[j] - expected[n + j]).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn banded_refuses_indefinite() {
+    let mut a = BandedSpd::zeros(3, 1);
+    a.add(0, 0, 1.0);
+    a.add(1, 0, 2.0);
+    a.add(1, 1, 1.0);
+    a.add(2, 2, 1.0);
+    assert!(matches!(
+        a.factor(),
+        Err(DynamicsError::NotPositiveDefinite { index: 1, .. })
+    ));
+}
