@@ -404,6 +404,53 @@ impl Scenario {
         n * 1.5 * self.contact.hertz_constant_n_per_m1_5.powf(2.0 / 3.0) * p.powf(1.0 / 3.0)
     }
 
+    /// Offsets of the four wheelsets of a car from its centre (m, forward
+    /// positive): front bogie front/rear axle, rear bogie front/rear axle.
+    pub fn car_axle_offsets_m(&self) -> [f64; 4] {
+        let (lc, lt) = (
+            self.train.car.half_bogie_distance_m,
+            self.train.car.half_wheelbase_m,
+        );
+        [lc + lt, lc - lt, -lc + lt, -lc - lt]
+    }
+
+    /// Distance of every wheelset behind the leading one (m), car by car, front to rear.
+    pub fn axle_offsets_m(&self) -> Vec<f64> {
+        let o = self.car_axle_offsets_m();
+        (0..self.train.cars)
+            .flat_map(|i| o.map(|x| o[0] - x + i as f64 * self.train.car_spacing_m))
+            .collect()
+    }
+
+    /// Leading wheelset to last wheelset (m).
+    pub fn axle_span_m(&self) -> f64 {
+        self.axle_offsets_m().last().copied().unwrap_or(0.0)
+    }
+
+    /// Track coordinate of the leading wheelset at t = 0 (m): the bridge
+    /// entrance is x = 0 and the train runs towards +x.
+    pub fn front_axle_start_m(&self) -> f64 {
+        -self.run.approach_m
+    }
+
+    /// Steps of the crossing: from the start until the last wheelset is
+    /// `settling_m` past the bridge exit.
+    pub fn run_steps(&self) -> u64 {
+        let dist =
+            self.run.approach_m + self.bridge.length_m + self.axle_span_m() + self.run.settling_m;
+        (dist / self.run.speed_ms() / self.run.dt_s).ceil() as u64
+    }
+
+    /// Rail extent (m): from behind the last wheelset at start to ahead of the
+    /// leading wheelset at the end, each with `rail_margin_m` to spare.
+    pub fn rail_extent_m(&self) -> (f64, f64) {
+        let start = self.front_axle_start_m() - self.axle_span_m() - self.run.rail_margin_m;
+        let end = self.front_axle_start_m()
+            + self.run_steps() as f64 * self.run.dt_s * self.run.speed_ms()
+            + self.run.rail_margin_m;
+        (start, end)
+    }
+
     /// Natural frequency of a wheelset on its linearised contact (Hz).
     pub fn contact_frequency_hz(&self) -> f64 {
         (self.linear_contact_stiffness_n_per_m() / self.train.car.wheelset_mass_kg).sqrt()
