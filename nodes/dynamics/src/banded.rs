@@ -108,16 +108,29 @@ impl BandedSpd {
 
     /// Solve A x = b in place (after `factor`).
     pub fn solve_in_place(&self, b: &mut [f64]) {
+        self.forward_in_place(b, 0);
+        self.backward_in_place(b);
+    }
+
+    /// L y = b in place, for a b whose entries before `start` are zero.
+    pub fn forward_in_place(&self, b: &mut [f64], start: usize) {
         assert!(self.factored, "BandedSpd::solve before factor");
-        let (n, bw) = (self.n, self.bw);
+        let bw = self.bw;
         let w = bw + 1;
-        for i in 0..n {
+        for i in start..self.n {
             let mut s = b[i];
-            for k in i.saturating_sub(bw)..i {
+            for k in i.saturating_sub(bw).max(start)..i {
                 s -= self.data[i * w + (k + bw - i)] * b[k];
             }
             b[i] = s / self.data[i * w + bw];
         }
+    }
+
+    /// Lᵀ x = y in place.
+    pub fn backward_in_place(&self, b: &mut [f64]) {
+        assert!(self.factored, "BandedSpd::solve before factor");
+        let (n, bw) = (self.n, self.bw);
+        let w = bw + 1;
         for i in (0..n).rev() {
             let mut s = b[i];
             for k in (i + 1)..(i + bw + 1).min(n) {
@@ -132,14 +145,18 @@ impl BandedSpd {
     }
 }
 
-/// [B E; Eᵀ D] with B banded (n×n), E dense (n×m), D dense (m×m), solved by
-/// the Schur complement S = D − Eᵀ B⁻¹ E.
+/// [B E; Eᵀ D] with B banded (n×n), E dense (n×m) but non-zero only in the
+/// rows `border_start..`, D dense (m×m). With B = L Lᵀ and Y = L⁻¹E (zero
+/// above `border_start`, so a forward substitution from there), the Schur
+/// complement is S = D − YᵀY: no backward solves for the border.
 #[derive(Debug, Clone)]
 pub struct BorderedSpd {
     pub band: BandedSpd,
     pub border: DMatrix<f64>,
     pub corner: DMatrix<f64>,
-    x: DMatrix<f64>,
+    /// First row where `border` may be non-zero.
+    pub border_start: usize,
+    y: DMatrix<f64>,
     schur: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
 }
 
@@ -149,7 +166,8 @@ impl BorderedSpd {
             band: BandedSpd::zeros(n, half_bandwidth),
             border: DMatrix::zeros(n, m),
             corner: DMatrix::zeros(m, m),
-            x: DMatrix::zeros(n, m),
+            border_start: 0,
+            y: DMatrix::zeros(n, m),
             schur: None,
         }
     }
@@ -165,16 +183,32 @@ impl BorderedSpd {
     /// Factor B, then form and factor the Schur complement.
     pub fn factor(&mut self) -> Result<(), DynamicsError> {
         self.band.factor()?;
-        let m = self.m();
-        let n = self.n();
+        let (n, m, r0) = (self.n(), self.m(), self.border_start.min(self.n()));
         let mut col = vec![0.0; n];
         for c in 0..m {
-            col.copy_from_slice(self.border.column(c).as_slice());
-            self.band.solve_in_place(&mut col);
-            self.x.column_mut(c).copy_from_slice(&col);
+            col.iter_mut().for_each(|x| *x = 0.0);
+            for r in r0..n {
+                col[r] = self.border[(r, c)];
+            }
+            self.band.forward_in_place(&mut col, r0);
+            for r in r0..n {
+                self.y[(r, c)] = col[r];
+            }
         }
         if m > 0 {
-            let s = &self.corner - self.border.transpose() * &self.x;
+            let mut s = self.corner.clone();
+            for i in 0..m {
+                for j in 0..=i {
+                    let mut acc = 0.0;
+                    for r in r0..n {
+                        acc += self.y[(r, i)] * self.y[(r, j)];
+                    }
+                    s[(i, j)] -= acc;
+                    if i != j {
+                        s[(j, i)] -= acc;
+                    }
+                }
+            }
             self.schur = Some(s.cholesky().ok_or(DynamicsError::NotPositiveDefinite {
                 index: n,
                 pivot: f64::NAN,
@@ -185,16 +219,49 @@ impl BorderedSpd {
 
     /// Solve in place: `top` has n entries, `bottom` m.
     pub fn solve_in_place(&self, top: &mut [f64], bottom: &mut [f64]) {
-        self.band.solve_in_place(top);
+        let (n, m, r0) = (self.n(), self.m(), self.border_start.min(self.n()));
+        self.band.forward_in_place(top, 0);
         if let Some(s) = &self.schur {
-            let y = DVector::from_column_slice(top);
-            let g = DVector::from_column_slice(bottom) - self.border.transpose() * &y;
+            let mut g = DVector::from_column_slice(bottom);
+            for c in 0..m {
+                let mut acc = 0.0;
+                for r in r0..n {
+                    acc += self.y[(r, c)] * top[r];
+                }
+                g[c] -= acc;
+            }
             let z = s.solve(&g);
-            let corr = &self.x * &z;
-            for (t, c) in top.iter_mut().zip(corr.iter()) {
-                *t -= c;
+            for c in 0..m {
+                for r in r0..n {
+                    top[r] -= self.y[(r, c)] * z[c];
+                }
             }
             bottom.copy_from_slice(z.as_slice());
+        }
+        self.band.backward_in_place(top);
+    }
+
+    /// y += A x (before factorisation).
+    pub fn mul_add(
+        &self,
+        x_top: &[f64],
+        x_bottom: &[f64],
+        y_top: &mut [f64],
+        y_bottom: &mut [f64],
+    ) {
+        self.band.mul_add(x_top, y_top);
+        let (n, m, r0) = (self.n(), self.m(), self.border_start.min(self.n()));
+        for c in 0..m {
+            let mut acc = 0.0;
+            for r in r0..n {
+                let e = self.border[(r, c)];
+                y_top[r] += e * x_bottom[c];
+                acc += e * x_top[r];
+            }
+            y_bottom[c] += acc;
+            for d in 0..m {
+                y_bottom[c] += self.corner[(c, d)] * x_bottom[d];
+            }
         }
     }
 }

@@ -259,6 +259,7 @@ fn banded_cholesky_matches_dense() {
         bs.border[(r, 1)] = 0.1 * rnd();
     }
     bs.corner = DMatrix::from_row_slice(2, 2, &[4.0, 0.5, 0.5, 3.0]);
+    bs.border_start = 10;
     let mut full = DMatrix::zeros(n + m, n + m);
     full.view_mut((0, 0), (n, n)).copy_from(&dense);
     full.view_mut((0, n), (n, m)).copy_from(&bs.border);

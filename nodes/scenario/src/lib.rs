@@ -195,6 +195,8 @@ pub struct Track {
     /// Rails lumped into one beam (MODEL.md §1: 2).
     pub rails: u32,
     pub rail: Beam,
+    /// Timoshenko rail elements between two sleepers.
+    pub elements_per_bay: usize,
     pub support: Support,
     pub psd: Psd,
 }
@@ -235,8 +237,12 @@ pub struct Psd {
     pub omega2_rad_per_m: f64,
     pub min_wavelength_m: f64,
     pub max_wavelength_m: f64,
-    /// Number of cosine components (log-spaced, jittered: no repetition).
-    pub components: usize,
+    /// Grid spacing of the generated profile (m); the profile is one inverse
+    /// FFT over a period longer than the rail, so it never repeats on the run.
+    pub sample_spacing_m: f64,
+    /// The profile fades in (raised cosine) over this distance ahead of the
+    /// leading wheelset's start, so that the train starts at rest on smooth rail (m).
+    pub ramp_m: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

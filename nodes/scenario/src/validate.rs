@@ -229,6 +229,7 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
     let tr = &s.track;
     c.count("track.rails", tr.rails as usize, 1, 2);
     c.beam("track.rail", &tr.rail);
+    c.count("track.elements_per_bay", tr.elements_per_bay, 1, 8);
     let sp = &tr.support;
     c.range(
         "track.support.sleeper_spacing_m",
@@ -280,6 +281,7 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
         "N/m³",
     );
     let p = &tr.psd;
+    c.non_negative("track.psd.ramp_m", p.ramp_m, "m");
     c.positive("track.psd.omega1_rad_per_m", p.omega1_rad_per_m, "rad/m");
     c.positive("track.psd.omega2_rad_per_m", p.omega2_rad_per_m, "rad/m");
     c.positive("track.psd.min_wavelength_m", p.min_wavelength_m, "m");
@@ -297,7 +299,22 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
             ),
         );
     }
-    c.count("track.psd.components", p.components, 16, 1_000_000);
+    if p.sample_spacing_m.is_finite() && p.min_wavelength_m.is_finite() {
+        c.range(
+            "track.psd.sample_spacing_m",
+            p.sample_spacing_m,
+            0.0,
+            p.min_wavelength_m / 4.0,
+            true,
+            "m (at least 4 samples per shortest wavelength)",
+        );
+    } else {
+        c.refuse(
+            "track.psd.sample_spacing_m",
+            p.sample_spacing_m,
+            "must be a finite number",
+        );
+    }
 
     // Bridge
     let b = &s.bridge;
