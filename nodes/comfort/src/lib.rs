@@ -3,6 +3,9 @@
 //! dominant frequency of the car-body acceleration, fed sample by sample and
 //! summarised at the end (FFT with rustfft).
 
+// Numerical kernels index vectors the way the equations do.
+#![allow(clippy::needless_range_loop)]
+
 use rustfft::{num_complex::Complex, FftPlanner};
 use serde::{Deserialize, Serialize};
 

@@ -7,6 +7,9 @@
 //! downward; a contact force is positive in compression, pushing the wheel up
 //! and the rail down.
 
+// Numerical kernels index vectors the way the equations do.
+#![allow(clippy::needless_range_loop)]
+
 mod master;
 pub use master::{CouplingError, CouplingSettings, Master, RelaxationKind, StepReport};
 

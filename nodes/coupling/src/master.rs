@@ -31,7 +31,6 @@ pub enum CouplingError {
     Participant {
         step: u64,
         iteration: usize,
-        #[source]
         source: ParticipantError,
     },
     #[error("step {step}: {what} returned {got} values, expected {expected}")]
@@ -73,6 +72,8 @@ pub struct Master<T: TrackParticipant> {
     pub vehicles: Vec<Box<dyn VehicleParticipant>>,
     pub settings: CouplingSettings,
     forces: Vec<f64>,
+    /// Forces of the step before `forces`, for the predictor.
+    previous: Option<Vec<f64>>,
     step: u64,
 }
 
@@ -90,6 +91,7 @@ impl<T: TrackParticipant> Master<T> {
             vehicles,
             settings,
             forces: initial_forces_n,
+            previous: None,
             step: 0,
         }
     }
@@ -144,7 +146,17 @@ impl<T: TrackParticipant> Master<T> {
         let step = self.step + 1;
         let s = self.settings;
         let n = self.forces.len();
-        let mut f = self.forces.clone();
+        // First guess: linear extrapolation of the last two steps' forces
+        // (implicit coupling only; the explicit scheme uses the last forces).
+        let mut f = match (&self.previous, s.max_iterations > 1) {
+            (Some(p), true) => self
+                .forces
+                .iter()
+                .zip(p)
+                .map(|(a, b)| 2.0 * a - b)
+                .collect(),
+            _ => self.forces.clone(),
+        };
         let mut prev_r: Option<Vec<f64>> = None;
         let mut omega = s.relaxation_factor;
         let mut iterations = 0;
@@ -187,6 +199,13 @@ impl<T: TrackParticipant> Master<T> {
             } else {
                 norm_r
             };
+            tracing::trace!(
+                step,
+                iteration = iterations,
+                residual,
+                omega,
+                "coupling iteration"
+            );
             if residual <= s.tolerance || iterations >= s.max_iterations {
                 break;
             }
@@ -231,7 +250,7 @@ impl<T: TrackParticipant> Master<T> {
         // max_iterations = 1 this is the explicit staggered scheme, and when
         // converged it equals the forces the vehicle was advanced with.
         let forces = f_track;
-        self.forces = forces.clone();
+        self.previous = Some(std::mem::replace(&mut self.forces, forces.clone()));
         self.step = step;
         Ok(StepReport {
             step,

@@ -18,6 +18,8 @@ pub struct BandedSpd {
     bw: usize,
     data: Vec<f64>,
     factored: bool,
+    /// 1/L(i,i) after factorisation: substitutions multiply instead of divide.
+    inv_diag: Vec<f64>,
 }
 
 impl BandedSpd {
@@ -27,6 +29,7 @@ impl BandedSpd {
             bw: half_bandwidth,
             data: vec![0.0; n * (half_bandwidth + 1)],
             factored: false,
+            inv_diag: Vec::new(),
         }
     }
 
@@ -67,15 +70,18 @@ impl BandedSpd {
 
     /// y += A x (before factorisation).
     pub fn mul_add(&self, x: &[f64], y: &mut [f64]) {
+        let bw = self.bw;
+        let w = bw + 1;
         for i in 0..self.n {
-            let j0 = i.saturating_sub(self.bw);
-            for j in j0..=i {
-                let a = self.data[self.idx(i, j)];
-                y[i] += a * x[j];
-                if j != i {
-                    y[j] += a * x[i];
-                }
+            let j0 = i.saturating_sub(bw);
+            let row = &self.data[i * w + (j0 + bw - i)..i * w + bw];
+            let xi = x[i];
+            let mut s = self.data[i * w + bw] * xi;
+            for ((yj, xj), a) in y[j0..i].iter_mut().zip(&x[j0..i]).zip(row) {
+                s += a * xj;
+                *yj += a * xi;
             }
+            y[i] += s;
         }
     }
 
@@ -102,6 +108,7 @@ impl BandedSpd {
                 }
             }
         }
+        self.inv_diag = (0..n).map(|i| 1.0 / self.data[i * w + bw]).collect();
         self.factored = true;
         Ok(())
     }
@@ -118,25 +125,26 @@ impl BandedSpd {
         let bw = self.bw;
         let w = bw + 1;
         for i in start..self.n {
-            let mut s = b[i];
-            for k in i.saturating_sub(bw).max(start)..i {
-                s -= self.data[i * w + (k + bw - i)] * b[k];
-            }
-            b[i] = s / self.data[i * w + bw];
+            let k0 = i.saturating_sub(bw).max(start);
+            let row = &self.data[i * w + (k0 + bw - i)..i * w + bw];
+            let s: f64 = row.iter().zip(&b[k0..i]).map(|(l, x)| l * x).sum();
+            b[i] = (b[i] - s) * self.inv_diag[i];
         }
     }
 
-    /// Lᵀ x = y in place.
+    /// Lᵀ x = y in place (column sweep: row i of L is contiguous).
     pub fn backward_in_place(&self, b: &mut [f64]) {
         assert!(self.factored, "BandedSpd::solve before factor");
-        let (n, bw) = (self.n, self.bw);
+        let bw = self.bw;
         let w = bw + 1;
-        for i in (0..n).rev() {
-            let mut s = b[i];
-            for k in (i + 1)..(i + bw + 1).min(n) {
-                s -= self.data[k * w + (i + bw - k)] * b[k];
+        for i in (0..self.n).rev() {
+            let xi = b[i] * self.inv_diag[i];
+            b[i] = xi;
+            let k0 = i.saturating_sub(bw);
+            let row = &self.data[i * w + (k0 + bw - i)..i * w + bw];
+            for (bk, l) in b[k0..i].iter_mut().zip(row) {
+                *bk -= l * xi;
             }
-            b[i] = s / self.data[i * w + bw];
         }
     }
 
@@ -223,17 +231,17 @@ impl BorderedSpd {
         self.band.forward_in_place(top, 0);
         if let Some(s) = &self.schur {
             let mut g = DVector::from_column_slice(bottom);
+            let ys = self.y.as_slice();
             for c in 0..m {
-                let mut acc = 0.0;
-                for r in r0..n {
-                    acc += self.y[(r, c)] * top[r];
-                }
-                g[c] -= acc;
+                let col = &ys[c * n + r0..(c + 1) * n];
+                g[c] -= col.iter().zip(&top[r0..]).map(|(a, b)| a * b).sum::<f64>();
             }
             let z = s.solve(&g);
             for c in 0..m {
-                for r in r0..n {
-                    top[r] -= self.y[(r, c)] * z[c];
+                let col = &ys[c * n + r0..(c + 1) * n];
+                let zc = z[c];
+                for (t, a) in top[r0..].iter_mut().zip(col) {
+                    *t -= a * zc;
                 }
             }
             bottom.copy_from_slice(z.as_slice());
@@ -251,12 +259,14 @@ impl BorderedSpd {
     ) {
         self.band.mul_add(x_top, y_top);
         let (n, m, r0) = (self.n(), self.m(), self.border_start.min(self.n()));
+        let es = self.border.as_slice();
         for c in 0..m {
+            let col = &es[c * n + r0..(c + 1) * n];
             let mut acc = 0.0;
-            for r in r0..n {
-                let e = self.border[(r, c)];
-                y_top[r] += e * x_bottom[c];
-                acc += e * x_top[r];
+            let xb = x_bottom[c];
+            for ((yt, xt), e) in y_top[r0..].iter_mut().zip(&x_top[r0..]).zip(col) {
+                *yt += e * xb;
+                acc += e * xt;
             }
             y_bottom[c] += acc;
             for d in 0..m {

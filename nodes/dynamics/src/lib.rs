@@ -5,6 +5,9 @@
 //! the new state; nothing is kept between calls, so a step can be replayed
 //! from its inputs and gives the same bits.
 
+// Numerical kernels index vectors the way the equations do.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{DMatrix, DVector};
 
 mod banded;

@@ -235,7 +235,7 @@ fn banded_cholesky_matches_dense() {
         .unwrap()
         .solve(&DVector::from_vec(b.clone()));
     let mut y = vec![0.0; n];
-    a.mul_add(&expected.as_slice().to_vec(), &mut y);
+    a.mul_add(expected.as_slice(), &mut y);
     assert!(y.iter().zip(&b).all(|(p, q)| (p - q).abs() < 1e-12));
     let mut f = a.clone();
     f.factor().unwrap();

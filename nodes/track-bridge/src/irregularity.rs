@@ -14,6 +14,10 @@ use rand_chacha::ChaCha8Rng;
 use rustfft::{num_complex::Complex, FftPlanner};
 use std::f64::consts::PI;
 
+/// Shortest period of the generated profile (m): longer than any rail a
+/// 20-car crossing needs, so every run of a seed sees the same profile.
+pub const MIN_PERIOD_M: f64 = 2560.0;
+
 /// S(Ω) of seed eq. 22 (m²/(rad/m)).
 pub fn psd(a: f64, p: &Psd, omega: f64) -> f64 {
     let (o1, o2) = (p.omega1_rad_per_m, p.omega2_rad_per_m);
@@ -69,14 +73,23 @@ impl Profile {
         }
     }
 
-    /// Generate over [x_start, x_end] for a class; `Smooth` gives r = 0.
+    /// Generate a profile covering [x_start, x_end] for a class; `Smooth`
+    /// gives r = 0. The grid is centred on x = 0 (the bridge entrance) and is
+    /// at least `MIN_PERIOD_M` long, so the profile at a given x depends on
+    /// the seed only, not on how much rail a run models.
     pub fn generate(class: TrackClass, p: &Psd, seed: u64, x_start: f64, x_end: f64) -> Profile {
         let Some(a) = class.psd_a() else {
             return Profile::smooth();
         };
         let dx = p.sample_spacing_m;
-        let needed = ((x_end - x_start) / dx).ceil() as usize + 8;
-        let n = needed.next_power_of_two();
+        let mut n = ((MIN_PERIOD_M / dx).ceil() as usize).next_power_of_two();
+        while -(n as f64) * dx / 2.0 > x_start - 4.0 * dx
+            || (n as f64) * dx / 2.0 < x_end + 4.0 * dx
+        {
+            n *= 2;
+        }
+        let needed = n;
+        let x_start = -(n as f64) * dx / 2.0 + 4.0 * dx;
         let d_omega = 2.0 * PI / (n as f64 * dx);
         let (om_min, om_max) = (2.0 * PI / p.max_wavelength_m, 2.0 * PI / p.min_wavelength_m);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);

@@ -8,6 +8,9 @@
 //! the wheels' contact-point states, compute the contact forces of the next
 //! step ([`TrackBridge::solve`]), then [`TrackBridge::commit`].
 
+// Numerical kernels index vectors the way the equations do.
+#![allow(clippy::needless_range_loop)]
+
 pub mod bridge;
 pub mod irregularity;
 pub mod rail;

@@ -5,8 +5,11 @@
 //! Unknowns: the rail and sleeper DOFs (banded, numbered along the track)
 //! and the bridge's modal coordinates (the border). A step solves the Newmark
 //! equations with Newton iterations on the nonlinear contact (and cubic pad
-//! and ballast); the iteration matrix is a pure function of the committed
-//! state and the step, so the same request always gives the same bits.
+//! and ballast). Within a step, the iteration matrix is factorised once (at
+//! the first request) and later requests start from the previous answer: a
+//! solve depends on the committed state and the requests of the step so
+//! far. The master's sequence of requests is deterministic, so a run, its
+//! distributed twin and a replay give the same bits.
 
 use crate::bridge::BridgeModes;
 use crate::irregularity::Profile;
@@ -15,6 +18,9 @@ use crate::TrackError;
 use railcosim_coupling::{TrackReport, WheelState};
 use railcosim_dynamics::{BorderedSpd, Newmark, NewmarkCoeffs};
 use railcosim_scenario::{Scenario, TrackModel};
+
+/// Modified-Newton iterations before the matrix is refreshed at the iterate.
+const NEWTON_REFRESH: usize = 8;
 
 /// Where a wheel acts: weights on the banded DOFs and on the modes.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,6 +114,9 @@ pub struct TrackBridge {
     in_contact: Vec<bool>,
     pub contact_loss_events: u64,
     pub newton_iterations_max: usize,
+    /// Solves and Newton iterations so far (for benchmarks).
+    pub solves: u64,
+    pub newton_iterations_total: u64,
 }
 
 impl TrackBridge {
@@ -286,6 +295,8 @@ impl TrackBridge {
             in_contact: vec![true; nw],
             contact_loss_events: 0,
             newton_iterations_max: 0,
+            solves: 0,
+            newton_iterations_total: 0,
         };
         tb.static_equilibrium(wheels, static_forces)?;
         Ok(tb)
@@ -445,32 +456,54 @@ impl TrackBridge {
     }
 
     /// Iteration matrix of step n+1: the linear part, the cubic tangents at
-    /// the committed state and each wheel's contact tangent at its
-    /// predicted compression (committed wheel and surface, one step ahead).
+    /// the committed state and each wheel's contact tangent at the
+    /// compression of the step's first request (the committed surface under
+    /// the requested wheel).
     fn iteration_matrix(
         &self,
         locs: &[Location],
         wheels: &[WheelState],
+        rough: &[f64],
     ) -> Result<BorderedSpd, TrackError> {
         let mut a = self.j_lin.clone();
         let (mut dt, mut db) = (vec![0.0; self.n], vec![0.0; self.m]);
         self.add_cubic(&self.committed.u, &mut dt, &mut db, Some(&mut a));
         let (t, b) = self.committed.u.split_at(self.n);
-        let dtime = self.coeffs.dt;
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
             if w.prescribed_force_n.is_some() {
                 continue;
             }
-            let cw = &self.committed.wheels[j];
-            let delta =
-                self.y0[j] + cw.w_m + dtime * cw.v_ms - l.value(t, b) - self.profile.at(w.x_m);
-            // A wheel predicted out of contact still gets a small tangent
-            // (a tenth of the static one) so that a returning contact
-            // converges; Newton's residual is always the exact one.
+            let delta = self.y0[j] + w.w_m - l.value(t, b) - rough[j];
+            // A wheel out of contact still gets a small tangent (a tenth of
+            // the static one) so that a returning contact converges; the
+            // residual is always the exact one.
             let k_static =
                 1.5 * self.hertz * (self.committed.forces[j].max(1.0) / self.hertz).powf(1.0 / 3.0);
             let (_, k) = self.contact_force(delta);
             l.add_outer(k.max(0.1 * k_static), &mut a);
+        }
+        a.factor().map_err(TrackError::Solver)?;
+        Ok(a)
+    }
+
+    /// The exact tangent at iterate `u`: cubic springs and contacts at their
+    /// current deformation.
+    fn tangent_at(
+        &self,
+        u: &[f64],
+        locs: &[Location],
+        wheels: &[WheelState],
+        rough: &[f64],
+    ) -> Result<BorderedSpd, TrackError> {
+        let mut a = self.j_lin.clone();
+        let (mut dt, mut db) = (vec![0.0; self.n], vec![0.0; self.m]);
+        self.add_cubic(u, &mut dt, &mut db, Some(&mut a));
+        let (t, b) = u.split_at(self.n);
+        for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
+            if w.prescribed_force_n.is_none() {
+                let (_, k) = self.contact_force(self.y0[j] + w.w_m - l.value(t, b) - rough[j]);
+                l.add_outer(k, &mut a);
+            }
         }
         a.factor().map_err(TrackError::Solver)?;
         Ok(a)
@@ -500,20 +533,28 @@ impl TrackBridge {
             .iter()
             .map(|w| self.location(w.x_m))
             .collect::<Result<_, _>>()?;
+        let rough: Vec<f64> = wheels.iter().map(|w| self.profile.at(w.x_m)).collect();
         let need = !matches!(&self.cache, Some((s, ..)) if *s == step);
         if need {
-            let a = self.iteration_matrix(&locs, wheels)?;
+            let a = self.iteration_matrix(&locs, wheels, &rough)?;
             let (rt, rb) = self.committed_rhs();
             self.cache = Some((step, a, rt, rb));
         }
-        let (_, a, rhs_t, rhs_b) = self.cache.as_ref().expect("just set");
-        let rough: Vec<f64> = wheels.iter().map(|w| self.profile.at(w.x_m)).collect();
+        let (_, cached, rhs_t, rhs_b) = self.cache.as_ref().expect("just set");
+        // Modified Newton with the step's matrix; if it stalls (a contact
+        // opening or closing), refactor at the current iterate: full Newton.
+        let mut refreshed: Option<BorderedSpd> = None;
         let c = self.committed.u.clone();
-        // Predictor: constant acceleration.
+        // Start from the last solve of this step (a coupling iteration
+        // changes the wheels little), else from the constant-acceleration
+        // predictor.
         let dt = self.coeffs.dt;
-        let mut u: Vec<f64> = (0..n + m)
-            .map(|i| c[i] + dt * self.committed.v[i] + 0.5 * dt * dt * self.committed.a[i])
-            .collect();
+        let mut u: Vec<f64> = match &self.pending {
+            Some(p) if p.step == step => p.u.clone(),
+            _ => (0..n + m)
+                .map(|i| c[i] + dt * self.committed.v[i] + 0.5 * dt * dt * self.committed.a[i])
+                .collect(),
+        };
         let mut forces = vec![0.0; wheels.len()];
         let mut iterations = 0;
         loop {
@@ -540,6 +581,7 @@ impl TrackBridge {
             for j in 0..m {
                 rb[j] -= jb[j];
             }
+            let a = refreshed.as_ref().unwrap_or(cached);
             a.solve_in_place(&mut rt, &mut rb);
             let mut inc: f64 = 0.0;
             let mut umax: f64 = 0.0;
@@ -562,6 +604,9 @@ impl TrackBridge {
             if iterations >= self.newton_max {
                 return Err(TrackError::NotConverged { step, iterations });
             }
+            if iterations % NEWTON_REFRESH == 0 {
+                refreshed = Some(self.tangent_at(&u, &locs, wheels, &rough)?);
+            }
         }
         // Forces at the converged displacement.
         let (t, b) = u.split_at(n);
@@ -575,6 +620,8 @@ impl TrackBridge {
             };
         }
         self.newton_iterations_max = self.newton_iterations_max.max(iterations);
+        self.solves += 1;
+        self.newton_iterations_total += iterations as u64;
         let cf = &self.coeffs;
         let st = &self.committed;
         let mut a_new = vec![0.0; n + m];

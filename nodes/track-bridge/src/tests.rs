@@ -427,14 +427,21 @@ fn track_solve_is_repeatable_and_refuses_bad_wheels() {
             prescribed_force_n: None,
         })
         .collect();
-    let mut tb = TrackBridge::new(&s, &wheels, &vec![p; 4]).unwrap();
+    let mut tb = TrackBridge::new(&s, &wheels, &[p; 4]).unwrap();
     let mut next = wheels.clone();
     for w in next.iter_mut() {
         w.x_m += s.run.speed_ms() * s.run.dt_s;
     }
     let f1 = tb.solve(&next).unwrap();
+    // A repeated request starts from the last answer: the same to the Newton tolerance.
     let f2 = tb.solve(&next).unwrap();
-    assert_eq!(f1, f2);
+    for (a, b) in f1.iter().zip(&f2) {
+        assert!((a - b).abs() < 1e-9 * a.abs(), "{a} vs {b}");
+    }
+    // The same sequence of requests on a fresh model gives the same bits.
+    let mut twin = TrackBridge::new(&s, &wheels, &[p; 4]).unwrap();
+    assert_eq!(twin.solve(&next).unwrap(), f1);
+    assert_eq!(twin.solve(&next).unwrap(), f2);
     // At rest in equilibrium one step later the forces stay near static
     // (the wheels moved 1.7 cm along a class-5 profile).
     for f in &f1 {

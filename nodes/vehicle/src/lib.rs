@@ -11,6 +11,9 @@
 //! gravity is carried by the static preload of every element and cancels.
 //! A contact force is positive in compression (pushes the wheel up).
 
+// Numerical kernels index vectors the way the equations do.
+#![allow(clippy::needless_range_loop)]
+
 pub mod modes;
 pub mod rubber;
 mod simple;
@@ -31,13 +34,11 @@ pub enum VehicleError {
     #[error("car {car}: {source}")]
     Integration {
         car: usize,
-        #[source]
         source: railcosim_dynamics::DynamicsError,
     },
     #[error("rubber calibration of the {which} suspension: {source}")]
     Calibration {
         which: &'static str,
-        #[source]
         source: rubber::CalibrationError,
     },
     #[error("commit without a preceding advance")]

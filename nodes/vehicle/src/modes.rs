@@ -105,7 +105,7 @@ pub fn vehicle_modes(s: &Scenario) -> Vec<Mode> {
             }
             let und = undamped(&m, &k);
             let dmp = damped(&m, &c, &k);
-            modes_from(&m, und, dmp, |x, m| describe_sks300(x, m))
+            modes_from(&m, und, dmp, describe_sks300)
         }
         VehicleKind::SprungMass => {
             let sm = SprungMasses::new(s).expect("valid scenario");

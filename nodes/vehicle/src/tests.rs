@@ -224,7 +224,7 @@ fn infeasible_rubber_shape_is_refused() {
         "train.car.secondary_damping_ns_per_m=0",
         "train.suspension=2",
     ]);
-    let e = sks300::Car::new(&s).err().expect("refused");
+    let e = sks300::Car::new(&s).expect_err("refused");
     assert!(
         e.to_string()
             .contains("rubber calibration of the secondary suspension"),

@@ -1,0 +1,311 @@
+//! One crossing in one process: build the vehicle and the track-bridge from a
+//! scenario, drive them with the coupling master step by step, feed the
+//! comfort monitor, and summarise. The distributed run puts the same pieces
+//! behind a bus; this crate knows nothing about transport.
+
+use railcosim_comfort::{CarIndicators, Indicators, Monitor};
+use railcosim_coupling::{
+    CouplingError, CouplingSettings, Master, RelaxationKind, StepReport, VehicleParticipant,
+};
+use railcosim_scenario::{Relaxation, Scenario};
+use railcosim_track_bridge::{TrackBridge, TrackError};
+use railcosim_vehicle::VehicleError;
+use serde::Serialize;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error("vehicle: {0}")]
+    Vehicle(VehicleError),
+    #[error("track-bridge: {0}")]
+    Track(TrackError),
+    #[error("coupling: {0}")]
+    Coupling(CouplingError),
+}
+
+/// Per car: the three points' indicators.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CarSummary {
+    pub car: usize,
+    pub centre: Indicators,
+    pub front: Indicators,
+    pub rear: Indicators,
+}
+
+/// The summary of a crossing; the keys of DESIGN.md "Command line", SI units.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub scenario_name: String,
+    pub scenario_digest: String,
+    pub vehicle: String,
+    pub speed_kmh: f64,
+    /// Train's worst car: largest max acceleration over all cars and points (m/s²).
+    pub max_acc_ms2: f64,
+    /// Train's worst W_z over all cars and points.
+    pub sperling_wz: f64,
+    /// Dominant frequency where W_z is worst (Hz).
+    pub dominant_freq_hz: f64,
+    pub worst_car: usize,
+    pub cars: Vec<CarSummary>,
+    pub bridge_midspan_max_deflection_m: f64,
+    pub bridge_midspan_max_acc_ms2: f64,
+    /// Times a wheelset lost contact (in → out transitions).
+    pub contact_losses: u64,
+    /// Wheelset-steps out of contact.
+    pub contact_loss_steps: u64,
+    pub coupling_iterations_mean: f64,
+    pub coupling_iterations_max: usize,
+    pub coupling_residual_max: f64,
+    /// Steps where the coupling stopped at max_iterations above tolerance.
+    pub coupling_unconverged_steps: u64,
+    pub steps: u64,
+    pub dt_s: f64,
+    pub sim_time_s: f64,
+    /// Wall-clock values: the only non-deterministic fields.
+    pub wall_time_s: f64,
+    pub real_time_factor: f64,
+}
+
+impl Summary {
+    /// The summary without its wall-clock fields: what determinism compares.
+    pub fn deterministic(&self) -> Summary {
+        Summary {
+            wall_time_s: 0.0,
+            real_time_factor: 0.0,
+            ..self.clone()
+        }
+    }
+}
+
+/// Time histories for CSV (every `history_every` steps).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct History {
+    pub t_s: Vec<f64>,
+    pub midspan_deflection_m: Vec<f64>,
+    pub midspan_acc_ms2: Vec<f64>,
+    /// Per sample: per car (centre, front, rear).
+    pub cars: Vec<Vec<(f64, f64, f64)>>,
+    pub contact_forces_n: Vec<Vec<f64>>,
+    pub front_x_m: Vec<f64>,
+    pub front_irregularity_m: Vec<f64>,
+    pub iterations: Vec<usize>,
+    pub residuals: Vec<f64>,
+}
+
+/// Running totals over the steps: shared by every way a run is driven.
+#[derive(Debug, Clone)]
+pub struct Accumulator {
+    pub monitor: Monitor,
+    pub history: Option<History>,
+    history_every: usize,
+    dt_s: f64,
+    iterations_sum: u64,
+    iterations_max: usize,
+    residual_max: f64,
+    unconverged: u64,
+    defl_max: f64,
+    acc_max: f64,
+    out_steps: u64,
+    steps: u64,
+}
+
+impl Accumulator {
+    pub fn new(s: &Scenario, cars: usize, keep_history: bool) -> Self {
+        Accumulator {
+            monitor: Monitor::new(cars, s.run.dt_s),
+            history: keep_history.then(History::default),
+            history_every: s.output.history_every,
+            dt_s: s.run.dt_s,
+            iterations_sum: 0,
+            iterations_max: 0,
+            residual_max: 0.0,
+            unconverged: 0,
+            defl_max: 0.0,
+            acc_max: 0.0,
+            out_steps: 0,
+            steps: 0,
+        }
+    }
+
+    pub fn push(&mut self, r: &StepReport) {
+        let acc: Vec<(f64, f64, f64)> = r
+            .cars
+            .iter()
+            .map(|c| (c.centre_ms2, c.front_ms2, c.rear_ms2))
+            .collect();
+        self.monitor.push(&acc);
+        self.steps += 1;
+        self.iterations_sum += r.iterations as u64;
+        self.iterations_max = self.iterations_max.max(r.iterations);
+        self.residual_max = self.residual_max.max(r.residual);
+        if !r.converged {
+            self.unconverged += 1;
+        }
+        self.defl_max = self.defl_max.max(r.track.midspan_deflection_m.abs());
+        self.acc_max = self.acc_max.max(r.track.midspan_acc_ms2.abs());
+        self.out_steps += r.track.wheels_out_of_contact as u64;
+        if let Some(h) = &mut self.history {
+            if r.step.is_multiple_of(self.history_every as u64) {
+                h.t_s.push(r.step as f64 * self.dt_s);
+                h.midspan_deflection_m.push(r.track.midspan_deflection_m);
+                h.midspan_acc_ms2.push(r.track.midspan_acc_ms2);
+                h.cars.push(acc);
+                h.contact_forces_n.push(r.contact_forces_n.clone());
+                h.front_x_m
+                    .push(r.wheels.first().map(|w| w.x_m).unwrap_or(0.0));
+                h.front_irregularity_m.push(r.track.irregularity_front_m);
+                h.iterations.push(r.iterations);
+                h.residuals.push(r.residual);
+            }
+        }
+    }
+
+    pub fn summary(
+        &self,
+        s: &Scenario,
+        vehicle: &str,
+        contact_losses: u64,
+        wall_time_s: f64,
+    ) -> Summary {
+        let per_car: Vec<CarIndicators> = self.monitor.summarize();
+        let cars: Vec<CarSummary> = per_car
+            .iter()
+            .enumerate()
+            .map(|(i, c)| CarSummary {
+                car: i + 1,
+                centre: c.centre,
+                front: c.front,
+                rear: c.rear,
+            })
+            .collect();
+        let worst: Vec<Indicators> = per_car.iter().map(|c| c.worst()).collect();
+        let worst_car = worst
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.sperling_wz.total_cmp(&b.1.sperling_wz))
+            .map(|(i, _)| i)
+            .unwrap_or(0);
+        let sim_time_s = self.steps as f64 * self.dt_s;
+        Summary {
+            scenario_name: s.name.clone(),
+            scenario_digest: s.digest(),
+            vehicle: vehicle.to_string(),
+            speed_kmh: s.run.speed_kmh,
+            max_acc_ms2: worst.iter().map(|w| w.max_acc_ms2).fold(0.0, f64::max),
+            sperling_wz: worst.get(worst_car).map(|w| w.sperling_wz).unwrap_or(0.0),
+            dominant_freq_hz: worst
+                .get(worst_car)
+                .map(|w| w.dominant_freq_hz)
+                .unwrap_or(0.0),
+            worst_car: worst_car + 1,
+            cars,
+            bridge_midspan_max_deflection_m: self.defl_max,
+            bridge_midspan_max_acc_ms2: self.acc_max,
+            contact_losses,
+            contact_loss_steps: self.out_steps,
+            coupling_iterations_mean: if self.steps > 0 {
+                self.iterations_sum as f64 / self.steps as f64
+            } else {
+                0.0
+            },
+            coupling_iterations_max: self.iterations_max,
+            coupling_residual_max: self.residual_max,
+            coupling_unconverged_steps: self.unconverged,
+            steps: self.steps,
+            dt_s: self.dt_s,
+            sim_time_s,
+            wall_time_s,
+            real_time_factor: if wall_time_s > 0.0 {
+                sim_time_s / wall_time_s
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
+impl From<VehicleError> for RunError {
+    fn from(e: VehicleError) -> Self {
+        RunError::Vehicle(e)
+    }
+}
+
+impl From<TrackError> for RunError {
+    fn from(e: TrackError) -> Self {
+        RunError::Track(e)
+    }
+}
+
+impl From<CouplingError> for RunError {
+    fn from(e: CouplingError) -> Self {
+        RunError::Coupling(e)
+    }
+}
+
+pub fn coupling_settings(s: &Scenario) -> CouplingSettings {
+    CouplingSettings {
+        max_iterations: s.coupling.max_iterations,
+        tolerance: s.coupling.tolerance,
+        relaxation: match s.coupling.relaxation {
+            Relaxation::Constant => RelaxationKind::Constant,
+            Relaxation::Aitken => RelaxationKind::Aitken,
+        },
+        relaxation_factor: s.coupling.relaxation_factor,
+    }
+}
+
+/// Build the track-bridge for a set of vehicles (their committed wheels and static forces).
+pub fn build_track(
+    s: &Scenario,
+    vehicles: &[Box<dyn VehicleParticipant>],
+) -> Result<TrackBridge, TrackError> {
+    let wheels: Vec<_> = vehicles.iter().flat_map(|v| v.committed_wheels()).collect();
+    let forces: Vec<f64> = vehicles
+        .iter()
+        .flat_map(|v| v.static_contact_forces())
+        .collect();
+    TrackBridge::new(s, &wheels, &forces)
+}
+
+/// Everything a finished in-process run gives.
+pub struct Outcome {
+    pub summary: Summary,
+    pub history: Option<History>,
+}
+
+/// Run the crossing of `s` in this process. `progress(step, total)` is
+/// called after every step; `clock()` gives wall time in seconds (only for
+/// the summary's wall-clock fields).
+pub fn run_in_process(
+    s: &Scenario,
+    keep_history: bool,
+    progress: &mut dyn FnMut(u64, u64),
+    clock: &dyn Fn() -> f64,
+) -> Result<Outcome, RunError> {
+    let t0 = clock();
+    let vehicle = railcosim_vehicle::build(s)?;
+    let vname = vehicle.name();
+    let vehicles = vec![vehicle];
+    let track = build_track(s, &vehicles)?;
+    let initial: Vec<f64> = vehicles
+        .iter()
+        .flat_map(|v| v.static_contact_forces())
+        .collect();
+    let cars = vehicles.iter().map(|v| v.car_count()).sum();
+    let mut master = Master::new(track, vehicles, coupling_settings(s), initial);
+    let mut acc = Accumulator::new(s, cars, keep_history);
+    let total = s.run_steps();
+    for step in 1..=total {
+        let r = master.step()?;
+        acc.push(&r);
+        progress(step, total);
+    }
+    let wall = clock() - t0;
+    let summary = acc.summary(s, &vname, master.track.contact_loss_events, wall);
+    Ok(Outcome {
+        summary,
+        history: acc.history,
+    })
+}
+
+#[cfg(test)]
+mod tests;

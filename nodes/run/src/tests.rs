@@ -1,0 +1,149 @@
+//! The coupled crossing in one process: coupling convergence, determinism,
+//! and that the rail ends and the special cases behave.
+use super::*;
+
+/// A short crossing: one car, 5 m approach and settling.
+fn short(extra: &[&str]) -> Scenario {
+    let mut o: Vec<String> = ["train.cars=1", "run.approach_m=5", "run.settling_m=5"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    o.extend(extra.iter().map(|s| s.to_string()));
+    Scenario::load(None, &o).unwrap()
+}
+
+fn run(s: &Scenario) -> Summary {
+    run_in_process(s, false, &mut |_, _| {}, &|| 0.0)
+        .unwrap()
+        .summary
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-30)
+}
+
+#[test]
+fn identical_inputs_give_bit_identical_summaries() {
+    let s = short(&[]);
+    let a = run(&s);
+    let b = run(&s);
+    assert_eq!(a.deterministic(), b.deterministic());
+    assert!(
+        a.sperling_wz > 0.5,
+        "a class-5 crossing is felt: {}",
+        a.sperling_wz
+    );
+    assert!(a.coupling_unconverged_steps == 0);
+    // A different seed is a different profile, hence a different ride.
+    let c = run(&short(&["track.seed=2"]));
+    assert_ne!(a.sperling_wz, c.sperling_wz);
+}
+
+#[test]
+fn converged_run_is_independent_of_the_tolerance() {
+    let loose = run(&short(&["coupling.tolerance=1e-6"]));
+    let tight = run(&short(&[
+        "coupling.tolerance=1e-10",
+        "integration.newton_tolerance=1e-12",
+    ]));
+    assert!(tight.coupling_iterations_mean > loose.coupling_iterations_mean);
+    // Forces converged to 1e-6 relative move the body by far less than that.
+    for (a, b) in [
+        (loose.sperling_wz, tight.sperling_wz),
+        (loose.max_acc_ms2, tight.max_acc_ms2),
+        (
+            loose.bridge_midspan_max_deflection_m,
+            tight.bridge_midspan_max_deflection_m,
+        ),
+    ] {
+        assert!(rel(a, b) < 1e-5, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn explicit_and_implicit_agree_at_small_dt() {
+    // The explicit staggered scheme lags the contact force one step: an O(dt)
+    // error that vanishes with dt. At dt = 5e-5 s (~100 steps per contact
+    // period) the comfort indicators agree to 1%.
+    let implicit = run(&short(&["run.dt_s=5e-5", "track.irregularity=6"]));
+    let explicit = run(&short(&[
+        "run.dt_s=5e-5",
+        "track.irregularity=6",
+        "coupling.max_iterations=1",
+    ]));
+    assert_eq!(explicit.coupling_iterations_max, 1);
+    assert!(
+        rel(explicit.sperling_wz, implicit.sperling_wz) < 0.01,
+        "{} vs {}",
+        explicit.sperling_wz,
+        implicit.sperling_wz
+    );
+    assert!(rel(explicit.max_acc_ms2, implicit.max_acc_ms2) < 0.01);
+    assert!(
+        rel(
+            explicit.bridge_midspan_max_deflection_m,
+            implicit.bridge_midspan_max_deflection_m
+        ) < 0.01
+    );
+}
+
+#[test]
+fn rail_ends_do_not_disturb_the_result() {
+    // Doubling the rail beyond the outermost wheelsets (30 m → 60 m each end)
+    // must not change the ride: the rail's response decays within metres.
+    let a = run(&short(&[]));
+    let b = run(&short(&["run.rail_margin_m=60"]));
+    assert!(
+        rel(a.sperling_wz, b.sperling_wz) < 1e-6,
+        "{} vs {}",
+        a.sperling_wz,
+        b.sperling_wz
+    );
+    assert!(rel(a.max_acc_ms2, b.max_acc_ms2) < 1e-6);
+    assert!(
+        rel(
+            a.bridge_midspan_max_deflection_m,
+            b.bridge_midspan_max_deflection_m
+        ) < 1e-6
+    );
+}
+
+#[test]
+fn special_cases_of_figure_9_run() {
+    // Rigid bridge: no bridge motion at all.
+    let rigid = run(&short(&["bridge.rigid=true", "track.irregularity=smooth"]));
+    assert_eq!(rigid.bridge_midspan_max_deflection_m, 0.0);
+    assert!(
+        rigid.sperling_wz > 0.0,
+        "sleeper passing still excites the car"
+    );
+    // No track: the wheels run on the bridge beam; its deflection under one car
+    // (four axle loads) is of the order of a static midspan load.
+    let bare = run(&short(&[
+        "track.present=false",
+        "track.irregularity=smooth",
+    ]));
+    assert!(
+        bare.bridge_midspan_max_deflection_m > 1e-4,
+        "{}",
+        bare.bridge_midspan_max_deflection_m
+    );
+    assert_eq!(bare.contact_losses, 0);
+}
+
+#[test]
+fn every_vehicle_model_crosses() {
+    for model in ["moving-force", "sprung-mass"] {
+        let s = short(&[&format!("train.model={model}")]);
+        let r = run(&s);
+        assert_eq!(r.steps, s.run_steps());
+        assert!(r.bridge_midspan_max_deflection_m > 1e-4);
+        if model == "moving-force" {
+            assert_eq!(r.max_acc_ms2, 0.0);
+        } else {
+            assert!(r.sperling_wz > 0.0);
+        }
+    }
+    let rubber = run(&short(&["train.suspension=2"]));
+    assert!(rubber.sperling_wz > 0.0);
+}
