@@ -201,11 +201,12 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
             ));
         }
     }
-    println!(
+    outln!(
         "railcosim bench (in-process): {} steps per case, dt = {} s",
-        a.steps, base.run.dt_s
+        a.steps,
+        base.run.dt_s
     );
-    println!(
+    outln!(
         "  {:<18} {:>4} {:>8} {:>6} {:>10} {:>8} {:>8} {:>6} {:>7} {:>7} {:>12}",
         "case",
         "cars",
@@ -222,7 +223,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     let mut rows = Vec::new();
     for (label, s) in &cases {
         let c = time_case(label, s, a.steps).map_err(CliError::Failed)?;
-        println!(
+        outln!(
             "  {:<18} {:>4} {:>8.0} {:>6} {:>10.1} {:>7.0}% {:>7.0}% {:>6.2} {:>7.2} {:>7.2} {:>12.1}",
             c.case,
             c.cars,
@@ -239,12 +240,13 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         rows.push(c);
     }
     for c in &rows {
-        println!(
+        outln!(
             "  {}: worst coupling residual {:.2e}",
-            c.case, c.coupling_residual_max
+            c.case,
+            c.coupling_residual_max
         );
     }
-    println!("  RTF = simulated time / wall time (> 1 is faster than real time); vehicle/track = share of wall time inside each participant.");
+    outln!("  RTF = simulated time / wall time (> 1 is faster than real time); vehicle/track = share of wall time inside each participant.");
     if let Some(p) = &a.json {
         crate::commands::write_json(p, &rows)?;
     }

@@ -92,7 +92,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     )
     .map_err(|e| CliError::Failed(anyhow::Error::new(e).context("the run failed")))?;
     progress.finish();
-    print!("{}", format_summary(&s, &outcome.summary));
+    out!("{}", format_summary(&s, &outcome.summary));
     if let Some(p) = &a.summary_json {
         write_json(p, &outcome.summary)?;
     }
@@ -286,13 +286,15 @@ pub fn modes(args: &ScenarioArgs, json: bool) -> Result<(), CliError> {
             })
             .collect();
         let out = serde_json::json!({ "vehicle": v, "bridge": b });
-        println!("{}", serde_json::to_string_pretty(&out).context("JSON")?);
+        outln!("{}", serde_json::to_string_pretty(&out).context("JSON")?);
         return Ok(());
     }
-    println!("Vehicle ({}, one car on a rigid rail, wheelsets on the linearised Hertz contact; suspension at its type-1 values)", s.train.model);
-    println!(
+    outln!("Vehicle ({}, one car on a rigid rail, wheelsets on the linearised Hertz contact; suspension at its type-1 values)", s.train.model);
+    outln!(
         "  {:>9}  {:>10}  {:>6}  description",
-        "f (Hz)", "damped", "ζ"
+        "f (Hz)",
+        "damped",
+        "ζ"
     );
     for m in &vehicle {
         let d = m
@@ -303,18 +305,18 @@ pub fn modes(args: &ScenarioArgs, json: bool) -> Result<(), CliError> {
             .damping_ratio
             .map(|z| format!("{z:6.3}"))
             .unwrap_or_else(|| format!("{:>6}", "-"));
-        println!("  {:9.3}  {d}  {z}  {}", m.freq_hz, m.description);
+        outln!("  {:9.3}  {d}  {z}  {}", m.freq_hz, m.description);
     }
     if vehicle.is_empty() {
-        println!("  (a moving-force model has no modes)");
+        outln!("  (a moving-force model has no modes)");
     }
     let c = &s.train.car;
-    println!(
+    outln!(
         "  bogie-passing frequency v/(2 L_c) at {:.1} km/h: {:.3} Hz",
         s.run.speed_kmh,
         s.run.speed_ms() / (2.0 * c.half_bogie_distance_m)
     );
-    println!(
+    outln!(
         "Bridge ({})",
         if s.bridge.rigid {
             "rigid: no modes"
@@ -323,7 +325,7 @@ pub fn modes(args: &ScenarioArgs, json: bool) -> Result<(), CliError> {
         }
     );
     for m in &bridge {
-        println!("  {:9.3}  {}", m.freq_hz, m.description);
+        outln!("  {:9.3}  {}", m.freq_hz, m.description);
     }
     Ok(())
 }
@@ -352,16 +354,18 @@ pub fn rubber(args: &ScenarioArgs, out: &str) -> Result<(), CliError> {
         let cal = rubber::calibrate(shape, grid, k, c)
             .map_err(|e| CliError::BadInput(anyhow::anyhow!("{which}: {e}")))?;
         let p = cal.params;
-        println!(
+        outln!(
             "Berg rubber element, {which} suspension (used by suspension type {})",
             if which == "secondary" { 2 } else { 3 }
         );
-        println!(
+        outln!(
             "  shape (scenario): x2 = {:.3e} m, F_fmax/(k_e x2) = {}, tau = c_v/k_v = {:.3e} s",
-            shape.friction_x2_m, shape.friction_force_ratio, shape.maxwell_tau_s
+            shape.friction_x2_m,
+            shape.friction_force_ratio,
+            shape.maxwell_tau_s
         );
-        println!("  calibrated: k_e = {:.4e} N/m, F_fmax = {:.4e} N, k_v = {:.4e} N/m, c_v = {:.4e} N·s/m", p.k_e, p.f_fmax, p.k_v, p.c_v);
-        println!(
+        outln!("  calibrated: k_e = {:.4e} N/m, F_fmax = {:.4e} N, k_v = {:.4e} N/m, c_v = {:.4e} N·s/m", p.k_e, p.f_fmax, p.k_v, p.c_v);
+        outln!(
             "  equivalent linear averaged over 0-{} mm, 0-{} Hz ({}x{} midpoints): k = {:.4e} N/m (type 1: {:.4e}), c = {:.4e} N·s/m (type 1: {:.4e})",
             grid.max_amplitude_m * 1e3,
             grid.max_frequency_hz,
@@ -374,12 +378,14 @@ pub fn rubber(args: &ScenarioArgs, out: &str) -> Result<(), CliError> {
         );
         let mut series = Vec::new();
         let amp = 1e-3;
-        println!("  at 1 mm amplitude:  f (Hz)   k_eq (N/m)    c_eq (N·s/m)   energy/cycle (J)");
+        outln!("  at 1 mm amplitude:  f (Hz)   k_eq (N/m)    c_eq (N·s/m)   energy/cycle (J)");
         for f in [1.0, 5.0, 10.0, 20.0] {
             let l = rubber::harmonic_loop(&p, amp, f, 10, 400);
-            println!(
+            outln!(
                 "                     {f:6.1}   {:.4e}    {:.4e}    {:.4e}",
-                l.k_eq, l.c_eq, l.energy_j
+                l.k_eq,
+                l.c_eq,
+                l.energy_j
             );
             for (x, fo) in l.displacement_m.iter().zip(&l.force_n) {
                 let _ = writeln!(csv, "{which},{f},{amp},{x:e},{fo:e}");
@@ -405,17 +411,17 @@ pub fn rubber(args: &ScenarioArgs, out: &str) -> Result<(), CliError> {
                 limits: Vec::<Limit>::new(),
             },
         )?;
-        println!("  loops: {}.png, {}.svg", stem.display(), stem.display());
+        outln!("  loops: {}.png, {}.svg", stem.display(), stem.display());
     }
     let csv_path = dir.join("rubber_loops.csv");
     std::fs::write(&csv_path, csv).with_context(|| format!("writing {}", csv_path.display()))?;
-    println!("loops CSV: {}", csv_path.display());
+    outln!("loops CSV: {}", csv_path.display());
     Ok(())
 }
 
 pub fn validate(file: &str, set: &[String]) -> Result<(), CliError> {
     let s = Scenario::load(Some(file), set).map_err(|e| CliError::BadInput(e.into()))?;
-    println!(
+    outln!(
         "{file}: valid ({}; digest {}; {} steps)",
         s.name,
         s.digest(),

@@ -1,6 +1,27 @@
 //! railcosim: the command line. Thin glue between the libraries and the user.
 //! Exit codes: 0 success; 1 a run or check failed; 2 bad input.
 
+/// println! that ends the process quietly when stdout is closed (e.g. `| head`)
+/// instead of panicking.
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if writeln!(std::io::stdout(), $($t)*).is_err() {
+            std::process::exit(0);
+        }
+    }};
+}
+
+/// print! with the same closed-stdout handling as [`outln!`].
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if write!(std::io::stdout(), $($t)*).is_err() {
+            std::process::exit(0);
+        }
+    }};
+}
+
 mod bench;
 mod commands;
 mod plot;
