@@ -15,7 +15,7 @@ pub use master::{CouplingError, CouplingSettings, Master, RelaxationKind, StepRe
 
 /// State of one wheelset's contact point at the end of a step, as the vehicle
 /// predicts it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct WheelState {
     /// Position along the track (m), from the bridge entrance in the direction of travel.
     pub x_m: f64,
@@ -25,6 +25,14 @@ pub struct WheelState {
     pub v_ms: f64,
     /// A moving-force model prescribes its contact force (N) instead of a displacement.
     pub prescribed_force_n: Option<f64>,
+    /// The contact force this prediction was made with (N).
+    pub assumed_force_n: f64,
+    /// ∂w/∂F of this wheelset over the step (m/N; negative: more contact force
+    /// lifts the wheel), or 0 when the model does not say. The track uses it
+    /// to answer forces consistent with the wheel's own response, which makes
+    /// the coupling converge in a few iterations; the converged answer does
+    /// not depend on it.
+    pub compliance_m_per_n: f64,
 }
 
 /// Vertical car-body accelerations of one car at a committed step (m/s², down positive).

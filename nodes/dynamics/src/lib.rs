@@ -180,6 +180,15 @@ impl LinearNewmark {
     pub fn coeffs(&self) -> &NewmarkCoeffs {
         &self.coeffs
     }
+
+    /// (K + a0·M + a1·C)⁻¹ diagonal entry i: how far DOF i moves over one step
+    /// per unit of extra force on it (m/N).
+    pub fn step_flexibility(&self, i: usize) -> f64 {
+        let n = self.m.nrows();
+        let mut e = DVector::zeros(n);
+        e[i] = 1.0;
+        self.k_eff.solve(&e).expect("factorised effective matrix")[i]
+    }
 }
 
 /// Internal forces of a nonlinear system at a trial state, with their tangents.

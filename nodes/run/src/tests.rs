@@ -147,3 +147,34 @@ fn every_vehicle_model_crosses() {
     let rubber = run(&short(&["train.suspension=2"]));
     assert!(rubber.sperling_wz > 0.0);
 }
+
+#[test]
+fn wheel_compliance_speeds_up_the_coupling_without_changing_the_answer() {
+    let tight = [
+        "coupling.tolerance=1e-9",
+        "integration.newton_tolerance=1e-11",
+    ];
+    let with = run(&short(&tight));
+    let mut plain_o = tight.to_vec();
+    plain_o.push("coupling.wheel_compliance=false");
+    let plain = run(&short(&plain_o));
+    assert!(
+        with.coupling_iterations_mean < 0.7 * plain.coupling_iterations_mean,
+        "{} vs {}",
+        with.coupling_iterations_mean,
+        plain.coupling_iterations_mean
+    );
+    assert!(
+        rel(with.sperling_wz, plain.sperling_wz) < 1e-5,
+        "{} vs {}",
+        with.sperling_wz,
+        plain.sperling_wz
+    );
+    assert!(rel(with.max_acc_ms2, plain.max_acc_ms2) < 1e-5);
+    assert!(
+        rel(
+            with.bridge_midspan_max_deflection_m,
+            plain.bridge_midspan_max_deflection_m
+        ) < 1e-5
+    );
+}

@@ -328,6 +328,10 @@ pub struct Coupling {
     pub relaxation: Relaxation,
     /// Constant relaxation factor, or Aitken's first factor (0 < ω ≤ 1).
     pub relaxation_factor: f64,
+    /// The track answers forces consistent with each wheel's reported step
+    /// compliance (fewer iterations; the converged answer is the same).
+    /// false: plain Dirichlet-Neumann.
+    pub wheel_compliance: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -106,6 +106,8 @@ pub struct TrackBridge {
     y0: Vec<f64>,
     newton_max: usize,
     newton_tol: f64,
+    /// Use the wheels' reported step compliance (coupling.wheel_compliance).
+    use_compliance: bool,
     midspan: Vec<f64>,
     pub committed: TrackState,
     pending: Option<TrackState>,
@@ -280,6 +282,7 @@ impl TrackBridge {
             hertz: s.contact.contacts_per_wheelset as f64 * s.contact.hertz_constant_n_per_m1_5,
             y0: vec![0.0; nw],
             newton_max: s.integration.newton_max_iterations,
+            use_compliance: s.coupling.wheel_compliance,
             newton_tol: s.integration.newton_tolerance,
             midspan,
             committed: TrackState {
@@ -361,6 +364,39 @@ impl TrackBridge {
         } else {
             (0.0, 0.0)
         }
+    }
+
+    /// Contact force of wheel j (N) and its stiffness against the running
+    /// surface, −dF/d(surface) (N/m), when the surface under it is at
+    /// `surface` (m). With the wheel's step compliance c (≤ 0) the wheel is
+    /// taken at w + c·(F − F_assumed): F = h(a + c·F) is solved per wheel, and
+    /// the stiffness is the contact's in series with the wheel's, h'/(1 − c·h').
+    fn wheel_contact(&self, j: usize, w: &WheelState, surface: f64, rough: f64) -> (f64, f64) {
+        let c = if self.use_compliance {
+            w.compliance_m_per_n.min(0.0)
+        } else {
+            0.0
+        };
+        let a = self.y0[j] + w.w_m - c * w.assumed_force_n - surface - rough;
+        if c == 0.0 || a <= 0.0 {
+            let (f, k) = self.contact_force(a);
+            return (f, k);
+        }
+        // g(F) = F − h(a + cF) is increasing and concave: Newton from the right
+        // (F = h(a), where g ≥ 0) converges monotonically.
+        let mut f = self.contact_force(a).0;
+        for _ in 0..60 {
+            let (h, dh) = self.contact_force(a + c * f);
+            let g = f - h;
+            let step = g / (1.0 - c * dh);
+            f -= step;
+            if step.abs() <= 1e-13 * f.abs().max(1.0) {
+                break;
+            }
+        }
+        let f = f.max(0.0);
+        let (_, dh) = self.contact_force(a + c * f);
+        (f, dh / (1.0 - c * dh))
     }
 
     /// Static solve under the initial loads; fixes each wheel's reference
@@ -473,13 +509,12 @@ impl TrackBridge {
             if w.prescribed_force_n.is_some() {
                 continue;
             }
-            let delta = self.y0[j] + w.w_m - l.value(t, b) - rough[j];
             // A wheel out of contact still gets a small tangent (a tenth of
             // the static one) so that a returning contact converges; the
             // residual is always the exact one.
             let k_static =
                 1.5 * self.hertz * (self.committed.forces[j].max(1.0) / self.hertz).powf(1.0 / 3.0);
-            let (_, k) = self.contact_force(delta);
+            let (_, k) = self.wheel_contact(j, w, l.value(t, b), rough[j]);
             l.add_outer(k.max(0.1 * k_static), &mut a);
         }
         a.factor().map_err(TrackError::Solver)?;
@@ -501,7 +536,7 @@ impl TrackBridge {
         let (t, b) = u.split_at(self.n);
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
             if w.prescribed_force_n.is_none() {
-                let (_, k) = self.contact_force(self.y0[j] + w.w_m - l.value(t, b) - rough[j]);
+                let (_, k) = self.wheel_contact(j, w, l.value(t, b), rough[j]);
                 l.add_outer(k, &mut a);
             }
         }
@@ -564,10 +599,7 @@ impl TrackBridge {
             for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
                 let f = match w.prescribed_force_n {
                     Some(f) => f,
-                    None => {
-                        let delta = self.y0[j] + w.w_m - l.value(t, b) - rough[j];
-                        self.contact_force(delta).0
-                    }
+                    None => self.wheel_contact(j, w, l.value(t, b), rough[j]).0,
                 };
                 forces[j] = f;
                 l.add(f, &mut rt, &mut rb);
@@ -613,10 +645,7 @@ impl TrackBridge {
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
             forces[j] = match w.prescribed_force_n {
                 Some(f) => f,
-                None => {
-                    self.contact_force(self.y0[j] + w.w_m - l.value(t, b) - rough[j])
-                        .0
-                }
+                None => self.wheel_contact(j, w, l.value(t, b), rough[j]).0,
             };
         }
         self.newton_iterations_max = self.newton_iterations_max.max(iterations);

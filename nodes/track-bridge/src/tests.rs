@@ -172,6 +172,7 @@ fn moving_force_on_the_bridge_matches_fryba() {
             w_m: 0.0,
             v_ms: 0.0,
             prescribed_force_n: Some(p),
+            ..Default::default()
         }];
         let mut tb = TrackBridge::new(&s, &wheels, &[p]).unwrap();
         let t_end = 30.0 / v + 2.0 / f1;
@@ -289,6 +290,7 @@ fn static_rail_deflection_matches_beam_on_elastic_foundation() {
             w_m: 0.0,
             v_ms: 0.0,
             prescribed_force_n: Some(p),
+            ..Default::default()
         }];
         let tb = TrackBridge::new(&s, &wheels, &[p]).unwrap();
         tb.surface_deflection(x).unwrap()
@@ -322,6 +324,7 @@ fn static_rail_deflection_matches_beam_on_elastic_foundation() {
         w_m: 0.0,
         v_ms: 0.0,
         prescribed_force_n: Some(p),
+        ..Default::default()
     }];
     let mid4 = TrackBridge::new(&s4, &wheels, &[p])
         .unwrap()
@@ -425,6 +428,7 @@ fn track_solve_is_repeatable_and_refuses_bad_wheels() {
             w_m: 0.0,
             v_ms: 0.0,
             prescribed_force_n: None,
+            ..Default::default()
         })
         .collect();
     let mut tb = TrackBridge::new(&s, &wheels, &[p; 4]).unwrap();

@@ -49,6 +49,8 @@ impl VehicleModel for MovingForces {
                 w_m: 0.0,
                 v_ms: 0.0,
                 prescribed_force_n: Some(self.force_n),
+                assumed_force_n: self.force_n,
+                compliance_m_per_n: 0.0,
             })
             .collect()
     }
@@ -76,6 +78,8 @@ pub struct SprungMasses {
 #[derive(Debug, Clone, PartialEq)]
 pub struct SprungState {
     pub step: u64,
+    /// The contact forces this state was advanced with (N).
+    pub contact_forces_n: Vec<f64>,
     /// Per axle: DOF 0 sprung mass, DOF 1 wheelset.
     pub axles: Vec<Kinematics>,
 }
@@ -128,6 +132,7 @@ impl VehicleModel for SprungMasses {
     fn initial_state(&self) -> SprungState {
         SprungState {
             step: 0,
+            contact_forces_n: self.static_contact_forces(),
             axles: vec![Kinematics::zeros(2); self.wheel_count()],
         }
     }
@@ -148,6 +153,7 @@ impl VehicleModel for SprungMasses {
             .collect();
         Ok(SprungState {
             step: committed.step + 1,
+            contact_forces_n: forces.to_vec(),
             axles,
         })
     }
@@ -160,6 +166,8 @@ impl VehicleModel for SprungMasses {
                 w_m: k.u[1],
                 v_ms: k.v[1],
                 prescribed_force_n: None,
+                assumed_force_n: s.contact_forces_n[j],
+                compliance_m_per_n: -self.axle.step_flexibility(1),
             })
             .collect()
     }

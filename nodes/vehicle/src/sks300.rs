@@ -205,6 +205,8 @@ pub struct CarState {
 pub struct TrainState {
     pub step: u64,
     pub cars: Vec<CarState>,
+    /// The contact forces this state was advanced with (N).
+    pub contact_forces_n: Vec<f64>,
 }
 
 /// N identical, uncoupled SKS300 cars.
@@ -216,6 +218,9 @@ pub struct Sks300Train {
     scheme: Newmark,
     newton: NewtonSettings,
     static_force_n: f64,
+    /// Step flexibility of each wheelset of a car (m/N, the equivalent linear
+    /// car for a rubber suspension): the compliance reported to the track.
+    compliance: [f64; 4],
 }
 
 impl Sks300Train {
@@ -239,7 +244,15 @@ impl Sks300Train {
         } else {
             None
         };
+        let compliance = {
+            let (m, k, c) = Car::equivalent_linear(s);
+            let lin = LinearNewmark::new(m, c, k, scheme, s.run.dt_s)
+                .map_err(|source| VehicleError::Integration { car: 0, source })?;
+            // f_ext on a wheelset is −F: more contact force lifts it.
+            [0, 1, 2, 3].map(|j| -lin.step_flexibility(6 + j))
+        };
         Ok(Sks300Train {
+            compliance,
             car,
             cars: s.train.cars,
             kinematic: Kinematic::from_scenario(s),
@@ -270,6 +283,7 @@ impl VehicleModel for Sks300Train {
     fn initial_state(&self) -> TrainState {
         TrainState {
             step: 0,
+            contact_forces_n: self.static_contact_forces(),
             cars: (0..self.cars)
                 .map(|_| CarState {
                     kin: Kinematics::zeros(DOF),
@@ -313,6 +327,7 @@ impl VehicleModel for Sks300Train {
         Ok(TrainState {
             step: committed.step + 1,
             cars,
+            contact_forces_n: forces.to_vec(),
         })
     }
 
@@ -325,6 +340,8 @@ impl VehicleModel for Sks300Train {
                     w_m: c.kin.u[6 + j],
                     v_ms: c.kin.v[6 + j],
                     prescribed_force_n: None,
+                    assumed_force_n: s.contact_forces_n[4 * i + j],
+                    compliance_m_per_n: self.compliance[j],
                 });
             }
         }
