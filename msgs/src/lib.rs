@@ -1,7 +1,149 @@
 //! The wire contract between railcosim's processes (DESIGN.md "Wire
-//! contract"): serde types encoded with bincode 2, key expressions under
-//! `railcosim/<run-id>/…`, one module per direction.
+//! contract"; byte layouts in docs/protocol.md).
 //!
-//! Empty until the distributed co-simulation lands (issue "Distributed
-//! co-simulation over Zenoh"): the in-process run passes the same values
-//! through the `railcosim-coupling` traits.
+//! serde types encoded with bincode 2 in a fixed-width little-endian
+//! configuration: every integer and float has its natural width, a sequence
+//! is a u64 length then its elements, a string is a u64 length then UTF-8
+//! bytes, an `Option` is a u8 tag (0/1) then the value. One module per
+//! direction, named for who talks to whom. Decoding refuses a wrong protocol
+//! version, a truncated or oversized payload and non-finite numbers, with an
+//! error that names what is wrong.
+
+pub mod keys;
+pub mod master_to_vehicle;
+pub mod to_monitor;
+pub mod vehicle_to_master;
+
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+
+/// Version of this contract; a node that speaks another is refused at handshake.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// Largest payload any message may have (bytes): 64 cars × 4 wheelsets is far below.
+pub const MAX_PAYLOAD_BYTES: usize = 1 << 20;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WireError {
+    #[error("{what}: payload of {len} bytes exceeds the {max}-byte limit")]
+    Oversized {
+        what: &'static str,
+        len: usize,
+        max: usize,
+    },
+    #[error("{what}: cannot decode ({detail}); truncated or not a {what}")]
+    Malformed { what: &'static str, detail: String },
+    #[error("{what}: {extra} bytes after the message")]
+    Trailing { what: &'static str, extra: usize },
+    #[error("{what}: protocol version {got}, this node speaks {expected}")]
+    Version {
+        what: &'static str,
+        got: u32,
+        expected: u32,
+    },
+    #[error("{what}: {field} is not finite ({value})")]
+    NonFinite {
+        what: &'static str,
+        field: String,
+        value: f64,
+    },
+    #[error("{what}: {field} has {got} entries, expected {expected}")]
+    Count {
+        what: &'static str,
+        field: &'static str,
+        got: usize,
+        expected: usize,
+    },
+}
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
+        .with_limit::<MAX_PAYLOAD_BYTES>()
+}
+
+/// Every message: its name for errors, its version and its own checks.
+pub trait Message: Serialize + DeserializeOwned {
+    const NAME: &'static str;
+    fn protocol(&self) -> u32;
+    /// Finite numbers, consistent counts.
+    fn check(&self) -> Result<(), WireError>;
+}
+
+/// Header of every per-step message: who, which step, which iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StepHeader {
+    pub protocol: u32,
+    /// The step being computed (1 = the first step after the initial state).
+    pub step: u64,
+    /// Coupling iteration within the step, from 1; 0 for a commit.
+    pub iteration: u32,
+}
+
+impl StepHeader {
+    pub fn new(step: u64, iteration: u32) -> Self {
+        StepHeader {
+            protocol: PROTOCOL_VERSION,
+            step,
+            iteration,
+        }
+    }
+}
+
+pub fn encode<M: Message>(m: &M) -> Vec<u8> {
+    bincode::serde::encode_to_vec(m, config()).expect("messages are serialisable")
+}
+
+pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, WireError> {
+    if bytes.len() > MAX_PAYLOAD_BYTES {
+        return Err(WireError::Oversized {
+            what: M::NAME,
+            len: bytes.len(),
+            max: MAX_PAYLOAD_BYTES,
+        });
+    }
+    // The version is the first field of every message: check it before the
+    // rest, so that a newer layout is reported as a version mismatch.
+    if bytes.len() >= 4 {
+        let v = u32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]);
+        if v != PROTOCOL_VERSION {
+            return Err(WireError::Version {
+                what: M::NAME,
+                got: v,
+                expected: PROTOCOL_VERSION,
+            });
+        }
+    }
+    let (m, used): (M, usize) =
+        bincode::serde::decode_from_slice(bytes, config()).map_err(|e| WireError::Malformed {
+            what: M::NAME,
+            detail: e.to_string(),
+        })?;
+    if used != bytes.len() {
+        return Err(WireError::Trailing {
+            what: M::NAME,
+            extra: bytes.len() - used,
+        });
+    }
+    m.check()?;
+    Ok(m)
+}
+
+pub(crate) fn finite(
+    what: &'static str,
+    field: impl FnOnce() -> String,
+    v: f64,
+) -> Result<(), WireError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(WireError::NonFinite {
+            what,
+            field: field(),
+            value: v,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,111 @@
+use super::master_to_vehicle::*;
+use super::vehicle_to_master::*;
+use super::*;
+
+fn wheels() -> Wheels {
+    Wheels {
+        header: StepHeader::new(7, 2),
+        wheels: vec![
+            Wheel {
+                x_m: -12.5,
+                w_m: 1e-4,
+                v_ms: -2e-3,
+                prescribed_force_n: None,
+                assumed_force_n: 134_760.0,
+                compliance_m_per_n: -2.2e-11,
+            };
+            4
+        ],
+    }
+}
+
+#[test]
+fn round_trip_and_fixed_layout() {
+    let a = Advance {
+        header: StepHeader::new(3, 1),
+        contact_forces_n: vec![1.0, 2.0],
+    };
+    let b = encode(&a);
+    // protocol u32, step u64, iteration u32, length u64, two f64 (docs/protocol.md).
+    assert_eq!(b.len(), 4 + 8 + 4 + 8 + 16);
+    assert_eq!(&b[0..4], &PROTOCOL_VERSION.to_le_bytes());
+    assert_eq!(&b[4..12], &3u64.to_le_bytes());
+    assert_eq!(&b[12..16], &1u32.to_le_bytes());
+    assert_eq!(&b[16..24], &2u64.to_le_bytes());
+    assert_eq!(&b[24..32], &1.0f64.to_le_bytes());
+    assert_eq!(decode::<Advance>(&b).unwrap(), a);
+    let w = wheels();
+    let bytes = encode(&w);
+    // Wheel: 3 f64, Option tag u8 (+ f64 if Some), 2 f64.
+    assert_eq!(bytes.len(), 16 + 8 + 4 * (3 * 8 + 1 + 2 * 8));
+    assert_eq!(decode::<Wheels>(&bytes).unwrap(), w);
+}
+
+#[test]
+fn truncated_oversized_and_trailing_payloads_are_refused() {
+    let bytes = encode(&wheels());
+    let e = decode::<Wheels>(&bytes[..bytes.len() - 3]).unwrap_err();
+    assert!(
+        matches!(e, WireError::Malformed { what: "Wheels", .. }),
+        "{e}"
+    );
+    assert!(e.to_string().contains("truncated"), "{e}");
+    let mut long = bytes.clone();
+    long.push(0);
+    assert!(matches!(
+        decode::<Wheels>(&long),
+        Err(WireError::Trailing { extra: 1, .. })
+    ));
+    let huge = vec![0u8; MAX_PAYLOAD_BYTES + 1];
+    assert!(matches!(
+        decode::<Wheels>(&huge),
+        Err(WireError::Oversized { .. })
+    ));
+    // A length prefix that claims more than the limit is refused, not allocated.
+    let mut lie = encode(&Advance {
+        header: StepHeader::new(1, 1),
+        contact_forces_n: vec![],
+    });
+    lie[16..24].copy_from_slice(&(u64::MAX / 2).to_le_bytes());
+    assert!(decode::<Advance>(&lie).is_err());
+}
+
+#[test]
+fn wrong_version_and_non_finite_numbers_are_refused() {
+    let mut bytes = encode(&wheels());
+    bytes[0..4].copy_from_slice(&99u32.to_le_bytes());
+    let e = decode::<Wheels>(&bytes).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        format!("Wheels: protocol version 99, this node speaks {PROTOCOL_VERSION}")
+    );
+    let mut w = wheels();
+    w.wheels[2].w_m = f64::NAN;
+    let e = decode::<Wheels>(&encode(&w)).unwrap_err();
+    assert_eq!(e.to_string(), "Wheels: wheels[2].w_m is not finite (NaN)");
+    let a = Advance {
+        header: StepHeader::new(1, 1),
+        contact_forces_n: vec![1.0, f64::INFINITY],
+    };
+    assert!(decode::<Advance>(&encode(&a))
+        .unwrap_err()
+        .to_string()
+        .contains("contact_forces_n[1] is not finite"));
+    assert_eq!(
+        expect_count("Wheels", "wheels", 3, 4)
+            .unwrap_err()
+            .to_string(),
+        "Wheels: wheels has 3 entries, expected 4"
+    );
+}
+
+#[test]
+fn run_ids_and_keys() {
+    assert!(keys::valid_run_id("run-42_a"));
+    assert!(!keys::valid_run_id("a/b") && !keys::valid_run_id("") && !keys::valid_run_id("*"));
+    assert_eq!(
+        keys::advance("r1"),
+        "railcosim/r1/master_to_vehicle/advance"
+    );
+    assert!(keys::alive("r1", "vehicle").starts_with(&keys::root("r1")));
+}

@@ -1,0 +1,63 @@
+//! Messages from the master to the comfort monitor and the logger.
+
+use crate::vehicle_to_master::{check_cars, CarAcc};
+use crate::{finite, Message, StepHeader, WireError};
+use serde::{Deserialize, Serialize};
+
+/// One committed step, for the monitor and the logger.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    /// `iteration` = the coupling iterations the step took.
+    pub header: StepHeader,
+    pub t_s: f64,
+    pub cars: Vec<CarAcc>,
+    pub midspan_deflection_m: f64,
+    pub midspan_acc_ms2: f64,
+    pub contact_forces_n: Vec<f64>,
+    pub coupling_residual: f64,
+}
+
+impl Message for Step {
+    const NAME: &'static str = "Step";
+    fn protocol(&self) -> u32 {
+        self.header.protocol
+    }
+    fn check(&self) -> Result<(), WireError> {
+        check_cars(Self::NAME, &self.cars)?;
+        finite(Self::NAME, || "t_s".into(), self.t_s)?;
+        finite(
+            Self::NAME,
+            || "midspan_deflection_m".into(),
+            self.midspan_deflection_m,
+        )?;
+        finite(
+            Self::NAME,
+            || "midspan_acc_ms2".into(),
+            self.midspan_acc_ms2,
+        )?;
+        for (j, f) in self.contact_forces_n.iter().enumerate() {
+            finite(Self::NAME, || format!("contact_forces_n[{j}]"), *f)?;
+        }
+        Ok(())
+    }
+}
+
+/// The run is over: `ok` with the summary as JSON, or stopped with the reason.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct End {
+    pub protocol: u32,
+    pub ok: bool,
+    pub steps: u64,
+    pub reason: String,
+    pub summary_json: String,
+}
+
+impl Message for End {
+    const NAME: &'static str = "End";
+    fn protocol(&self) -> u32 {
+        self.protocol
+    }
+    fn check(&self) -> Result<(), WireError> {
+        Ok(())
+    }
+}

@@ -1,0 +1,130 @@
+//! Messages from a vehicle to the coupling master.
+
+use crate::{finite, Message, StepHeader, WireError};
+use serde::{Deserialize, Serialize};
+
+/// First message of a vehicle: who it is and what it was built from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Hello {
+    pub protocol: u32,
+    /// Digest of the scenario the vehicle loaded (`railcosim validate-scenario` prints it).
+    pub scenario_digest: String,
+    /// Free text: `sks300`, `sprung-mass`, `python sprung-mass`, …
+    pub model: String,
+    pub wheelsets: u32,
+    pub cars: u32,
+}
+
+impl Message for Hello {
+    const NAME: &'static str = "Hello";
+    fn protocol(&self) -> u32 {
+        self.protocol
+    }
+    fn check(&self) -> Result<(), WireError> {
+        Ok(())
+    }
+}
+
+/// One wheelset's predicted contact-point state (the coupling crate's `WheelState`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Wheel {
+    /// Position along the track (m), bridge entrance = 0.
+    pub x_m: f64,
+    /// Vertical displacement from static equilibrium (m, down positive).
+    pub w_m: f64,
+    /// Vertical velocity (m/s, down positive).
+    pub v_ms: f64,
+    /// Some(F) for a prescribed contact force (moving-force model).
+    pub prescribed_force_n: Option<f64>,
+    /// The contact force the prediction was made with (N).
+    pub assumed_force_n: f64,
+    /// ∂w/∂F over the step (m/N, ≤ 0), or 0 when unknown.
+    pub compliance_m_per_n: f64,
+}
+
+/// The answer to an `Advance`: one wheel state per wheelset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Wheels {
+    pub header: StepHeader,
+    pub wheels: Vec<Wheel>,
+}
+
+impl Message for Wheels {
+    const NAME: &'static str = "Wheels";
+    fn protocol(&self) -> u32 {
+        self.header.protocol
+    }
+    fn check(&self) -> Result<(), WireError> {
+        for (j, w) in self.wheels.iter().enumerate() {
+            let p = w.prescribed_force_n.unwrap_or(0.0);
+            for (name, v) in [
+                ("x_m", w.x_m),
+                ("w_m", w.w_m),
+                ("v_ms", w.v_ms),
+                ("prescribed_force_n", p),
+                ("assumed_force_n", w.assumed_force_n),
+                ("compliance_m_per_n", w.compliance_m_per_n),
+            ] {
+                finite(Self::NAME, || format!("wheels[{j}].{name}"), v)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Vertical car-body accelerations of one car (m/s², down positive).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CarAcc {
+    pub centre_ms2: f64,
+    pub front_ms2: f64,
+    pub rear_ms2: f64,
+}
+
+/// The answer to a `Commit`: the car-body accelerations of the committed step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Committed {
+    pub header: StepHeader,
+    pub cars: Vec<CarAcc>,
+}
+
+impl Message for Committed {
+    const NAME: &'static str = "Committed";
+    fn protocol(&self) -> u32 {
+        self.header.protocol
+    }
+    fn check(&self) -> Result<(), WireError> {
+        check_cars(Self::NAME, &self.cars)
+    }
+}
+
+pub(crate) fn check_cars(what: &'static str, cars: &[CarAcc]) -> Result<(), WireError> {
+    for (i, c) in cars.iter().enumerate() {
+        for (name, v) in [
+            ("centre_ms2", c.centre_ms2),
+            ("front_ms2", c.front_ms2),
+            ("rear_ms2", c.rear_ms2),
+        ] {
+            finite(what, || format!("cars[{i}].{name}"), v)?;
+        }
+    }
+    Ok(())
+}
+
+/// Refuse a message whose sequence does not have the expected length.
+pub fn expect_count(
+    what: &'static str,
+    field: &'static str,
+    got: usize,
+    expected: usize,
+) -> Result<(), WireError> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(WireError::Count {
+            what,
+            field,
+            got,
+            expected,
+        })
+    }
+}
