@@ -13,6 +13,10 @@ pub struct Hello {
     pub model: String,
     pub wheelsets: u32,
     pub cars: u32,
+    /// Contact forces at static equilibrium (N), one per wheelset.
+    pub static_forces_n: Vec<f64>,
+    /// Wheel states at step 0 (where the train starts).
+    pub initial_wheels: Vec<Wheel>,
 }
 
 impl Message for Hello {
@@ -21,7 +25,34 @@ impl Message for Hello {
         self.protocol
     }
     fn check(&self) -> Result<(), WireError> {
-        Ok(())
+        expect_count(
+            Self::NAME,
+            "static_forces_n",
+            self.static_forces_n.len(),
+            self.wheelsets as usize,
+        )?;
+        expect_count(
+            Self::NAME,
+            "initial_wheels",
+            self.initial_wheels.len(),
+            self.wheelsets as usize,
+        )?;
+        for (j, f) in self.static_forces_n.iter().enumerate() {
+            finite(Self::NAME, || format!("static_forces_n[{j}]"), *f)?;
+        }
+        Wheels {
+            header: StepHeader::new(0, 0),
+            wheels: self.initial_wheels.clone(),
+        }
+        .check()
+        .map_err(|e| match e {
+            WireError::NonFinite { field, value, .. } => WireError::NonFinite {
+                what: Self::NAME,
+                field: field.replace("wheels", "initial_wheels"),
+                value,
+            },
+            e => e,
+        })
     }
 }
 

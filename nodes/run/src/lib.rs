@@ -281,10 +281,32 @@ pub fn run_in_process(
     progress: &mut dyn FnMut(u64, u64),
     clock: &dyn Fn() -> f64,
 ) -> Result<Outcome, RunError> {
-    let t0 = clock();
     let vehicle = railcosim_vehicle::build(s)?;
-    let vname = vehicle.name();
-    let vehicles = vec![vehicle];
+    drive(
+        s,
+        vec![vehicle],
+        keep_history,
+        &mut |r, total| progress(r.step, total),
+        clock,
+    )
+}
+
+/// Couple these vehicles with the scenario's track-bridge over the whole
+/// crossing: the one loop that both the in-process run and the distributed
+/// master run, so they give the same bits. `on_step` sees every committed step.
+pub fn drive(
+    s: &Scenario,
+    vehicles: Vec<Box<dyn VehicleParticipant>>,
+    keep_history: bool,
+    on_step: &mut dyn FnMut(&StepReport, u64),
+    clock: &dyn Fn() -> f64,
+) -> Result<Outcome, RunError> {
+    let t0 = clock();
+    let vname = vehicles
+        .iter()
+        .map(|v| v.name())
+        .collect::<Vec<_>>()
+        .join(" + ");
     let track = build_track(s, &vehicles)?;
     let initial: Vec<f64> = vehicles
         .iter()
@@ -294,10 +316,10 @@ pub fn run_in_process(
     let mut master = Master::new(track, vehicles, coupling_settings(s), initial);
     let mut acc = Accumulator::new(s, cars, keep_history);
     let total = s.run_steps();
-    for step in 1..=total {
+    for _ in 1..=total {
         let r = master.step()?;
         acc.push(&r);
-        progress(step, total);
+        on_step(&r, total);
     }
     let wall = clock() - t0;
     let summary = acc.summary(s, &vname, master.track.contact_loss_events, wall);

@@ -1,0 +1,180 @@
+//! Shared pieces of the `railcosim` binaries: scenario flags, bus flags,
+//! exit codes.
+
+pub mod histories;
+
+use clap::Args;
+use railcosim_scenario::Scenario;
+
+/// Scenario selection and the seed's options, shared by every command that runs physics.
+#[derive(Args, Clone, Debug, Default)]
+pub struct ScenarioArgs {
+    /// Scenario TOML file (default: the embedded seed case, scenarios/default.toml).
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Train speed (km/h).
+    #[arg(long)]
+    pub speed_kmh: Option<f64>,
+    /// Irregularity class: smooth, 4, 5 or 6.
+    #[arg(long)]
+    pub track_class: Option<String>,
+    /// Track model: linear or nonlinear.
+    #[arg(long)]
+    pub track_model: Option<String>,
+    /// Suspension type: 1 linear, 2 rubber secondary, 3 rubber primary.
+    #[arg(long)]
+    pub suspension: Option<u8>,
+    /// Bridge support: simply-supported or elastic.
+    #[arg(long)]
+    pub bridge: Option<String>,
+    /// Support flexibility γ_sup = K_ref/K_E-S (implies --bridge elastic when > 0).
+    #[arg(long)]
+    pub support_ratio: Option<f64>,
+    /// No track: the wheels run on the bridge beam (seed Fig. 9).
+    #[arg(long)]
+    pub no_track: bool,
+    /// Rigid bridge with the track (seed Fig. 9).
+    #[arg(long)]
+    pub rigid_bridge: bool,
+    /// Vehicle model: sks300, moving-force or sprung-mass.
+    #[arg(long)]
+    pub vehicle: Option<String>,
+    /// Number of carriages.
+    #[arg(long)]
+    pub cars: Option<usize>,
+    /// Irregularity seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Time step (s).
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Any scenario field, e.g. --set coupling.tolerance=1e-10 (applied last).
+    #[arg(long = "set", value_name = "FIELD=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl ScenarioArgs {
+    /// The flags as `FIELD=VALUE` overrides, `--set` last.
+    pub fn overrides(&self) -> Vec<String> {
+        let mut o = Vec::new();
+        if let Some(v) = self.speed_kmh {
+            o.push(format!("run.speed_kmh={v}"));
+        }
+        if let Some(v) = &self.track_class {
+            o.push(format!("track.irregularity=\"{v}\""));
+        }
+        if let Some(v) = &self.track_model {
+            o.push(format!("track.model=\"{v}\""));
+        }
+        if let Some(v) = self.suspension {
+            o.push(format!("train.suspension={v}"));
+        }
+        if let Some(g) = self.support_ratio {
+            if self.bridge.is_none() {
+                let kind = if g > 0.0 {
+                    "elastic"
+                } else {
+                    "simply-supported"
+                };
+                o.push(format!("bridge.support=\"{kind}\""));
+            }
+            o.push(format!("bridge.support_ratio={g:e}"));
+        }
+        if let Some(v) = &self.bridge {
+            o.push(format!("bridge.support=\"{v}\""));
+        }
+        if self.no_track {
+            o.push("track.present=false".into());
+        }
+        if self.rigid_bridge {
+            o.push("bridge.rigid=true".into());
+        }
+        if let Some(v) = &self.vehicle {
+            o.push(format!("train.model=\"{v}\""));
+        }
+        if let Some(v) = self.cars {
+            o.push(format!("train.cars={v}"));
+        }
+        if let Some(v) = self.seed {
+            o.push(format!("track.seed={v}"));
+        }
+        if let Some(v) = self.dt {
+            o.push(format!("run.dt_s={v:e}"));
+        }
+        o.extend(self.set.iter().cloned());
+        o
+    }
+
+    pub fn load(&self) -> Result<Scenario, CliError> {
+        Scenario::load(self.scenario.as_deref(), &self.overrides())
+            .map_err(|e| CliError::BadInput(e.into()))
+    }
+}
+
+/// An error with its exit code.
+#[derive(Debug)]
+pub enum CliError {
+    /// Exit 2: arguments or scenario.
+    BadInput(anyhow::Error),
+    /// Exit 1: a run or check failed.
+    Failed(anyhow::Error),
+}
+
+impl From<anyhow::Error> for CliError {
+    fn from(e: anyhow::Error) -> Self {
+        CliError::Failed(e)
+    }
+}
+
+impl CliError {
+    pub fn code(&self) -> u8 {
+        match self {
+            CliError::BadInput(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+/// How a node joins the bus (every node takes these).
+#[derive(Args, Clone, Debug)]
+pub struct BusArgs {
+    /// Run id: every key of the run lives under railcosim/<run-id>/.
+    #[arg(long, default_value = "default")]
+    pub run_id: String,
+    /// Zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Zenoh endpoint to connect to (repeatable), e.g. tcp/192.168.1.10:7447.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Zenoh configuration file (JSON5); the flags above are applied over it.
+    #[arg(long)]
+    pub zenoh_config: Option<String>,
+    /// Link lease (ms): a hung peer is declared gone after about this long.
+    #[arg(long, default_value_t = 1000)]
+    pub lease_ms: u64,
+}
+
+impl BusArgs {
+    pub fn options(&self) -> railcosim_bus::BusOptions {
+        railcosim_bus::BusOptions {
+            run_id: self.run_id.clone(),
+            listen: self.listen.clone(),
+            connect: self.connect.clone(),
+            config_file: self.zenoh_config.clone(),
+            lease_ms: self.lease_ms,
+        }
+    }
+}
+
+/// Print an error and turn it into the process exit code.
+pub fn exit_with(result: Result<(), CliError>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            let (CliError::BadInput(m) | CliError::Failed(m)) = &e;
+            eprintln!("error: {m:#}");
+            std::process::ExitCode::from(e.code())
+        }
+    }
+}

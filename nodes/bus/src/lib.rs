@@ -1,0 +1,355 @@
+//! Zenoh plumbing for railcosim's nodes: session set-up (peer mode, explicit
+//! endpoints, no multicast or gossip scouting, no shared memory, a short
+//! lease), typed publishing and receiving of `railcosim-msgs` messages,
+//! liveliness, and [`RemoteVehicle`]: a vehicle on the bus behind the
+//! coupling master's `VehicleParticipant` interface.
+//!
+//! Everything here uses Zenoh's blocking API (`Wait`): the coupling is strict
+//! lock-step, so the nodes need no async runtime of their own.
+
+use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
+use railcosim_msgs::master_to_vehicle::{Advance, Commit};
+use railcosim_msgs::vehicle_to_master::{expect_count, Committed, Hello, Wheel, Wheels};
+use railcosim_msgs::{decode, encode, keys, Message, StepHeader, WireError};
+use std::time::{Duration, Instant};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::{Sample, SampleKind};
+use zenoh::{Session, Wait};
+
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("bad run id `{0}`: use letters, digits, '-' and '_' (at most 64)")]
+    RunId(String),
+    #[error("{0}")]
+    Wire(#[from] WireError),
+    #[error("timed out after {seconds} s waiting for {what}")]
+    Timeout { what: String, seconds: f64 },
+    #[error("{node} node lost (its liveliness token went away) {when}")]
+    Lost { node: String, when: String },
+    #[error("{0}")]
+    Refused(String),
+}
+
+pub use zenoh::pubsub::Publisher as ZPublisher;
+pub use zenoh::sample::Sample as ZSample;
+pub use zenoh::Session as ZSession;
+
+/// Declare this node's liveliness token; the node is alive while it is held.
+pub fn announce(
+    s: &Session,
+    run_id: &str,
+    node: &str,
+) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
+    s.liveliness()
+        .declare_token(keys::alive(run_id, node))
+        .wait()
+        .map_err(z)
+}
+
+pub fn z(e: zenoh::Error) -> BusError {
+    BusError::Zenoh(e.to_string())
+}
+
+/// How a node joins the bus.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BusOptions {
+    pub run_id: String,
+    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// A Zenoh JSON5 configuration file; the options above are applied over it.
+    pub config_file: Option<String>,
+    /// Link lease (ms): a peer that hangs is declared gone after this.
+    pub lease_ms: u64,
+}
+
+/// Open a session for a run.
+pub fn open(o: &BusOptions) -> Result<Session, BusError> {
+    if !keys::valid_run_id(&o.run_id) {
+        return Err(BusError::RunId(o.run_id.clone()));
+    }
+    let mut c = match &o.config_file {
+        Some(f) => zenoh::Config::from_file(f).map_err(z)?,
+        None => zenoh::Config::default(),
+    };
+    let set = |c: &mut zenoh::Config, k: &str, v: String| c.insert_json5(k, &v).map_err(z);
+    set(&mut c, "mode", "\"peer\"".into())?;
+    set(&mut c, "scouting/multicast/enabled", "false".into())?;
+    set(&mut c, "scouting/gossip/enabled", "false".into())?;
+    set(&mut c, "transport/shared_memory/enabled", "false".into())?;
+    set(&mut c, "transport/link/tx/lease", o.lease_ms.to_string())?;
+    set(&mut c, "transport/link/tx/keep_alive", "4".into())?;
+    let list = |v: &[String]| {
+        format!(
+            "[{}]",
+            v.iter()
+                .map(|e| format!("\"{e}\""))
+                .collect::<Vec<_>>()
+                .join(",")
+        )
+    };
+    if !o.listen.is_empty() {
+        set(&mut c, "listen/endpoints", list(&o.listen))?;
+    }
+    if !o.connect.is_empty() {
+        set(&mut c, "connect/endpoints", list(&o.connect))?;
+    }
+    zenoh::open(c).wait().map_err(z)
+}
+
+/// A publisher that never drops (congestion control: block).
+pub fn publisher(s: &Session, key: String) -> Result<Publisher<'static>, BusError> {
+    s.declare_publisher(key)
+        .congestion_control(CongestionControl::Block)
+        .wait()
+        .map_err(z)
+}
+
+pub fn put<M: Message>(p: &Publisher<'_>, m: &M) -> Result<(), BusError> {
+    p.put(encode(m)).wait().map_err(z)
+}
+
+pub type Inbox = Subscriber<FifoChannelHandler<Sample>>;
+
+pub fn subscribe(s: &Session, key: String) -> Result<Inbox, BusError> {
+    s.declare_subscriber(key).wait().map_err(z)
+}
+
+/// The last key chunk of a sample (`.../wheels` → `wheels`).
+pub fn suffix(s: &Sample) -> String {
+    s.key_expr()
+        .as_str()
+        .rsplit('/')
+        .next()
+        .unwrap_or("")
+        .to_string()
+}
+
+pub fn payload(s: &Sample) -> Vec<u8> {
+    s.payload().to_bytes().into_owned()
+}
+
+/// Watches the liveliness tokens of a run.
+pub struct Liveliness {
+    sub: Inbox,
+    alive: Vec<String>,
+}
+
+impl Liveliness {
+    pub fn new(s: &Session, run_id: &str) -> Result<Self, BusError> {
+        let sub = s
+            .liveliness()
+            .declare_subscriber(keys::alive_all(run_id))
+            .history(true)
+            .wait()
+            .map_err(z)?;
+        Ok(Liveliness {
+            sub,
+            alive: Vec::new(),
+        })
+    }
+
+    /// Take pending events; returns the nodes that went away.
+    pub fn poll(&mut self) -> Vec<String> {
+        let mut gone = Vec::new();
+        while let Ok(Some(s)) = self.sub.try_recv() {
+            let node = suffix(&s);
+            match s.kind() {
+                SampleKind::Put => {
+                    if !self.alive.contains(&node) {
+                        self.alive.push(node);
+                    }
+                }
+                SampleKind::Delete => {
+                    self.alive.retain(|n| n != &node);
+                    gone.push(node);
+                }
+            }
+        }
+        gone
+    }
+
+    pub fn is_alive(&mut self, node: &str) -> bool {
+        self.poll();
+        self.alive.iter().any(|n| n == node)
+    }
+
+    /// Wait until `node` has a token.
+    pub fn wait_for(&mut self, node: &str, timeout: Duration) -> Result<(), BusError> {
+        let t0 = Instant::now();
+        while !self.is_alive(node) {
+            if t0.elapsed() > timeout {
+                return Err(BusError::Timeout {
+                    what: format!("the {node} node to join"),
+                    seconds: timeout.as_secs_f64(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(())
+    }
+}
+
+pub fn wheel_to_wire(w: &WheelState) -> Wheel {
+    Wheel {
+        x_m: w.x_m,
+        w_m: w.w_m,
+        v_ms: w.v_ms,
+        prescribed_force_n: w.prescribed_force_n,
+        assumed_force_n: w.assumed_force_n,
+        compliance_m_per_n: w.compliance_m_per_n,
+    }
+}
+
+pub fn wheel_from_wire(w: &Wheel) -> WheelState {
+    WheelState {
+        x_m: w.x_m,
+        w_m: w.w_m,
+        v_ms: w.v_ms,
+        prescribed_force_n: w.prescribed_force_n,
+        assumed_force_n: w.assumed_force_n,
+        compliance_m_per_n: w.compliance_m_per_n,
+    }
+}
+
+/// A vehicle node seen from the master: advance/commit over the bus.
+pub struct RemoteVehicle {
+    hello: Hello,
+    advance: Publisher<'static>,
+    commit: Publisher<'static>,
+    inbox: Inbox,
+    liveliness: Liveliness,
+    committed_step: u64,
+    iteration: u32,
+    timeout: Duration,
+    committed_wheels: Vec<WheelState>,
+}
+
+impl RemoteVehicle {
+    /// `inbox` subscribes `vehicle_to_master/*`; the hello was accepted.
+    pub fn new(
+        session: &Session,
+        run_id: &str,
+        hello: Hello,
+        initial_wheels: Vec<WheelState>,
+        inbox: Inbox,
+        timeout: Duration,
+    ) -> Result<Self, BusError> {
+        Ok(RemoteVehicle {
+            advance: publisher(session, keys::advance(run_id))?,
+            commit: publisher(session, keys::commit(run_id))?,
+            liveliness: Liveliness::new(session, run_id)?,
+            hello,
+            inbox,
+            committed_step: 0,
+            iteration: 0,
+            timeout,
+            committed_wheels: initial_wheels,
+        })
+    }
+
+    fn fail(&self, m: impl Into<String>) -> ParticipantError {
+        ParticipantError::new(format!("vehicle node ({})", self.hello.model), m.into())
+    }
+
+    /// Wait for a reply of kind `want` for `header`, watching the vehicle's liveliness.
+    fn await_reply<M: Message>(
+        &mut self,
+        want: &str,
+        header: StepHeader,
+        get: impl Fn(&M) -> StepHeader,
+    ) -> Result<M, ParticipantError> {
+        let t0 = Instant::now();
+        loop {
+            if !self.liveliness.is_alive("vehicle") {
+                return Err(self.fail(format!(
+                    "lost (its liveliness token went away) at step {}, iteration {}",
+                    header.step, header.iteration
+                )));
+            }
+            let left = self.timeout.saturating_sub(t0.elapsed());
+            if left.is_zero() {
+                return Err(self.fail(format!(
+                    "no answer to step {}, iteration {} within {} s",
+                    header.step,
+                    header.iteration,
+                    self.timeout.as_secs_f64()
+                )));
+            }
+            let sample = match self
+                .inbox
+                .recv_timeout(left.min(Duration::from_millis(100)))
+            {
+                Ok(Some(s)) => s,
+                Ok(None) => continue,
+                Err(e) => return Err(self.fail(format!("bus closed: {e}"))),
+            };
+            if suffix(&sample) != want {
+                continue;
+            }
+            let m: M = decode(&payload(&sample))
+                .map_err(|e| self.fail(format!("malformed answer at step {}: {e}", header.step)))?;
+            if get(&m) == header {
+                return Ok(m);
+            }
+            // A stale answer (an earlier iteration): skip it.
+        }
+    }
+}
+
+impl VehicleParticipant for RemoteVehicle {
+    /// The vehicle's own name (from its hello): the same as in-process.
+    fn name(&self) -> String {
+        self.hello.model.clone()
+    }
+    fn wheel_count(&self) -> usize {
+        self.hello.wheelsets as usize
+    }
+    fn car_count(&self) -> usize {
+        self.hello.cars as usize
+    }
+    fn static_contact_forces(&self) -> Vec<f64> {
+        self.hello.static_forces_n.clone()
+    }
+    fn committed_wheels(&self) -> Vec<WheelState> {
+        self.committed_wheels.clone()
+    }
+    fn advance(&mut self, forces: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
+        self.iteration += 1;
+        let header = StepHeader::new(self.committed_step + 1, self.iteration);
+        put(
+            &self.advance,
+            &Advance {
+                header,
+                contact_forces_n: forces.to_vec(),
+            },
+        )
+        .map_err(|e| self.fail(e.to_string()))?;
+        let w: Wheels = self.await_reply("wheels", header, |m: &Wheels| m.header)?;
+        expect_count("Wheels", "wheels", w.wheels.len(), self.wheel_count())
+            .map_err(|e| self.fail(e.to_string()))?;
+        Ok(w.wheels.iter().map(wheel_from_wire).collect())
+    }
+    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
+        let header = StepHeader::new(self.committed_step + 1, 0);
+        put(&self.commit, &Commit { header }).map_err(|e| self.fail(e.to_string()))?;
+        let c: Committed = self.await_reply("committed", header, |m: &Committed| m.header)?;
+        expect_count("Committed", "cars", c.cars.len(), self.car_count())
+            .map_err(|e| self.fail(e.to_string()))?;
+        self.committed_step += 1;
+        self.iteration = 0;
+        Ok(c.cars
+            .iter()
+            .map(|c| CarAcceleration {
+                centre_ms2: c.centre_ms2,
+                front_ms2: c.front_ms2,
+                rear_ms2: c.rear_ms2,
+            })
+            .collect())
+    }
+}
