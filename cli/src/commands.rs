@@ -4,6 +4,7 @@ use crate::plot::{self, Chart, Limit, Series};
 use crate::{CliError, ScenarioArgs};
 use anyhow::{Context, Result};
 use clap::Args;
+use railcosim_cli::Progress;
 use railcosim_comfort::comfort_label;
 use railcosim_run::Summary;
 use railcosim_scenario::Scenario;
@@ -22,55 +23,15 @@ pub struct RunArgs {
     /// Write time histories (bridge.csv, cars.csv, contacts.csv, irregularity.csv) here.
     #[arg(long)]
     pub csv: Option<String>,
-    /// Run every participant in this process (the only mode until the distributed nodes land).
+    /// Run every participant in this process instead of as four nodes over Zenoh.
     #[arg(long)]
     pub in_process: bool,
+    /// Run id of the distributed run (default: run-<pid>).
+    #[arg(long)]
+    pub run_id: Option<String>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
-}
-
-/// A progress bar on stderr that appears once the run has lasted a second.
-pub struct Progress {
-    bar: indicatif::ProgressBar,
-    start: Instant,
-    shown: bool,
-    quiet: bool,
-}
-
-impl Progress {
-    pub fn new(total: u64, quiet: bool) -> Self {
-        let bar = indicatif::ProgressBar::with_draw_target(
-            Some(total),
-            indicatif::ProgressDrawTarget::hidden(),
-        );
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps ({eta} left) {msg}",
-            )
-            .expect("valid template"),
-        );
-        Progress {
-            bar,
-            start: Instant::now(),
-            shown: false,
-            quiet,
-        }
-    }
-    pub fn update(&mut self, step: u64) {
-        if !step.is_multiple_of(64) {
-            return;
-        }
-        if !self.shown && !self.quiet && self.start.elapsed().as_secs_f64() > 1.0 {
-            self.bar
-                .set_draw_target(indicatif::ProgressDrawTarget::stderr());
-            self.shown = true;
-        }
-        self.bar.set_position(step);
-    }
-    pub fn finish(&self) {
-        self.bar.finish_and_clear();
-    }
 }
 
 pub fn wall_clock() -> impl Fn() -> f64 {
@@ -79,6 +40,9 @@ pub fn wall_clock() -> impl Fn() -> f64 {
 }
 
 pub fn run(a: RunArgs) -> Result<(), CliError> {
+    if !a.in_process {
+        return crate::distributed::run(a);
+    }
     let s = a.scenario.load()?;
     let total = s.run_steps();
     let mut progress = Progress::new(total, a.quiet);

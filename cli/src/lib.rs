@@ -5,6 +5,7 @@ pub mod histories;
 
 use clap::Args;
 use railcosim_scenario::Scenario;
+use std::time::Instant;
 
 /// Scenario selection and the seed's options, shared by every command that runs physics.
 #[derive(Args, Clone, Debug, Default)]
@@ -176,5 +177,48 @@ pub fn exit_with(result: Result<(), CliError>) -> std::process::ExitCode {
             eprintln!("error: {m:#}");
             std::process::ExitCode::from(e.code())
         }
+    }
+}
+
+/// A progress bar on stderr that appears once the run has lasted a second.
+pub struct Progress {
+    bar: indicatif::ProgressBar,
+    start: Instant,
+    shown: bool,
+    quiet: bool,
+}
+
+impl Progress {
+    pub fn new(total: u64, quiet: bool) -> Self {
+        let bar = indicatif::ProgressBar::with_draw_target(
+            Some(total),
+            indicatif::ProgressDrawTarget::hidden(),
+        );
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps ({eta} left) {msg}",
+            )
+            .expect("valid template"),
+        );
+        Progress {
+            bar,
+            start: Instant::now(),
+            shown: false,
+            quiet,
+        }
+    }
+    pub fn update(&mut self, step: u64) {
+        if !step.is_multiple_of(64) {
+            return;
+        }
+        if !self.shown && !self.quiet && self.start.elapsed().as_secs_f64() > 1.0 {
+            self.bar
+                .set_draw_target(indicatif::ProgressDrawTarget::stderr());
+            self.shown = true;
+        }
+        self.bar.set_position(step);
+    }
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
     }
 }

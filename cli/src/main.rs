@@ -24,6 +24,7 @@ macro_rules! out {
 
 mod bench;
 mod commands;
+mod distributed;
 mod plot;
 
 use clap::{Parser, Subcommand};

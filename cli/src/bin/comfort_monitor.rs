@@ -109,7 +109,7 @@ fn take(sample: &bus::ZSample, monitor: &mut Option<Monitor>, last: &mut u64, dt
         .collect();
     mon.push(&acc);
     *last = m.header.step;
-    if every > 0 && m.header.step % every == 0 {
+    if every > 0 && m.header.step.is_multiple_of(every) {
         eprintln!(
             "comfort-monitor: step {} t = {:.3} s, running max |a| = {:.4} m/s²",
             m.header.step,

@@ -41,6 +41,9 @@ struct Args {
     /// Write time histories (CSV) here.
     #[arg(long)]
     csv: Option<String>,
+    /// Show a progress bar on stderr (after the run has lasted a second).
+    #[arg(long)]
+    progress: bool,
 }
 
 fn main() -> std::process::ExitCode {
@@ -104,6 +107,7 @@ fn run(a: Args) -> Result<(), CliError> {
             move || t0.elapsed().as_secs_f64()
         };
         let mut publish_error: Option<BusError> = None;
+        let mut progress = railcosim_cli::Progress::new(s.run_steps(), !a.progress);
         let dt = s.run.dt_s;
         let outcome = railcosim_run::drive(
             &s,
@@ -132,10 +136,12 @@ fn run(a: Args) -> Result<(), CliError> {
                         publish_error = Some(e);
                     }
                 }
+                progress.update(r.step);
             },
             &clock,
         )
         .map_err(|e| failed(anyhow!("{e}")))?;
+        progress.finish();
         if let Some(e) = publish_error {
             return Err(failed(e));
         }

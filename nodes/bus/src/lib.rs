@@ -114,6 +114,11 @@ pub fn put<M: Message>(p: &Publisher<'_>, m: &M) -> Result<(), BusError> {
     p.put(encode(m)).wait().map_err(z)
 }
 
+/// Put raw bytes (tests of malformed payloads; the nodes use [`put`]).
+pub fn put_raw(p: &Publisher<'_>, bytes: Vec<u8>) -> Result<(), BusError> {
+    p.put(bytes).wait().map_err(z)
+}
+
 pub type Inbox = Subscriber<FifoChannelHandler<Sample>>;
 
 pub fn subscribe(s: &Session, key: String) -> Result<Inbox, BusError> {
@@ -228,6 +233,7 @@ pub struct RemoteVehicle {
     iteration: u32,
     timeout: Duration,
     committed_wheels: Vec<WheelState>,
+    last_refusal: Option<String>,
 }
 
 impl RemoteVehicle {
@@ -250,6 +256,7 @@ impl RemoteVehicle {
             iteration: 0,
             timeout,
             committed_wheels: initial_wheels,
+            last_refusal: None,
         })
     }
 
@@ -274,8 +281,13 @@ impl RemoteVehicle {
             }
             let left = self.timeout.saturating_sub(t0.elapsed());
             if left.is_zero() {
+                let refused = self
+                    .last_refusal
+                    .as_ref()
+                    .map(|r| format!(" (last refused message: {r})"))
+                    .unwrap_or_default();
                 return Err(self.fail(format!(
-                    "no answer to step {}, iteration {} within {} s",
+                    "no answer to step {}, iteration {} within {} s{refused}",
                     header.step,
                     header.iteration,
                     self.timeout.as_secs_f64()
@@ -292,8 +304,18 @@ impl RemoteVehicle {
             if suffix(&sample) != want {
                 continue;
             }
-            let m: M = decode(&payload(&sample))
-                .map_err(|e| self.fail(format!("malformed answer at step {}: {e}", header.step)))?;
+            let m: M = match decode(&payload(&sample)) {
+                Ok(m) => m,
+                Err(e) => {
+                    // Refused, reported, and the wait goes on: a valid answer may still come.
+                    eprintln!(
+                        "track-bridge-node: refused a malformed {want} at step {}: {e}",
+                        header.step
+                    );
+                    self.last_refusal = Some(e.to_string());
+                    continue;
+                }
+            };
             if get(&m) == header {
                 return Ok(m);
             }

@@ -10,7 +10,7 @@ use railcosim_coupling::{
 use railcosim_scenario::{Relaxation, Scenario};
 use railcosim_track_bridge::{TrackBridge, TrackError};
 use railcosim_vehicle::VehicleError;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -23,7 +23,7 @@ pub enum RunError {
 }
 
 /// Per car: the three points' indicators.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CarSummary {
     pub car: usize,
     pub centre: Indicators,
@@ -32,7 +32,7 @@ pub struct CarSummary {
 }
 
 /// The summary of a crossing; the keys of DESIGN.md "Command line", SI units.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub scenario_name: String,
     pub scenario_digest: String,

@@ -1,0 +1,244 @@
+//! `railcosim run` (distributed): start the four nodes as child processes on
+//! this machine, on loopback, wait, and report. Any node that fails stops the
+//! others; no process is left behind.
+
+use crate::commands::{format_summary, RunArgs};
+use crate::CliError;
+use anyhow::{anyhow, Context};
+use railcosim_run::Summary;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A free TCP port on loopback (bound, read, released).
+fn free_port() -> anyhow::Result<u16> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").context("binding a loopback port")?;
+    Ok(l.local_addr()?.port())
+}
+
+fn node_binary(name: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating railcosim")?;
+    let p = exe
+        .parent()
+        .map(|d| d.join(name))
+        .ok_or_else(|| anyhow!("no directory for {}", exe.display()))?;
+    if !p.exists() {
+        return Err(anyhow!(
+            "{} not found beside railcosim (build the workspace: cargo build --release)",
+            p.display()
+        ));
+    }
+    Ok(p)
+}
+
+struct Node {
+    name: &'static str,
+    child: Child,
+    status: Option<std::process::ExitStatus>,
+}
+
+/// Kill and reap every node still running.
+fn stop_all(nodes: &mut [Node]) {
+    for n in nodes.iter_mut() {
+        if n.status.is_none() {
+            let _ = n.child.kill();
+            n.status = n.child.wait().ok();
+        }
+    }
+}
+
+pub fn run(a: RunArgs) -> Result<(), CliError> {
+    let s = a.scenario.load()?;
+    let run_id = a
+        .run_id
+        .clone()
+        .unwrap_or_else(|| format!("run-{}", std::process::id()));
+    if !railcosim_msgs::keys::valid_run_id(&run_id) {
+        return Err(CliError::BadInput(anyhow!(
+            "bad --run-id `{run_id}`: use letters, digits, '-' and '_'"
+        )));
+    }
+    let dir = std::env::temp_dir().join(format!("railcosim-{run_id}"));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    // Every node reads the same resolved scenario, so their digests agree.
+    let scenario = dir.join("scenario.toml");
+    std::fs::write(&scenario, s.to_toml_string()).context("writing the resolved scenario")?;
+    let summary_path = dir.join("summary.json");
+    let _ = std::fs::remove_file(&summary_path);
+    let port = free_port()?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let sc = scenario
+        .to_str()
+        .ok_or_else(|| anyhow!("non-UTF-8 temp path"))?
+        .to_string();
+
+    let mut master_args = vec![
+        "--run-id".to_string(),
+        run_id.clone(),
+        "--listen".into(),
+        endpoint.clone(),
+        "--scenario".into(),
+        sc.clone(),
+        "--summary-json".into(),
+        summary_path.to_string_lossy().into_owned(),
+        "--wait-for".into(),
+        "comfort-monitor,mcap-logger".into(),
+    ];
+    if let Some(c) = &a.csv {
+        master_args.extend(["--csv".to_string(), c.clone()]);
+    }
+    if !a.quiet {
+        master_args.push("--progress".into());
+    }
+    let connect = |extra: &[String]| -> Vec<String> {
+        let mut v = vec![
+            "--run-id".to_string(),
+            run_id.clone(),
+            "--connect".into(),
+            endpoint.clone(),
+        ];
+        v.extend(extra.iter().cloned());
+        v
+    };
+    let specs: Vec<(&'static str, Vec<String>, bool)> = vec![
+        ("track-bridge-node", master_args, true),
+        (
+            "vehicle-node",
+            connect(&["--scenario".into(), sc.clone()]),
+            true,
+        ),
+        (
+            "comfort-monitor",
+            connect(&[
+                "--dt".into(),
+                format!("{:e}", s.run.dt_s),
+                "--out".into(),
+                dir.join("comfort.json").to_string_lossy().into_owned(),
+            ]),
+            true,
+        ),
+        (
+            "mcap-logger",
+            connect(&[
+                "--out".into(),
+                dir.join("logger.json").to_string_lossy().into_owned(),
+            ]),
+            true,
+        ),
+    ];
+    let mut nodes: Vec<Node> = Vec::new();
+    for (name, args, _) in &specs {
+        let bin = node_binary(name).map_err(CliError::Failed)?;
+        match Command::new(&bin)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .spawn()
+        {
+            Ok(child) => nodes.push(Node {
+                name,
+                child,
+                status: None,
+            }),
+            Err(e) => {
+                stop_all(&mut nodes);
+                return Err(CliError::Failed(anyhow!("starting {name}: {e}")));
+            }
+        }
+    }
+    // Wait: the master's exit decides; any other node failing first stops the run.
+    let outcome = loop {
+        let mut failure: Option<String> = None;
+        for n in nodes.iter_mut() {
+            if n.status.is_none() {
+                if let Ok(Some(st)) = n.child.try_wait() {
+                    n.status = Some(st);
+                    if !st.success() {
+                        failure.get_or_insert_with(|| {
+                            format!("{} exited with {}", n.name, describe(st))
+                        });
+                    }
+                }
+            }
+        }
+        if let Some(f) = failure {
+            break Err(f);
+        }
+        if nodes[0].status.is_some() {
+            break Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    match outcome {
+        Err(f) => {
+            stop_all(&mut nodes);
+            Err(CliError::Failed(anyhow!(
+                "the distributed run failed: {f} (each node's own message is above)"
+            )))
+        }
+        Ok(()) => {
+            // The others end on the master's end message; give them a moment.
+            let t0 = Instant::now();
+            while nodes
+                .iter_mut()
+                .any(|n| n.status.is_none() && n.child.try_wait().ok().flatten().is_none())
+                && t0.elapsed() < Duration::from_secs(5)
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            for n in nodes.iter_mut() {
+                if n.status.is_none() {
+                    n.status = n.child.try_wait().ok().flatten();
+                }
+            }
+            let late: Vec<String> = nodes
+                .iter()
+                .filter(|n| n.status.is_none())
+                .map(|n| n.name.to_string())
+                .collect();
+            let bad: Vec<String> = nodes
+                .iter()
+                .filter_map(|n| {
+                    n.status
+                        .filter(|s| !s.success())
+                        .map(|s| format!("{} exited with {}", n.name, describe(s)))
+                })
+                .collect();
+            stop_all(&mut nodes);
+            if !bad.is_empty() {
+                return Err(CliError::Failed(anyhow!(
+                    "the distributed run failed: {}",
+                    bad.join("; ")
+                )));
+            }
+            if !late.is_empty() {
+                return Err(CliError::Failed(anyhow!(
+                    "{} did not stop after the end of the run",
+                    late.join(", ")
+                )));
+            }
+            let summary = read_summary(&summary_path)?;
+            out!("{}", format_summary(&s, &summary));
+            if let Some(p) = &a.summary_json {
+                std::fs::copy(&summary_path, p).with_context(|| format!("writing {p}"))?;
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+            Ok(())
+        }
+    }
+}
+
+fn describe(s: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (s.code(), s.signal()) {
+        (Some(c), _) => format!("code {c}"),
+        (None, Some(sig)) => format!("signal {sig}"),
+        _ => "an unknown status".into(),
+    }
+}
+
+fn read_summary(p: &Path) -> Result<Summary, CliError> {
+    let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).context("summary JSON")?;
+    Ok(serde_json::from_value(v).context("summary fields")?)
+}

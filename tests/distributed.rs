@@ -1,0 +1,394 @@
+//! Process-level tests of the distributed co-simulation: real nodes, real
+//! Zenoh sessions on loopback (ports picked free per test), real faults.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
+
+fn bin(name: &str) -> PathBuf {
+    PathBuf::from(BIN).parent().unwrap().join(name)
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("railcosim-dtest-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A one-car crossing of ~1800 steps: a few seconds.
+fn short() -> Vec<String> {
+    [
+        "--cars",
+        "1",
+        "--set",
+        "run.approach_m=5",
+        "--set",
+        "run.settling_m=5",
+        "--track-class",
+        "6",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+/// A longer one (3 cars, ~3500 steps) for the fault tests: long enough to be hit mid-run.
+fn long() -> Vec<String> {
+    [
+        "--cars",
+        "3",
+        "--set",
+        "run.approach_m=5",
+        "--set",
+        "run.settling_m=5",
+        "--track-class",
+        "6",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn summary(path: &std::path::Path) -> serde_json::Value {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v["wall_time_s"] = 0.into();
+    v["real_time_factor"] = 0.into();
+    v
+}
+
+fn railcosim(args: &[String]) -> Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+fn run_summary(
+    dir: &std::path::Path,
+    name: &str,
+    extra: &[&str],
+    in_process: bool,
+) -> serde_json::Value {
+    let json = dir.join(format!("{name}.json"));
+    let mut args: Vec<String> = vec![
+        "run".into(),
+        "--quiet".into(),
+        "--summary-json".into(),
+        json.to_string_lossy().into(),
+    ];
+    if in_process {
+        args.push("--in-process".into());
+    }
+    args.extend(short());
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let out = railcosim(&args);
+    assert!(out.status.success(), "{name}: {}", text(&out.stderr));
+    summary(&json)
+}
+
+/// Processes whose command line contains `needle` (from /proc).
+fn pids_with(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        if let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() {
+            if let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) {
+                let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+                if cmd.contains(needle) && pid != std::process::id() {
+                    out.push(pid);
+                }
+            }
+        }
+    }
+    out
+}
+
+fn signal(pid: u32, sig: &str) {
+    Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .unwrap();
+}
+
+#[test]
+fn distributed_run_equals_in_process_bit_for_bit_and_runs_do_not_interfere() {
+    let dir = tmp("equal");
+    let inproc = run_summary(&dir, "inproc", &[], true);
+    let inproc2 = run_summary(&dir, "inproc2", &["--seed", "2"], true);
+    // Two distributed runs at once, with different run ids and different seeds.
+    let (a, b) = std::thread::scope(|sc| {
+        let d = &dir;
+        let h1 = sc.spawn(move || run_summary(d, "dist1", &["--run-id", "eq-a"], false));
+        let h2 =
+            sc.spawn(move || run_summary(d, "dist2", &["--run-id", "eq-b", "--seed", "2"], false));
+        (h1.join().unwrap(), h2.join().unwrap())
+    });
+    assert_eq!(a, inproc, "distributed vs in-process");
+    assert_eq!(b, inproc2, "the concurrent run with another seed");
+    assert_ne!(a, b);
+}
+
+fn spawn(name: &str, args: &[String]) -> Child {
+    Command::new(bin(name))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn node_args(run_id: &str, bus: &str, endpoint: &str) -> Vec<String> {
+    vec![
+        "--run-id".into(),
+        run_id.into(),
+        bus.into(),
+        endpoint.into(),
+    ]
+}
+
+#[test]
+fn nodes_started_in_any_order_give_the_same_result() {
+    let dir = tmp("order");
+    let inproc = run_summary(&dir, "inproc", &[], true);
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let id = "order";
+    let json = dir.join("master.json");
+    // The vehicle and the monitor first; the master last.
+    let mut v = node_args(id, "--connect", &ep);
+    v.extend(short());
+    let mut vehicle = spawn("vehicle-node", &v);
+    let mut m = node_args(id, "--connect", &ep);
+    m.extend([
+        "--dt".into(),
+        "4e-4".into(),
+        "--out".into(),
+        dir.join("mon.json").to_string_lossy().into(),
+    ]);
+    let mut monitor = spawn("comfort-monitor", &m);
+    std::thread::sleep(Duration::from_millis(500));
+    let mut t = node_args(id, "--listen", &ep);
+    t.extend(short());
+    t.extend([
+        "--summary-json".into(),
+        json.to_string_lossy().into(),
+        "--wait-for".into(),
+        "comfort-monitor".into(),
+    ]);
+    let master = spawn("track-bridge-node", &t).wait_with_output().unwrap();
+    assert!(master.status.success(), "{}", text(&master.stderr));
+    assert!(vehicle.wait().unwrap().success());
+    assert!(monitor.wait().unwrap().success());
+    assert_eq!(summary(&json), inproc);
+    // The monitor's per-car W_z equals the master's.
+    let mon: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("mon.json")).unwrap()).unwrap();
+    assert_eq!(
+        mon["cars"][0]["centre"]["sperling_wz"],
+        inproc["cars"][0]["centre"]["sperling_wz"]
+    );
+}
+
+/// Kill (or stop) one node of a `railcosim run` mid-run: the CLI must exit
+/// non-zero within 5 s naming the node, and leave no process behind.
+fn fault(node: &str, sig: &str, run_id: &str) {
+    let mut args = vec![
+        "run".to_string(),
+        "--quiet".into(),
+        "--run-id".into(),
+        run_id.into(),
+    ];
+    args.extend(long());
+    let cli = Command::new(BIN)
+        .args(&args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the run is under way (all four nodes up, stepping).
+    let needle = format!("{node} --run-id {run_id}");
+    let t0 = Instant::now();
+    let pid = loop {
+        if let Some(p) = pids_with(&needle).first() {
+            break *p;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "{node} never started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(1500));
+    let killed = Instant::now();
+    signal(pid, sig);
+    let out = cli.wait_with_output().unwrap();
+    let took = killed.elapsed();
+    let err = text(&out.stderr);
+    assert!(
+        !out.status.success(),
+        "{node}: the CLI succeeded after the fault: {err}"
+    );
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(took < Duration::from_secs(5), "{node} {sig}: took {took:?}");
+    let named = match node {
+        "vehicle-node" => err.contains("vehicle"),
+        "track-bridge-node" => err.contains("track-bridge"),
+        other => err.contains(other),
+    };
+    assert!(named, "{node}: the message does not name it: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    std::thread::sleep(Duration::from_millis(300));
+    let left: Vec<u32> = pids_with(&format!("--run-id {run_id}"));
+    for p in &left {
+        signal(*p, "-9");
+    }
+    assert!(left.is_empty(), "{node}: processes left behind: {left:?}");
+}
+
+#[test]
+fn killing_any_node_stops_the_run_with_its_name() {
+    fault("vehicle-node", "-9", "kill-vehicle");
+    fault("track-bridge-node", "-9", "kill-master");
+    fault("comfort-monitor", "-9", "kill-monitor");
+    fault("mcap-logger", "-9", "kill-logger");
+}
+
+#[test]
+fn a_hung_vehicle_is_detected() {
+    // SIGSTOP: the process lives but answers nothing; its 1 s lease expires.
+    fault("vehicle-node", "-STOP", "hang-vehicle");
+}
+
+#[test]
+fn a_lost_master_stops_a_standalone_vehicle() {
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let id = "lost-master";
+    let mut t = node_args(id, "--listen", &ep);
+    t.extend(long());
+    let mut master = spawn("track-bridge-node", &t);
+    let mut v = node_args(id, "--connect", &ep);
+    v.extend(long());
+    let vehicle = spawn("vehicle-node", &v);
+    std::thread::sleep(Duration::from_millis(2000));
+    master.kill().unwrap();
+    master.wait().unwrap();
+    let t0 = Instant::now();
+    let out = vehicle.wait_with_output().unwrap();
+    assert!(t0.elapsed() < Duration::from_secs(5));
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    assert!(err.contains("track-bridge node lost"), "{err}");
+}
+
+fn handshake_refused(vehicle_extra: &[&str], expect: &str) {
+    let port = free_port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let id = format!("hs-{port}");
+    let mut t = node_args(&id, "--listen", &ep);
+    t.extend(short());
+    let master = spawn("track-bridge-node", &t);
+    let mut v = node_args(&id, "--connect", &ep);
+    v.extend(short());
+    v.extend(vehicle_extra.iter().map(|s| s.to_string()));
+    let vehicle = spawn("vehicle-node", &v);
+    let m = master.wait_with_output().unwrap();
+    let vo = vehicle.wait_with_output().unwrap();
+    let (me, ve) = (text(&m.stderr), text(&vo.stderr));
+    assert_eq!(m.status.code(), Some(1), "{me}");
+    assert_eq!(vo.status.code(), Some(1), "{ve}");
+    assert!(me.contains(expect), "master: {me}");
+    assert!(
+        ve.contains("refused by the track-bridge node") && ve.contains(expect),
+        "vehicle: {ve}"
+    );
+}
+
+#[test]
+fn handshake_refuses_other_scenario_and_protocol() {
+    handshake_refused(&["--set", "run.speed_kmh=299"], "scenario digest");
+    handshake_refused(&["--announce-protocol", "99"], "protocol version 99");
+}
+
+#[test]
+fn malformed_payloads_are_refused_without_a_crash() {
+    let dir = tmp("malformed");
+    let (pm, pv) = (free_port(), free_port());
+    let (em, ev) = (format!("tcp/127.0.0.1:{pm}"), format!("tcp/127.0.0.1:{pv}"));
+    let id = "malformed";
+    let json = dir.join("master.json");
+    let mut t = node_args(id, "--listen", &em);
+    t.extend(long());
+    t.extend(["--summary-json".into(), json.to_string_lossy().into()]);
+    let master = spawn("track-bridge-node", &t);
+    let mut v = node_args(id, "--connect", &em);
+    v.extend(["--listen".into(), ev.clone()]);
+    v.extend(long());
+    let vehicle = spawn("vehicle-node", &v);
+    // A third party on the bus, sending garbage to both.
+    let session = railcosim_bus::open(&railcosim_bus::BusOptions {
+        run_id: id.into(),
+        listen: vec![],
+        connect: vec![em.clone(), ev.clone()],
+        config_file: None,
+        lease_ms: 1000,
+    })
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let keys = railcosim_msgs::keys::root(id);
+    let advance = railcosim_msgs::encode(&railcosim_msgs::master_to_vehicle::Advance {
+        header: railcosim_msgs::StepHeader::new(1, 1),
+        contact_forces_n: vec![f64::NAN; 40],
+    });
+    let mut wrong_version = advance.clone();
+    wrong_version[0..4].copy_from_slice(&7u32.to_le_bytes());
+    let payloads: Vec<(String, Vec<u8>)> = vec![
+        (format!("{keys}/master_to_vehicle/advance"), vec![1, 2, 3]),
+        (format!("{keys}/master_to_vehicle/advance"), wrong_version),
+        (format!("{keys}/master_to_vehicle/advance"), advance),
+        (format!("{keys}/master_to_vehicle/commit"), vec![0; 3]),
+        (
+            format!("{keys}/vehicle_to_master/wheels"),
+            vec![1, 0, 0, 0, 9],
+        ),
+        (format!("{keys}/vehicle_to_master/committed"), vec![]),
+    ];
+    for (k, p) in &payloads {
+        let publ = railcosim_bus::publisher(&session, k.clone()).unwrap();
+        std::thread::sleep(Duration::from_millis(100));
+        railcosim_bus::put_raw(&publ, p.clone()).unwrap();
+    }
+    let m = master.wait_with_output().unwrap();
+    let vo = vehicle.wait_with_output().unwrap();
+    let (me, ve) = (text(&m.stderr), text(&vo.stderr));
+    assert!(m.status.success(), "master: {me}");
+    assert!(vo.status.success(), "vehicle: {ve}");
+    assert!(ve.contains("refused a malformed advance"), "vehicle: {ve}");
+    assert!(me.contains("refused a malformed"), "master: {me}");
+    assert!(!me.contains("panicked") && !ve.contains("panicked"));
+    // The garbage changed nothing: the long run's summary equals its in-process twin.
+    let mut args: Vec<String> = vec![
+        "run".into(),
+        "--quiet".into(),
+        "--in-process".into(),
+        "--summary-json".into(),
+    ];
+    let twin = dir.join("twin.json");
+    args.push(twin.to_string_lossy().into());
+    args.extend(long());
+    assert!(railcosim(&args).status.success());
+    assert_eq!(summary(&json), summary(&twin));
+}
