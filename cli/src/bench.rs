@@ -28,6 +28,27 @@ pub struct BenchArgs {
     /// Only the base case (no sweeps over cars and rail length).
     #[arg(long)]
     pub quick: bool,
+    /// Skip the distributed comparison (full crossings in-process and over Zenoh).
+    #[arg(long)]
+    pub no_distributed: bool,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Distributed {
+    pub steps: u64,
+    pub coupling_iterations_mean: f64,
+    pub in_process_step_us: f64,
+    pub distributed_step_us: f64,
+    pub distributed_pinned_step_us: Option<f64>,
+    pub payload_bytes: usize,
+    pub raw_round_trip_median_us: f64,
+    pub raw_round_trip_p90_us: f64,
+    pub raw_round_trip_pinned_median_us: Option<f64>,
+    pub bus_overhead_per_step_us: f64,
+    /// 1.3 × iterations × raw round trip: the bound on the overhead.
+    pub overhead_bound_us: f64,
+    pub in_process_real_time_factor: f64,
+    pub distributed_real_time_factor: f64,
 }
 
 struct TimedVehicle {
@@ -247,8 +268,204 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         );
     }
     outln!("  RTF = simulated time / wall time (> 1 is faster than real time); vehicle/track = share of wall time inside each participant.");
+    let dist = if a.no_distributed {
+        None
+    } else {
+        Some(distributed(&a, &base).map_err(CliError::Failed)?)
+    };
     if let Some(p) = &a.json {
-        crate::commands::write_json(p, &rows)?;
+        crate::commands::write_json(
+            p,
+            &serde_json::json!({ "cases": rows, "distributed": dist }),
+        )?;
     }
     Ok(())
+}
+
+/// Full crossings of the base scenario: in-process, distributed (spread and
+/// pinned to one core), and the raw Zenoh round trip of a `Wheels` payload.
+fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
+    outln!(
+        "distributed vs in-process, full crossing of the base case ({} steps):",
+        s.run_steps()
+    );
+    let clock = crate::commands::wall_clock();
+    let inproc = railcosim_run::run_in_process(s, false, &mut |_, _| {}, &clock)?.summary;
+    let exe = std::env::current_exe()?;
+    let dist_run = |pin: bool| -> anyhow::Result<railcosim_run::Summary> {
+        let dir = std::env::temp_dir().join(format!("railcosim-bench-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        let json = dir.join(if pin { "pinned.json" } else { "spread.json" });
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["run", "--quiet", "--summary-json"]).arg(&json);
+        if let Some(f) = &a.scenario.scenario {
+            cmd.args(["--scenario", f]);
+        }
+        for o in a.scenario.overrides() {
+            cmd.args(["--set", &o]);
+        }
+        if pin {
+            cmd.args(["--pin-core", "0"]);
+        }
+        let out = cmd.stdout(std::process::Stdio::null()).output()?;
+        if !out.status.success() {
+            anyhow::bail!(
+                "distributed run failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        Ok(serde_json::from_str(&std::fs::read_to_string(&json)?)?)
+    };
+    let spread = dist_run(false)?;
+    let pinned = dist_run(true).ok();
+    let wheels = 4 * s.train.cars;
+    let payload = 16 + 8 + wheels * 41;
+    let (rtt, p90) = raw_round_trip(payload, 2000, None)?;
+    let rtt_pinned = raw_round_trip(payload, 2000, Some(0)).ok().map(|r| r.0);
+    let per = |x: &railcosim_run::Summary| x.wall_time_s / x.steps as f64 * 1e6;
+    let d = Distributed {
+        steps: inproc.steps,
+        coupling_iterations_mean: inproc.coupling_iterations_mean,
+        in_process_step_us: per(&inproc),
+        distributed_step_us: per(&spread),
+        distributed_pinned_step_us: pinned.as_ref().map(per),
+        payload_bytes: payload,
+        raw_round_trip_median_us: rtt,
+        raw_round_trip_p90_us: p90,
+        raw_round_trip_pinned_median_us: rtt_pinned,
+        bus_overhead_per_step_us: per(&spread) - per(&inproc),
+        overhead_bound_us: 1.3 * inproc.coupling_iterations_mean * rtt,
+        in_process_real_time_factor: inproc.real_time_factor,
+        distributed_real_time_factor: spread.real_time_factor,
+    };
+    if spread.deterministic() != inproc.deterministic() {
+        anyhow::bail!("the distributed summary differs from the in-process one");
+    }
+    outln!(
+        "  in-process:            {:9.1} µs/step  (RTF {:.2}), {:.2} coupling iterations/step",
+        d.in_process_step_us,
+        d.in_process_real_time_factor,
+        d.coupling_iterations_mean
+    );
+    outln!(
+        "  distributed (spread):  {:9.1} µs/step  (RTF {:.2}); summary bit-identical to in-process",
+        d.distributed_step_us,
+        d.distributed_real_time_factor
+    );
+    if let Some(p) = d.distributed_pinned_step_us {
+        outln!("  distributed (1 core):  {:9.1} µs/step", p);
+    }
+    outln!(
+        "  raw Zenoh round trip of {} B: median {:.1} µs, p90 {:.1} µs (spread){}",
+        payload,
+        rtt,
+        p90,
+        rtt_pinned
+            .map(|r| format!(", median {r:.1} µs on one core"))
+            .unwrap_or_default()
+    );
+    outln!(
+        "  bus overhead per step: {:.1} µs against 1.3 × iterations × round trip = {:.1} µs ({} step has iterations + 1 round trips: advance/wheels per iteration and commit/committed)",
+        d.bus_overhead_per_step_us,
+        d.overhead_bound_us,
+        "each"
+    );
+    Ok(d)
+}
+
+/// Arguments of the hidden `bench-echo` helper: the other end of the raw
+/// Zenoh round trip.
+#[derive(Args)]
+pub struct EchoArgs {
+    #[command(flatten)]
+    pub bus: railcosim_cli::BusArgs,
+}
+
+/// Echo every payload of `…/bench/ping` back on `…/bench/pong`; stop on an empty one.
+pub fn echo(a: EchoArgs) -> Result<(), CliError> {
+    let run_id = a.bus.run_id.clone();
+    let session = railcosim_bus::open(&a.bus.options()).map_err(|e| CliError::Failed(e.into()))?;
+    let root = railcosim_msgs::keys::root(&run_id);
+    let ping = railcosim_bus::subscribe(&session, format!("{root}/bench/ping"))
+        .map_err(|e| CliError::Failed(e.into()))?;
+    let pong = railcosim_bus::publisher(&session, format!("{root}/bench/pong"))
+        .map_err(|e| CliError::Failed(e.into()))?;
+    let _t = railcosim_bus::announce(&session, &run_id, "bench-echo")
+        .map_err(|e| CliError::Failed(e.into()))?;
+    loop {
+        match ping.recv_timeout(std::time::Duration::from_secs(30)) {
+            Ok(Some(s)) => {
+                let p = railcosim_bus::payload(&s);
+                if p.is_empty() {
+                    return Ok(());
+                }
+                railcosim_bus::put_raw(&pong, p).map_err(|e| CliError::Failed(e.into()))?;
+            }
+            _ => {
+                return Err(CliError::Failed(anyhow::anyhow!(
+                    "bench-echo: no ping for 30 s"
+                )))
+            }
+        }
+    }
+}
+
+/// Median and 90th percentile (µs) of `n` ping-pongs of `bytes` bytes with a
+/// `bench-echo` child process, on loopback.
+pub fn raw_round_trip(
+    bytes: usize,
+    n: usize,
+    pin_core: Option<usize>,
+) -> anyhow::Result<(f64, f64)> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let run_id = format!("bench-{}", std::process::id());
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let session = railcosim_bus::open(&railcosim_bus::BusOptions {
+        run_id: run_id.clone(),
+        listen: vec![ep.clone()],
+        connect: vec![],
+        config_file: None,
+        lease_ms: 1000,
+    })?;
+    let root = railcosim_msgs::keys::root(&run_id);
+    let ping = railcosim_bus::publisher(&session, format!("{root}/bench/ping"))?;
+    let pong = railcosim_bus::subscribe(&session, format!("{root}/bench/pong"))?;
+    let mut live = railcosim_bus::Liveliness::new(&session, &run_id)?;
+    let exe = std::env::current_exe()?;
+    let mut cmd = match pin_core {
+        Some(c) => {
+            let mut t = std::process::Command::new("taskset");
+            t.arg("-c").arg(c.to_string()).arg(&exe);
+            t
+        }
+        None => std::process::Command::new(&exe),
+    };
+    let mut child = cmd
+        .args(["bench-echo", "--run-id", &run_id, "--connect", &ep])
+        .spawn()?;
+    live.wait_for("bench-echo", std::time::Duration::from_secs(10))?;
+    let payload = vec![0x5au8; bytes];
+    let mut times = Vec::with_capacity(n);
+    // Warm-up, and make sure the echo's subscription has arrived.
+    let mut warm = 0;
+    while warm < 50 {
+        railcosim_bus::put_raw(&ping, payload.clone())?;
+        if let Ok(Some(_)) = pong.recv_timeout(std::time::Duration::from_millis(200)) {
+            warm += 1;
+        }
+    }
+    for _ in 0..n {
+        let t = Instant::now();
+        railcosim_bus::put_raw(&ping, payload.clone())?;
+        pong.recv_timeout(std::time::Duration::from_secs(5))
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .ok_or_else(|| anyhow::anyhow!("no pong"))?;
+        times.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    railcosim_bus::put_raw(&ping, Vec::new())?;
+    let _ = child.wait();
+    times.sort_by(f64::total_cmp);
+    Ok((times[n / 2], times[n * 9 / 10]))
 }

@@ -29,6 +29,10 @@ pub struct RunArgs {
     /// Run id of the distributed run (default: run-<pid>).
     #[arg(long)]
     pub run_id: Option<String>,
+    /// Pin every node of the distributed run to this CPU core (taskset): in
+    /// strict lock-step only one node computes at a time.
+    #[arg(long)]
+    pub pin_core: Option<usize>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,

@@ -70,6 +70,9 @@ enum Command {
     },
     /// Benchmark: wall time per coupled step and real-time factor, by cars and rail length.
     Bench(bench::BenchArgs),
+    /// The echo end of the bench's raw Zenoh round trip (internal).
+    #[command(hide = true)]
+    BenchEcho(bench::EchoArgs),
 }
 
 fn main() -> ExitCode {
@@ -87,6 +90,7 @@ fn main() -> ExitCode {
         Command::Rubber { scenario, out } => commands::rubber(&scenario, &out),
         Command::ValidateScenario { file, set } => commands::validate(&file, &set),
         Command::Bench(a) => bench::bench(a),
+        Command::BenchEcho(a) => bench::echo(a),
     };
     railcosim_cli::exit_with(result)
 }

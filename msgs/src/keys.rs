@@ -37,6 +37,14 @@ pub fn step(run_id: &str) -> String {
 pub fn end(run_id: &str) -> String {
     format!("railcosim/{run_id}/control/end")
 }
+/// Monitor → anyone: running indicators (UTF-8 JSON).
+pub fn monitor_running(run_id: &str) -> String {
+    format!("railcosim/{run_id}/monitor/running")
+}
+/// Monitor → anyone: final per-car indicators (UTF-8 JSON).
+pub fn monitor_summary(run_id: &str) -> String {
+    format!("railcosim/{run_id}/monitor/summary")
+}
 /// Liveliness token of a node (`track-bridge`, `vehicle`, `comfort-monitor`, `mcap-logger`).
 pub fn alive(run_id: &str, node: &str) -> String {
     format!("railcosim/{run_id}/alive/{node}")

@@ -20,9 +20,12 @@ struct Args {
     /// Time step of the run (s): the sample interval of the accelerations.
     #[arg(long)]
     dt: f64,
-    /// Print the running maximum acceleration every this many steps (0: never).
-    #[arg(long, default_value_t = 0)]
+    /// Publish (and with --verbose print) the running indicators every this many steps.
+    #[arg(long, default_value_t = 250)]
     every: u64,
+    /// Print the running indicators on stderr too.
+    #[arg(long)]
+    verbose: bool,
     /// Write the final per-car indicators as JSON here (default: stdout).
     #[arg(long)]
     out: Option<String>,
@@ -48,7 +51,14 @@ fn run(a: Args) -> Result<(), CliError> {
     let steps = bus::subscribe(&session, keys::step(&run_id)).map_err(failed)?;
     let end = bus::subscribe(&session, keys::end(&run_id)).map_err(failed)?;
     let mut live = bus::Liveliness::new(&session, &run_id).map_err(failed)?;
+    let running = bus::publisher(&session, keys::monitor_running(&run_id)).map_err(failed)?;
+    let final_pub = bus::publisher(&session, keys::monitor_summary(&run_id)).map_err(failed)?;
     let _token = bus::announce(&session, &run_id, "comfort-monitor").map_err(failed)?;
+    let out = Out {
+        running: &running,
+        every: a.every,
+        verbose: a.verbose,
+    };
     let mut monitor: Option<Monitor> = None;
     let mut last = 0u64;
     let mut master_seen = false;
@@ -56,7 +66,7 @@ fn run(a: Args) -> Result<(), CliError> {
         if let Ok(Some(sample)) = end.try_recv() {
             // Drain the steps published before the end.
             while let Ok(Some(s)) = steps.try_recv() {
-                take(&s, &mut monitor, &mut last, a.dt, a.every);
+                take(&s, &mut monitor, &mut last, a.dt, &out);
             }
             let e: End = decode(&bus::payload(&sample)).map_err(failed)?;
             if !e.ok {
@@ -67,6 +77,7 @@ fn run(a: Args) -> Result<(), CliError> {
                 &serde_json::json!({ "steps": last, "cars": per_car }),
             )
             .map_err(|e| failed(anyhow!("{e}")))?;
+            bus::put_raw(&final_pub, json.clone().into_bytes()).map_err(failed)?;
             match &a.out {
                 Some(p) => std::fs::write(p, json + "\n")
                     .map_err(|e| failed(anyhow!("writing {p}: {e}")))?,
@@ -81,12 +92,19 @@ fn run(a: Args) -> Result<(), CliError> {
             )));
         }
         if let Ok(Some(s)) = steps.recv_timeout(Duration::from_millis(100)) {
-            take(&s, &mut monitor, &mut last, a.dt, a.every);
+            take(&s, &mut monitor, &mut last, a.dt, &out);
         }
     }
 }
 
-fn take(sample: &bus::ZSample, monitor: &mut Option<Monitor>, last: &mut u64, dt: f64, every: u64) {
+/// Where the running indicators go.
+struct Out<'a> {
+    running: &'a bus::ZPublisher<'a>,
+    every: u64,
+    verbose: bool,
+}
+
+fn take(sample: &bus::ZSample, monitor: &mut Option<Monitor>, last: &mut u64, dt: f64, out: &Out) {
     let m: Step = match decode(&bus::payload(sample)) {
         Ok(m) => m,
         Err(e) => {
@@ -109,12 +127,17 @@ fn take(sample: &bus::ZSample, monitor: &mut Option<Monitor>, last: &mut u64, dt
         .collect();
     mon.push(&acc);
     *last = m.header.step;
-    if every > 0 && m.header.step.is_multiple_of(every) {
-        eprintln!(
-            "comfort-monitor: step {} t = {:.3} s, running max |a| = {:.4} m/s²",
-            m.header.step,
-            m.t_s,
-            mon.running_max_acc()
-        );
+    if out.every > 0 && m.header.step.is_multiple_of(out.every) {
+        let json = serde_json::json!({
+            "step": m.header.step,
+            "t_s": m.t_s,
+            "running_max_acc_ms2": mon.running_max_acc(),
+            "midspan_deflection_m": m.midspan_deflection_m,
+        })
+        .to_string();
+        if out.verbose {
+            eprintln!("comfort-monitor: {json}");
+        }
+        let _ = bus::put_raw(out.running, json.into_bytes());
     }
 }
