@@ -326,23 +326,47 @@ fn handshake_refuses_other_scenario_and_protocol() {
 #[test]
 fn malformed_payloads_are_refused_without_a_crash() {
     let dir = tmp("malformed");
-    let (pm, pv) = (free_port(), free_port());
-    let (em, ev) = (format!("tcp/127.0.0.1:{pm}"), format!("tcp/127.0.0.1:{pv}"));
+    let (pm, pv, pmo, plo) = (free_port(), free_port(), free_port(), free_port());
+    let ep = |p: u16| format!("tcp/127.0.0.1:{p}");
+    let (em, ev, emo, elo) = (ep(pm), ep(pv), ep(pmo), ep(plo));
     let id = "malformed";
     let json = dir.join("master.json");
     let mut t = node_args(id, "--listen", &em);
     t.extend(long());
-    t.extend(["--summary-json".into(), json.to_string_lossy().into()]);
+    t.extend([
+        "--summary-json".into(),
+        json.to_string_lossy().into(),
+        "--wait-for".into(),
+        "comfort-monitor,mcap-logger".into(),
+    ]);
     let master = spawn("track-bridge-node", &t);
     let mut v = node_args(id, "--connect", &em);
     v.extend(["--listen".into(), ev.clone()]);
     v.extend(long());
     let vehicle = spawn("vehicle-node", &v);
-    // A third party on the bus, sending garbage to both.
+    let mut mo = node_args(id, "--connect", &em);
+    mo.extend([
+        "--listen".into(),
+        emo.clone(),
+        "--dt".into(),
+        "4e-4".into(),
+        "--out".into(),
+        dir.join("mon.json").to_string_lossy().into(),
+    ]);
+    let monitor = spawn("comfort-monitor", &mo);
+    let mut lo = node_args(id, "--connect", &em);
+    lo.extend([
+        "--listen".into(),
+        elo.clone(),
+        "--out".into(),
+        dir.join("log.json").to_string_lossy().into(),
+    ]);
+    let logger = spawn("mcap-logger", &lo);
+    // A third party on the bus, sending garbage to all of them.
     let session = railcosim_bus::open(&railcosim_bus::BusOptions {
         run_id: id.into(),
         listen: vec![],
-        connect: vec![em.clone(), ev.clone()],
+        connect: vec![em.clone(), ev.clone(), emo.clone(), elo.clone()],
         config_file: None,
         lease_ms: 1000,
     })
@@ -365,6 +389,8 @@ fn malformed_payloads_are_refused_without_a_crash() {
             vec![1, 0, 0, 0, 9],
         ),
         (format!("{keys}/vehicle_to_master/committed"), vec![]),
+        (format!("{keys}/to_monitor/step"), vec![1, 0, 0, 0, 1, 2]),
+        (format!("{keys}/control/end"), vec![9, 9, 9]),
     ];
     for (k, p) in &payloads {
         let publ = railcosim_bus::publisher(&session, k.clone()).unwrap();
@@ -373,9 +399,21 @@ fn malformed_payloads_are_refused_without_a_crash() {
     }
     let m = master.wait_with_output().unwrap();
     let vo = vehicle.wait_with_output().unwrap();
+    let (mon, log) = (
+        monitor.wait_with_output().unwrap(),
+        logger.wait_with_output().unwrap(),
+    );
     let (me, ve) = (text(&m.stderr), text(&vo.stderr));
+    let (mne, lge) = (text(&mon.stderr), text(&log.stderr));
     assert!(m.status.success(), "master: {me}");
     assert!(vo.status.success(), "vehicle: {ve}");
+    assert!(mon.status.success(), "monitor: {mne}");
+    assert!(log.status.success(), "logger: {lge}");
+    assert!(
+        mne.contains("refused a malformed step") && mne.contains("refused a malformed end"),
+        "monitor: {mne}"
+    );
+    assert!(lge.contains("refused a malformed end"), "logger: {lge}");
     assert!(ve.contains("refused a malformed advance"), "vehicle: {ve}");
     assert!(me.contains("refused a malformed"), "master: {me}");
     assert!(!me.contains("panicked") && !ve.contains("panicked"));

@@ -68,7 +68,13 @@ fn run(a: Args) -> Result<(), CliError> {
             while let Ok(Some(s)) = steps.try_recv() {
                 take(&s, &mut monitor, &mut last, a.dt, &out);
             }
-            let e: End = decode(&bus::payload(&sample)).map_err(failed)?;
+            let e: End = match decode(&bus::payload(&sample)) {
+                Ok(e) => e,
+                Err(e) => {
+                    eprintln!("comfort-monitor: refused a malformed end: {e}");
+                    continue;
+                }
+            };
             if !e.ok {
                 return Err(failed(anyhow!("the run stopped: {}", e.reason)));
             }

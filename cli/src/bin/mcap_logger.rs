@@ -52,7 +52,13 @@ fn run(a: Args) -> Result<(), CliError> {
                 bytes += payload.len() as u64;
                 *counts.entry(key.clone()).or_default() += 1;
                 if key == end_key {
-                    let e: End = decode(&payload).map_err(failed)?;
+                    let e: End = match decode(&payload) {
+                        Ok(e) => e,
+                        Err(e) => {
+                            eprintln!("mcap-logger: refused a malformed end: {e}");
+                            continue;
+                        }
+                    };
                     let json = serde_json::to_string_pretty(
                         &serde_json::json!({ "ok": e.ok, "messages": counts, "bytes": bytes }),
                     )

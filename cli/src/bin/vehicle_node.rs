@@ -8,6 +8,7 @@ use clap::Parser;
 use railcosim_bus::{self as bus, BusError};
 use railcosim_cli::{BusArgs, CliError, ScenarioArgs};
 use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
+use railcosim_msgs::to_monitor::End;
 use railcosim_msgs::vehicle_to_master::{expect_count, CarAcc, Committed, Hello, Wheels};
 use railcosim_msgs::{decode, keys, StepHeader, PROTOCOL_VERSION};
 use std::time::{Duration, Instant};
@@ -113,8 +114,12 @@ fn run(a: Args) -> Result<(), CliError> {
     let mut committed_step = 0u64;
     let mut predicted: Option<StepHeader> = None;
     loop {
-        if let Ok(Some(_)) = end.try_recv() {
-            return Ok(());
+        if let Ok(Some(sample)) = end.try_recv() {
+            match decode::<End>(&bus::payload(&sample)) {
+                Ok(e) if e.ok => return Ok(()),
+                Ok(e) => return Err(failed(anyhow!("the run stopped: {}", e.reason))),
+                Err(e) => eprintln!("vehicle-node: refused a malformed end: {e}"),
+            }
         }
         if live.poll().iter().any(|g| g == "track-bridge") {
             return Err(failed(anyhow!("track-bridge node lost (its liveliness token went away) after step {committed_step}")));
