@@ -371,7 +371,23 @@ fn malformed_payloads_are_refused_without_a_crash() {
         lease_ms: 1000,
     })
     .unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    // Every node's subscriptions are known here once its token is (each
+    // declares its token after its subscriptions).
+    let mut live = railcosim_bus::Liveliness::new(&session, id).unwrap();
+    for n in ["track-bridge", "vehicle", "comfort-monitor", "mcap-logger"] {
+        live.wait_for(n, Duration::from_secs(20)).unwrap();
+    }
+    // Wait until the run is under way (the first committed step is out).
+    let steps = railcosim_bus::subscribe(&session, railcosim_msgs::keys::step(id)).unwrap();
+    assert!(
+        steps
+            .recv_timeout(Duration::from_secs(20))
+            .unwrap()
+            .is_some(),
+        "the run never started"
+    );
+    // Undeclare it: an undrained subscriber's full queue would block our own puts.
+    drop(steps);
     let keys = railcosim_msgs::keys::root(id);
     let advance = railcosim_msgs::encode(&railcosim_msgs::master_to_vehicle::Advance {
         header: railcosim_msgs::StepHeader::new(1, 1),
@@ -394,7 +410,7 @@ fn malformed_payloads_are_refused_without_a_crash() {
     ];
     for (k, p) in &payloads {
         let publ = railcosim_bus::publisher(&session, k.clone()).unwrap();
-        std::thread::sleep(Duration::from_millis(100));
+        railcosim_bus::wait_matching(&publ, Duration::from_secs(10)).unwrap();
         railcosim_bus::put_raw(&publ, p.clone()).unwrap();
     }
     let m = master.wait_with_output().unwrap();

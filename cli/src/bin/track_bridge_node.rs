@@ -65,7 +65,6 @@ fn run(a: Args) -> Result<(), CliError> {
     let s = a.scenario.load()?;
     let run_id = a.bus.run_id.clone();
     let session = bus::open(&a.bus.options()).map_err(|e| CliError::BadInput(e.into()))?;
-    let _token = bus::announce(&session, &run_id, "track-bridge").map_err(failed)?;
     let inbox = bus::subscribe(
         &session,
         format!("{}/vehicle_to_master/*", keys::root(&run_id)),
@@ -75,6 +74,8 @@ fn run(a: Args) -> Result<(), CliError> {
     let step_pub = bus::publisher(&session, keys::step(&run_id)).map_err(failed)?;
     let end_pub = bus::publisher(&session, keys::end(&run_id)).map_err(failed)?;
     let mut live = bus::Liveliness::new(&session, &run_id).map_err(failed)?;
+    // The token last: a peer that sees it already knows our subscriptions.
+    let _token = bus::announce(&session, &run_id, "track-bridge").map_err(failed)?;
 
     let result = (|| -> Result<railcosim_run::Outcome, CliError> {
         let hello = handshake(

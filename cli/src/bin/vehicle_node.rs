@@ -56,7 +56,6 @@ fn run(a: Args) -> Result<(), CliError> {
         railcosim_vehicle::build(&s).map_err(|e| CliError::BadInput(anyhow!("vehicle: {e}")))?;
     let run_id = a.bus.run_id.clone();
     let session = bus::open(&a.bus.options()).map_err(|e| CliError::BadInput(e.into()))?;
-    let _token = bus::announce(&session, &run_id, "vehicle").map_err(failed)?;
     let inbox = bus::subscribe(
         &session,
         format!("{}/master_to_vehicle/*", keys::root(&run_id)),
@@ -67,6 +66,8 @@ fn run(a: Args) -> Result<(), CliError> {
     let wheels_pub = bus::publisher(&session, keys::wheels(&run_id)).map_err(failed)?;
     let committed_pub = bus::publisher(&session, keys::committed(&run_id)).map_err(failed)?;
     let mut live = bus::Liveliness::new(&session, &run_id).map_err(failed)?;
+    // The token last: a peer that sees it already knows our subscriptions.
+    let _token = bus::announce(&session, &run_id, "vehicle").map_err(failed)?;
 
     let hello = Hello {
         protocol: a.announce_protocol.unwrap_or(PROTOCOL_VERSION),

@@ -114,6 +114,21 @@ pub fn put<M: Message>(p: &Publisher<'_>, m: &M) -> Result<(), BusError> {
     p.put(encode(m)).wait().map_err(z)
 }
 
+/// Wait until some subscriber matches `p` (a put before that is lost silently).
+pub fn wait_matching(p: &Publisher<'_>, timeout: Duration) -> Result<(), BusError> {
+    let t0 = Instant::now();
+    while !p.matching_status().wait().map_err(z)?.matching() {
+        if t0.elapsed() > timeout {
+            return Err(BusError::Timeout {
+                what: format!("a subscriber of {}", p.key_expr()),
+                seconds: timeout.as_secs_f64(),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Ok(())
+}
+
 /// Put raw bytes (tests of malformed payloads; the nodes use [`put`]).
 pub fn put_raw(p: &Publisher<'_>, bytes: Vec<u8>) -> Result<(), BusError> {
     p.put(bytes).wait().map_err(z)
@@ -301,7 +316,23 @@ impl RemoteVehicle {
                 Ok(None) => continue,
                 Err(e) => return Err(self.fail(format!("bus closed: {e}"))),
             };
-            if suffix(&sample) != want {
+            let kind = suffix(&sample);
+            if kind != want {
+                // Not the awaited kind: still refuse it loudly if it is malformed.
+                let bytes = payload(&sample);
+                let check = match kind.as_str() {
+                    "wheels" => decode::<Wheels>(&bytes).map(|_| ()),
+                    "committed" => decode::<Committed>(&bytes).map(|_| ()),
+                    "hello" => decode::<Hello>(&bytes).map(|_| ()),
+                    _ => Ok(()),
+                };
+                if let Err(e) = check {
+                    eprintln!(
+                        "track-bridge-node: refused a malformed {kind} at step {}: {e}",
+                        header.step
+                    );
+                    self.last_refusal = Some(e.to_string());
+                }
                 continue;
             }
             let m: M = match decode(&payload(&sample)) {
