@@ -168,6 +168,23 @@ impl BusArgs {
     }
 }
 
+/// Logging of every binary: tracing to stderr, `RAILCOSIM_LOG` as the filter
+/// (default: warnings, Zenoh's own only when they are errors).
+pub fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("RAILCOSIM_LOG")
+                .unwrap_or_else(|_| "warn,zenoh=error".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+}
+
+/// A run or check failed (exit 1).
+pub fn failed(e: impl Into<anyhow::Error>) -> CliError {
+    CliError::Failed(e.into())
+}
+
 /// Print an error and turn it into the process exit code.
 pub fn exit_with(result: Result<(), CliError>) -> std::process::ExitCode {
     match result {

@@ -76,13 +76,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("RAILCOSIM_LOG")
-                .unwrap_or_else(|_| "warn,zenoh=error".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    railcosim_cli::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => commands::run(a),

@@ -5,7 +5,7 @@
 use anyhow::anyhow;
 use clap::Parser;
 use railcosim_bus as bus;
-use railcosim_cli::{BusArgs, CliError};
+use railcosim_cli::{failed, BusArgs, CliError};
 use railcosim_msgs::to_monitor::End;
 use railcosim_msgs::{decode, keys};
 use std::collections::BTreeMap;
@@ -26,11 +26,8 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
+    railcosim_cli::init_logging();
     railcosim_cli::exit_with(run(Args::parse()))
-}
-
-fn failed(e: impl Into<anyhow::Error>) -> CliError {
-    CliError::Failed(e.into())
 }
 
 fn run(a: Args) -> Result<(), CliError> {

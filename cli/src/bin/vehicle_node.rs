@@ -6,7 +6,7 @@
 use anyhow::anyhow;
 use clap::Parser;
 use railcosim_bus::{self as bus, BusError};
-use railcosim_cli::{BusArgs, CliError, ScenarioArgs};
+use railcosim_cli::{failed, BusArgs, CliError, ScenarioArgs};
 use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
 use railcosim_msgs::to_monitor::End;
 use railcosim_msgs::vehicle_to_master::{expect_count, CarAcc, Committed, Hello, Wheels};
@@ -32,18 +32,8 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("RAILCOSIM_LOG")
-                .unwrap_or_else(|_| "warn,zenoh=error".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    railcosim_cli::init_logging();
     railcosim_cli::exit_with(run(Args::parse()))
-}
-
-fn failed(e: impl Into<anyhow::Error>) -> CliError {
-    CliError::Failed(e.into())
 }
 
 fn run(a: Args) -> Result<(), CliError> {

@@ -501,44 +501,36 @@ impl TrackBridge {
         wheels: &[WheelState],
         rough: &[f64],
     ) -> Result<BorderedSpd, TrackError> {
-        let mut a = self.j_lin.clone();
-        let (mut dt, mut db) = (vec![0.0; self.n], vec![0.0; self.m]);
-        self.add_cubic(&self.committed.u, &mut dt, &mut db, Some(&mut a));
-        let (t, b) = self.committed.u.split_at(self.n);
-        for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
-            if w.prescribed_force_n.is_some() {
-                continue;
-            }
-            // A wheel out of contact still gets a small tangent (a tenth of
-            // the static one) so that a returning contact converges; the
-            // residual is always the exact one.
-            let k_static =
-                1.5 * self.hertz * (self.committed.forces[j].max(1.0) / self.hertz).powf(1.0 / 3.0);
-            let (_, k) = self.wheel_contact(j, w, l.value(t, b), rough[j]);
-            l.add_outer(k.max(0.1 * k_static), &mut a);
-        }
-        a.factor().map_err(TrackError::Solver)?;
-        Ok(a)
+        self.tangent_at(&self.committed.u, locs, wheels, rough, true)
     }
 
-    /// The exact tangent at iterate `u`: cubic springs and contacts at their
-    /// current deformation.
+    /// The tangent at iterate `u`: cubic springs and contacts at their
+    /// deformation there. With `floor`, a wheel out of contact still gets a
+    /// tenth of its static contact stiffness, so that a returning contact
+    /// converges (the residual is always the exact one).
     fn tangent_at(
         &self,
         u: &[f64],
         locs: &[Location],
         wheels: &[WheelState],
         rough: &[f64],
+        floor: bool,
     ) -> Result<BorderedSpd, TrackError> {
         let mut a = self.j_lin.clone();
         let (mut dt, mut db) = (vec![0.0; self.n], vec![0.0; self.m]);
         self.add_cubic(u, &mut dt, &mut db, Some(&mut a));
         let (t, b) = u.split_at(self.n);
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
-            if w.prescribed_force_n.is_none() {
-                let (_, k) = self.wheel_contact(j, w, l.value(t, b), rough[j]);
-                l.add_outer(k, &mut a);
+            if w.prescribed_force_n.is_some() {
+                continue;
             }
+            let (_, k) = self.wheel_contact(j, w, l.value(t, b), rough[j]);
+            let k_min = if floor {
+                0.15 * self.hertz * (self.committed.forces[j].max(1.0) / self.hertz).powf(1.0 / 3.0)
+            } else {
+                0.0
+            };
+            l.add_outer(k.max(k_min), &mut a);
         }
         a.factor().map_err(TrackError::Solver)?;
         Ok(a)
@@ -637,7 +629,7 @@ impl TrackBridge {
                 return Err(TrackError::NotConverged { step, iterations });
             }
             if iterations % NEWTON_REFRESH == 0 {
-                refreshed = Some(self.tangent_at(&u, &locs, wheels, &rough)?);
+                refreshed = Some(self.tangent_at(&u, &locs, wheels, &rough, false)?);
             }
         }
         // Forces at the converged displacement.
