@@ -25,10 +25,6 @@ pub fn commit(run_id: &str) -> String {
 pub fn wheels(run_id: &str) -> String {
     format!("railcosim/{run_id}/vehicle_to_master/wheels")
 }
-/// Vehicle → master: committed, with the car-body accelerations.
-pub fn committed(run_id: &str) -> String {
-    format!("railcosim/{run_id}/vehicle_to_master/committed")
-}
 /// Master → monitor and logger: one committed step.
 pub fn step(run_id: &str) -> String {
     format!("railcosim/{run_id}/to_monitor/step")

@@ -16,6 +16,14 @@ fn wheels() -> Wheels {
             };
             4
         ],
+        cars: vec![
+            CarAcc {
+                centre_ms2: 0.1,
+                front_ms2: 0.2,
+                rear_ms2: -0.1
+            };
+            1
+        ],
     }
 }
 
@@ -36,8 +44,8 @@ fn round_trip_and_fixed_layout() {
     assert_eq!(decode::<Advance>(&b).unwrap(), a);
     let w = wheels();
     let bytes = encode(&w);
-    // Wheel: 3 f64, Option tag u8 (+ f64 if Some), 2 f64.
-    assert_eq!(bytes.len(), 16 + 8 + 4 * (3 * 8 + 1 + 2 * 8));
+    // Wheel: 3 f64, Option tag u8 (+ f64 if Some), 2 f64; then one CarAcc (3 f64).
+    assert_eq!(bytes.len(), 16 + 8 + 4 * (3 * 8 + 1 + 2 * 8) + 8 + 24);
     assert_eq!(decode::<Wheels>(&bytes).unwrap(), w);
 }
 

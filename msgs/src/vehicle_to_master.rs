@@ -43,6 +43,7 @@ impl Message for Hello {
         Wheels {
             header: StepHeader::new(0, 0),
             wheels: self.initial_wheels.clone(),
+            cars: Vec::new(),
         }
         .check()
         .map_err(|e| match e {
@@ -73,11 +74,14 @@ pub struct Wheel {
     pub compliance_m_per_n: f64,
 }
 
-/// The answer to an `Advance`: one wheel state per wheelset.
+/// The answer to an `Advance`: one wheel state per wheelset, and the
+/// car-body accelerations of the predicted state (they become the committed
+/// step's when the master commits it, so a commit needs no answer).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Wheels {
     pub header: StepHeader,
     pub wheels: Vec<Wheel>,
+    pub cars: Vec<CarAcc>,
 }
 
 impl Message for Wheels {
@@ -99,7 +103,7 @@ impl Message for Wheels {
                 finite(Self::NAME, || format!("wheels[{j}].{name}"), v)?;
             }
         }
-        Ok(())
+        check_cars(Self::NAME, &self.cars)
     }
 }
 
@@ -109,23 +113,6 @@ pub struct CarAcc {
     pub centre_ms2: f64,
     pub front_ms2: f64,
     pub rear_ms2: f64,
-}
-
-/// The answer to a `Commit`: the car-body accelerations of the committed step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Committed {
-    pub header: StepHeader,
-    pub cars: Vec<CarAcc>,
-}
-
-impl Message for Committed {
-    const NAME: &'static str = "Committed";
-    fn protocol(&self) -> u32 {
-        self.header.protocol
-    }
-    fn check(&self) -> Result<(), WireError> {
-        check_cars(Self::NAME, &self.cars)
-    }
 }
 
 pub(crate) fn check_cars(what: &'static str, cars: &[CarAcc]) -> Result<(), WireError> {

@@ -9,7 +9,7 @@ use railcosim_bus::{self as bus, BusError};
 use railcosim_cli::{failed, BusArgs, CliError, ScenarioArgs};
 use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
 use railcosim_msgs::to_monitor::End;
-use railcosim_msgs::vehicle_to_master::{expect_count, CarAcc, Committed, Hello, Wheels};
+use railcosim_msgs::vehicle_to_master::{expect_count, Hello, Wheels};
 use railcosim_msgs::{decode, keys, StepHeader, PROTOCOL_VERSION};
 use std::time::{Duration, Instant};
 
@@ -54,7 +54,6 @@ fn run(a: Args) -> Result<(), CliError> {
     let end = bus::subscribe(&session, keys::end(&run_id)).map_err(failed)?;
     let hello_pub = bus::publisher(&session, keys::vehicle_hello(&run_id)).map_err(failed)?;
     let wheels_pub = bus::publisher(&session, keys::wheels(&run_id)).map_err(failed)?;
-    let committed_pub = bus::publisher(&session, keys::committed(&run_id)).map_err(failed)?;
     let mut live = bus::Liveliness::new(&session, &run_id).map_err(failed)?;
     // The token last: a peer that sees it already knows our subscriptions.
     let _token = bus::announce(&session, &run_id, "vehicle").map_err(failed)?;
@@ -153,6 +152,11 @@ fn run(a: Args) -> Result<(), CliError> {
                     &Wheels {
                         header: m.header,
                         wheels: wheels.iter().map(bus::wheel_to_wire).collect(),
+                        cars: vehicle
+                            .predicted_car_accelerations()
+                            .iter()
+                            .map(bus::car_to_wire)
+                            .collect(),
                     },
                 )
                 .map_err(failed)?;
@@ -174,24 +178,11 @@ fn run(a: Args) -> Result<(), CliError> {
                     );
                     continue;
                 }
-                let cars = vehicle.commit().map_err(|e| failed(anyhow!("{e}")))?;
+                // No answer: the master already has this step's car-body
+                // accelerations (they came with the wheels).
+                vehicle.commit().map_err(|e| failed(anyhow!("{e}")))?;
                 committed_step += 1;
                 predicted = None;
-                bus::put(
-                    &committed_pub,
-                    &Committed {
-                        header: m.header,
-                        cars: cars
-                            .iter()
-                            .map(|c| CarAcc {
-                                centre_ms2: c.centre_ms2,
-                                front_ms2: c.front_ms2,
-                                rear_ms2: c.rear_ms2,
-                            })
-                            .collect(),
-                    },
-                )
-                .map_err(failed)?;
             }
             _ => {}
         }

@@ -9,7 +9,7 @@
 
 use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
 use railcosim_msgs::master_to_vehicle::{Advance, Commit};
-use railcosim_msgs::vehicle_to_master::{expect_count, Committed, Hello, Wheel, Wheels};
+use railcosim_msgs::vehicle_to_master::{expect_count, CarAcc, Hello, Wheel, Wheels};
 use railcosim_msgs::{decode, encode, keys, Message, StepHeader, WireError};
 use std::time::{Duration, Instant};
 use zenoh::handlers::FifoChannelHandler;
@@ -226,6 +226,14 @@ pub fn wheel_to_wire(w: &WheelState) -> Wheel {
     }
 }
 
+pub fn car_to_wire(c: &CarAcceleration) -> CarAcc {
+    CarAcc {
+        centre_ms2: c.centre_ms2,
+        front_ms2: c.front_ms2,
+        rear_ms2: c.rear_ms2,
+    }
+}
+
 pub fn wheel_from_wire(w: &Wheel) -> WheelState {
     WheelState {
         x_m: w.x_m,
@@ -249,6 +257,8 @@ pub struct RemoteVehicle {
     timeout: Duration,
     committed_wheels: Vec<WheelState>,
     last_refusal: Option<String>,
+    /// Car-body accelerations that came with the last wheels.
+    predicted_cars: Vec<CarAcceleration>,
 }
 
 impl RemoteVehicle {
@@ -272,6 +282,7 @@ impl RemoteVehicle {
             timeout,
             committed_wheels: initial_wheels,
             last_refusal: None,
+            predicted_cars: Vec::new(),
         })
     }
 
@@ -322,7 +333,6 @@ impl RemoteVehicle {
                 let bytes = payload(&sample);
                 let check = match kind.as_str() {
                     "wheels" => decode::<Wheels>(&bytes).map(|_| ()),
-                    "committed" => decode::<Committed>(&bytes).map(|_| ()),
                     "hello" => decode::<Hello>(&bytes).map(|_| ()),
                     _ => Ok(()),
                 };
@@ -386,23 +396,29 @@ impl VehicleParticipant for RemoteVehicle {
         let w: Wheels = self.await_reply("wheels", header, |m: &Wheels| m.header)?;
         expect_count("Wheels", "wheels", w.wheels.len(), self.wheel_count())
             .map_err(|e| self.fail(e.to_string()))?;
-        Ok(w.wheels.iter().map(wheel_from_wire).collect())
-    }
-    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
-        let header = StepHeader::new(self.committed_step + 1, 0);
-        put(&self.commit, &Commit { header }).map_err(|e| self.fail(e.to_string()))?;
-        let c: Committed = self.await_reply("committed", header, |m: &Committed| m.header)?;
-        expect_count("Committed", "cars", c.cars.len(), self.car_count())
+        expect_count("Wheels", "cars", w.cars.len(), self.car_count())
             .map_err(|e| self.fail(e.to_string()))?;
-        self.committed_step += 1;
-        self.iteration = 0;
-        Ok(c.cars
+        self.predicted_cars = w
+            .cars
             .iter()
             .map(|c| CarAcceleration {
                 centre_ms2: c.centre_ms2,
                 front_ms2: c.front_ms2,
                 rear_ms2: c.rear_ms2,
             })
-            .collect())
+            .collect();
+        Ok(w.wheels.iter().map(wheel_from_wire).collect())
+    }
+    /// One-way: the vehicle commits on receipt (links are ordered, so it does
+    /// so before the next advance); the accelerations came with the wheels.
+    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
+        let header = StepHeader::new(self.committed_step + 1, 0);
+        if self.iteration == 0 {
+            return Err(self.fail(format!("commit of step {} without an advance", header.step)));
+        }
+        put(&self.commit, &Commit { header }).map_err(|e| self.fail(e.to_string()))?;
+        self.committed_step += 1;
+        self.iteration = 0;
+        Ok(std::mem::take(&mut self.predicted_cars))
     }
 }

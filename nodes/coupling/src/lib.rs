@@ -78,6 +78,11 @@ pub trait VehicleParticipant {
     /// under `contact_forces_n` (one per wheelset). Does not commit: the same
     /// request always gives the same answer.
     fn advance(&mut self, contact_forces_n: &[f64]) -> Result<Vec<WheelState>, ParticipantError>;
+    /// Car-body accelerations of the last prediction (what `commit` will
+    /// return); empty when there is none.
+    fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {
+        Vec::new()
+    }
     /// Make the last prediction the committed state; returns the car-body
     /// accelerations of the new step.
     fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError>;

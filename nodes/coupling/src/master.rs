@@ -232,11 +232,20 @@ impl<T: TrackParticipant> Master<T> {
         // track's last solve (made for those wheels).
         let mut cars = Vec::new();
         for v in self.vehicles.iter_mut() {
-            cars.extend(v.commit().map_err(|source| CouplingError::Participant {
+            let c = v.commit().map_err(|source| CouplingError::Participant {
                 step,
                 iteration: iterations,
                 source,
-            })?);
+            })?;
+            if c.len() != v.car_count() {
+                return Err(CouplingError::Shape {
+                    step,
+                    what: format!("the commit of {}", v.name()),
+                    got: c.len(),
+                    expected: v.car_count(),
+                });
+            }
+            cars.extend(c);
         }
         let track = self
             .track

@@ -155,6 +155,12 @@ impl<M: VehicleModel> VehicleParticipant for Participant<M> {
         self.pending = Some(next);
         Ok(wheels)
     }
+    fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {
+        self.pending
+            .as_ref()
+            .map(|p| self.model.car_accelerations(p))
+            .unwrap_or_default()
+    }
     fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
         let next = self.pending.take().ok_or_else(|| {
             ParticipantError::new(&self.name, VehicleError::NothingToCommit.to_string())
