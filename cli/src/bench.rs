@@ -365,10 +365,9 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
             .unwrap_or_default()
     );
     outln!(
-        "  bus overhead per step: {:.1} µs against 1.3 × iterations × round trip = {:.1} µs ({} step has iterations + 1 round trips: advance/wheels per iteration and commit/committed)",
+        "  bus overhead per step: {:.1} µs against 1.3 × iterations × round trip = {:.1} µs (a step is one advance/wheels round trip per iteration; the commit is one-way)",
         d.bus_overhead_per_step_us,
-        d.overhead_bound_us,
-        "each"
+        d.overhead_bound_us
     );
     Ok(d)
 }
