@@ -11,7 +11,7 @@ use railcosim_cli::{failed, BusArgs, CliError, ScenarioArgs};
 use railcosim_coupling::VehicleParticipant;
 use railcosim_msgs::master_to_vehicle::Welcome;
 use railcosim_msgs::to_monitor::{End, Step};
-use railcosim_msgs::vehicle_to_master::{CarAcc, Hello};
+use railcosim_msgs::vehicle_to_master::Hello;
 use railcosim_msgs::{decode, keys, StepHeader, WireError, PROTOCOL_VERSION};
 use std::time::{Duration, Instant};
 
@@ -108,15 +108,7 @@ fn run(a: Args) -> Result<(), CliError> {
                 let m = Step {
                     header: StepHeader::new(r.step, r.iterations as u32),
                     t_s: r.step as f64 * dt,
-                    cars: r
-                        .cars
-                        .iter()
-                        .map(|c| CarAcc {
-                            centre_ms2: c.centre_ms2,
-                            front_ms2: c.front_ms2,
-                            rear_ms2: c.rear_ms2,
-                        })
-                        .collect(),
+                    cars: r.cars.iter().map(bus::car_to_wire).collect(),
                     midspan_deflection_m: r.track.midspan_deflection_m,
                     midspan_acc_ms2: r.track.midspan_acc_ms2,
                     contact_forces_n: r.contact_forces_n.clone(),

@@ -234,6 +234,14 @@ pub fn car_to_wire(c: &CarAcceleration) -> CarAcc {
     }
 }
 
+pub fn car_from_wire(c: &CarAcc) -> CarAcceleration {
+    CarAcceleration {
+        centre_ms2: c.centre_ms2,
+        front_ms2: c.front_ms2,
+        rear_ms2: c.rear_ms2,
+    }
+}
+
 pub fn wheel_from_wire(w: &Wheel) -> WheelState {
     WheelState {
         x_m: w.x_m,
@@ -398,15 +406,7 @@ impl VehicleParticipant for RemoteVehicle {
             .map_err(|e| self.fail(e.to_string()))?;
         expect_count("Wheels", "cars", w.cars.len(), self.car_count())
             .map_err(|e| self.fail(e.to_string()))?;
-        self.predicted_cars = w
-            .cars
-            .iter()
-            .map(|c| CarAcceleration {
-                centre_ms2: c.centre_ms2,
-                front_ms2: c.front_ms2,
-                rear_ms2: c.rear_ms2,
-            })
-            .collect();
+        self.predicted_cars = w.cars.iter().map(car_from_wire).collect();
         Ok(w.wheels.iter().map(wheel_from_wire).collect())
     }
     /// One-way: the vehicle commits on receipt (links are ordered, so it does
