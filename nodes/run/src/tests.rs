@@ -178,3 +178,27 @@ fn wheel_compliance_speeds_up_the_coupling_without_changing_the_answer() {
         ) < 1e-5
     );
 }
+
+#[test]
+fn softer_bridge_supports_deflect_more_and_nonlinear_track_runs() {
+    // A smooth track isolates the bridge: the midspan deflection grows with
+    // the support flexibility γ_sup (the supports themselves settle).
+    let defl = |g: &str| {
+        let mut o = vec!["track.irregularity=smooth".to_string()];
+        if g != "0" {
+            o.push("bridge.support=elastic".into());
+            o.push(format!("bridge.support_ratio={g}"));
+        }
+        let o: Vec<&str> = o.iter().map(|s| s.as_str()).collect();
+        run(&short(&o)).bridge_midspan_max_deflection_m
+    };
+    let (d0, d1, d2) = (defl("0"), defl("0.5"), defl("2.0"));
+    assert!(d0 < d1 && d1 < d2, "{d0} < {d1} < {d2}");
+    // The load-stiffening track crosses and differs from the linear one.
+    let nl = run(&short(&[
+        "track.model=nonlinear",
+        "track.irregularity=smooth",
+    ]));
+    let li = run(&short(&["track.irregularity=smooth"]));
+    assert!(nl.sperling_wz > 0.0 && nl.sperling_wz != li.sperling_wz);
+}
