@@ -1,6 +1,9 @@
 //! Process-level tests of the `railcosim` binary: exit codes, error
 //! messages, JSON and CSV outputs, plots, determinism across processes.
 
+mod common;
+use common::{text, tmp};
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -9,17 +12,6 @@ fn railcosim(args: &[&str]) -> Output {
         .args(args)
         .output()
         .expect("railcosim runs")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("railcosim-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
 }
 
 /// Bad input: exit code 2, the cause named, no panic.

@@ -1,6 +1,9 @@
 //! Process-level tests of the distributed co-simulation: real nodes, real
 //! Zenoh sessions on loopback (ports picked free per test), real faults.
 
+mod common;
+use common::{text, tmp};
+
 use std::path::PathBuf;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -9,13 +12,6 @@ const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
 
 fn bin(name: &str) -> PathBuf {
     PathBuf::from(BIN).parent().unwrap().join(name)
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("railcosim-dtest-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn free_port() -> u16 {
@@ -58,10 +54,6 @@ fn long() -> Vec<String> {
     .iter()
     .map(|s| s.to_string())
     .collect()
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
 }
 
 fn summary(path: &std::path::Path) -> serde_json::Value {
