@@ -4,6 +4,8 @@
 #
 #   distributed.sh master  LISTEN_HOST:PORT         [scenario flags]   # the track-bridge node
 #   distributed.sh vehicle MASTER_HOST:PORT         [scenario flags]   # a vehicle node
+#       (CARS=1-5 distributed.sh vehicle ... : this node owns cars 1-5; start one per
+#        range, e.g. CARS=6-10 on another host; together they must cover the train once)
 #   distributed.sh monitor MASTER_HOST:PORT DT_S                       # the comfort monitor
 #   distributed.sh logger  MASTER_HOST:PORT                            # the logger
 #
@@ -28,7 +30,10 @@ case "$role" in
   master)
     if [ "${CONNECT:-0}" = 1 ]; then bus=(--connect "tcp/$where"); else bus=(--listen "tcp/$where"); fi
     exec $B/track-bridge-node --run-id "$RUN" "${bus[@]}" --wait-for comfort-monitor --summary-json "summary-$RUN.json" --progress "$@" ;;
-  vehicle) exec $B/vehicle-node --run-id "$RUN" --connect "tcp/$where" "$@" ;;
+  vehicle)
+    # Here --cars names the cars this node owns; the train's size is --train-cars.
+    v=(); for a in "$@"; do [ "$a" = --cars ] && a=--train-cars; v+=("$a"); done
+    exec $B/vehicle-node --run-id "$RUN" --connect "tcp/$where" --cars "${CARS:-all}" ${v[@]+"${v[@]}"} ;;
   monitor) exec $B/comfort-monitor --run-id "$RUN" --connect "tcp/$where" --dt "${1:?DT_S}" --verbose ;;
   logger)  exec $B/mcap-logger --run-id "$RUN" --connect "tcp/$where" ;;
   *) echo "unknown role $role" >&2; exit 2 ;;

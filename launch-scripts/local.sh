@@ -12,12 +12,14 @@ PORT=${PORT:-7447}
 EP=tcp/127.0.0.1:$PORT
 # The monitor needs the time step: the default scenario's (pass DT=... if you change it).
 DT=${DT:-4e-4}
+# For the vehicle node `--cars` names the cars it owns; the train's size is --train-cars.
+VARGS=(); for a in "$@"; do [ "$a" = --cars ] && a=--train-cars; VARGS+=("$a"); done
 trap 'kill $(jobs -p) 2>/dev/null || true' EXIT
 
 # The track-bridge node listens and runs the coupling master; it waits for the others.
 $B/track-bridge-node --run-id "$RUN" --listen "$EP" --wait-for comfort-monitor,mcap-logger --summary-json "summary-$RUN.json" --progress "$@" &
 MASTER=$!
-$B/vehicle-node      --run-id "$RUN" --connect "$EP" "$@" &
+$B/vehicle-node      --run-id "$RUN" --connect "$EP" ${VARGS[@]+"${VARGS[@]}"} &
 $B/comfort-monitor   --run-id "$RUN" --connect "$EP" --dt "$DT" --out "comfort-$RUN.json" &
 $B/mcap-logger       --run-id "$RUN" --connect "$EP" --out "logger-$RUN.json" &
 

@@ -56,6 +56,21 @@ fn long() -> Vec<String> {
     .collect()
 }
 
+/// The same flags for a vehicle node, whose `--cars` names the cars it owns:
+/// the train's size is `--train-cars` there.
+fn for_vehicle(flags: Vec<String>) -> Vec<String> {
+    flags
+        .into_iter()
+        .map(|f| {
+            if f == "--cars" {
+                "--train-cars".into()
+            } else {
+                f
+            }
+        })
+        .collect()
+}
+
 fn summary(path: &std::path::Path) -> serde_json::Value {
     let mut v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
@@ -161,7 +176,7 @@ fn nodes_started_in_any_order_give_the_same_result() {
     let json = dir.join("master.json");
     // The vehicle and the monitor first; the master last.
     let mut v = node_args(id, "--connect", &ep);
-    v.extend(short());
+    v.extend(for_vehicle(short()));
     let mut vehicle = spawn("vehicle-node", &v);
     let mut m = node_args(id, "--connect", &ep);
     m.extend([
@@ -273,7 +288,7 @@ fn a_lost_master_stops_a_standalone_vehicle() {
     t.extend(long());
     let mut master = spawn("track-bridge-node", &t);
     let mut v = node_args(id, "--connect", &ep);
-    v.extend(long());
+    v.extend(for_vehicle(long()));
     let vehicle = spawn("vehicle-node", &v);
     std::thread::sleep(Duration::from_millis(2000));
     master.kill().unwrap();
@@ -294,7 +309,7 @@ fn handshake_refused(vehicle_extra: &[&str], expect: &str) {
     t.extend(short());
     let master = spawn("track-bridge-node", &t);
     let mut v = node_args(&id, "--connect", &ep);
-    v.extend(short());
+    v.extend(for_vehicle(short()));
     v.extend(vehicle_extra.iter().map(|s| s.to_string()));
     let vehicle = spawn("vehicle-node", &v);
     let m = master.wait_with_output().unwrap();
@@ -334,7 +349,7 @@ fn malformed_payloads_are_refused_without_a_crash() {
     let master = spawn("track-bridge-node", &t);
     let mut v = node_args(id, "--connect", &em);
     v.extend(["--listen".into(), ev.clone()]);
-    v.extend(long());
+    v.extend(for_vehicle(long()));
     let vehicle = spawn("vehicle-node", &v);
     let mut mo = node_args(id, "--connect", &em);
     mo.extend([
@@ -366,7 +381,12 @@ fn malformed_payloads_are_refused_without_a_crash() {
     // Every node's subscriptions are known here once its token is (each
     // declares its token after its subscriptions).
     let mut live = railcosim_bus::Liveliness::new(&session, id).unwrap();
-    for n in ["track-bridge", "vehicle", "comfort-monitor", "mcap-logger"] {
+    for n in [
+        "track-bridge",
+        "vehicle-cars-1-3",
+        "comfort-monitor",
+        "mcap-logger",
+    ] {
         live.wait_for(n, Duration::from_secs(20)).unwrap();
     }
     // Wait until the run is under way (the first committed step is out).
@@ -388,15 +408,30 @@ fn malformed_payloads_are_refused_without_a_crash() {
     let mut wrong_version = advance.clone();
     wrong_version[0..4].copy_from_slice(&7u32.to_le_bytes());
     let payloads: Vec<(String, Vec<u8>)> = vec![
-        (format!("{keys}/master_to_vehicle/advance"), vec![1, 2, 3]),
-        (format!("{keys}/master_to_vehicle/advance"), wrong_version),
-        (format!("{keys}/master_to_vehicle/advance"), advance),
-        (format!("{keys}/master_to_vehicle/commit"), vec![0; 3]),
         (
-            format!("{keys}/vehicle_to_master/wheels"),
+            format!("{keys}/master_to_vehicle/cars-1-3/advance"),
+            vec![1, 2, 3],
+        ),
+        (
+            format!("{keys}/master_to_vehicle/cars-1-3/advance"),
+            wrong_version,
+        ),
+        (
+            format!("{keys}/master_to_vehicle/cars-1-3/advance"),
+            advance,
+        ),
+        (
+            format!("{keys}/master_to_vehicle/cars-1-3/commit"),
+            vec![0; 3],
+        ),
+        (
+            format!("{keys}/vehicle_to_master/cars-1-3/wheels"),
             vec![1, 0, 0, 0, 9],
         ),
-        (format!("{keys}/vehicle_to_master/committed"), vec![]),
+        (
+            format!("{keys}/vehicle_to_master/cars-1-3/committed"),
+            vec![],
+        ),
         (format!("{keys}/to_monitor/step"), vec![1, 0, 0, 0, 1, 2]),
         (format!("{keys}/control/end"), vec![9, 9, 9]),
     ];

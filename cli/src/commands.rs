@@ -33,6 +33,17 @@ pub struct RunArgs {
     /// strict lock-step only one node computes at a time.
     #[arg(long)]
     pub pin_core: Option<usize>,
+    /// Split the train over this many built-in vehicle nodes (contiguous
+    /// cars each, as even as possible); the summary is the same bits.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub vehicle_nodes: usize,
+    /// Start this command (through `sh -c`) as the vehicle instead of the
+    /// built-in vehicle node; repeat for several. `{run_id}`, `{connect}` and
+    /// `{scenario}` in it are replaced (also given as RAILCOSIM_RUN_ID,
+    /// RAILCOSIM_CONNECT, RAILCOSIM_SCENARIO); together the commands' vehicles
+    /// must own every car once.
+    #[arg(long, value_name = "COMMAND")]
+    pub vehicle_cmd: Vec<String>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,

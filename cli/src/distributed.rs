@@ -6,6 +6,7 @@ use crate::commands::{format_summary, RunArgs};
 use crate::CliError;
 use anyhow::{anyhow, Context};
 use railcosim_run::Summary;
+use railcosim_scenario::CarRange;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -32,7 +33,7 @@ fn node_binary(name: &str) -> anyhow::Result<PathBuf> {
 }
 
 struct Node {
-    name: &'static str,
+    name: String,
     child: Child,
     status: Option<std::process::ExitStatus>,
 }
@@ -100,41 +101,72 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
         v.extend(extra.iter().cloned());
         v
     };
-    let specs: Vec<(&'static str, Vec<String>, bool)> = vec![
-        ("track-bridge-node", master_args, true),
-        (
-            "vehicle-node",
-            connect(&["--scenario".into(), sc.clone()]),
-            true,
-        ),
-        (
-            "comfort-monitor",
-            connect(&[
-                "--dt".into(),
-                format!("{:e}", s.run.dt_s),
-                "--out".into(),
-                dir.join("comfort.json").to_string_lossy().into_owned(),
-            ]),
-            true,
-        ),
-        (
-            "mcap-logger",
-            connect(&[
-                "--out".into(),
-                dir.join("logger.json").to_string_lossy().into_owned(),
-            ]),
-            true,
-        ),
-    ];
-    let mut nodes: Vec<Node> = Vec::new();
-    for (name, args, _) in &specs {
+    let mut specs: Vec<(String, Command)> = Vec::new();
+    let node = |name: &str, args: Vec<String>| -> Result<(String, Command), CliError> {
         let bin = node_binary(name).map_err(CliError::Failed)?;
-        match Command::new(&bin)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .spawn()
-        {
+        let mut c = match a.pin_core {
+            Some(core) => {
+                let mut c = Command::new("taskset");
+                c.arg("-c").arg(core.to_string()).arg(&bin);
+                c
+            }
+            None => Command::new(&bin),
+        };
+        c.args(args);
+        Ok((name.to_string(), c))
+    };
+    specs.push(node("track-bridge-node", master_args)?);
+    if a.vehicle_cmd.is_empty() {
+        for r in split_train(s.train.cars, a.vehicle_nodes)? {
+            let (name, c) = node(
+                "vehicle-node",
+                connect(&[
+                    "--scenario".into(),
+                    sc.clone(),
+                    "--cars".into(),
+                    r.to_string(),
+                ]),
+            )?;
+            specs.push((format!("{name} (cars {r})"), c));
+        }
+    } else {
+        for cmd in &a.vehicle_cmd {
+            let line = cmd
+                .replace("{run_id}", &run_id)
+                .replace("{connect}", &endpoint)
+                .replace("{scenario}", &sc);
+            let mut c = Command::new("sh");
+            c.arg("-c")
+                .arg(&line)
+                .env("RAILCOSIM_RUN_ID", &run_id)
+                .env("RAILCOSIM_CONNECT", &endpoint)
+                .env("RAILCOSIM_SCENARIO", &sc);
+            specs.push((format!("vehicle command `{cmd}`"), c));
+        }
+    }
+    specs.push(node(
+        "comfort-monitor",
+        connect(&[
+            "--dt".into(),
+            format!("{:e}", s.run.dt_s),
+            "--out".into(),
+            dir.join("comfort.json").to_string_lossy().into_owned(),
+        ]),
+    )?);
+    specs.push(node(
+        "mcap-logger",
+        connect(&[
+            "--out".into(),
+            dir.join("logger.json").to_string_lossy().into_owned(),
+        ]),
+    )?);
+    let mut nodes: Vec<Node> = Vec::new();
+    for (name, mut cmd) in specs {
+        // The vehicle command's output is the user's to see; the nodes' stdout is not.
+        if !name.starts_with("vehicle command") {
+            cmd.stdout(Stdio::null());
+        }
+        match cmd.stdin(Stdio::null()).spawn() {
             Ok(child) => nodes.push(Node {
                 name,
                 child,
@@ -171,6 +203,15 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     };
     match outcome {
         Err(f) => {
+            // The master notices a failed participant too, and says which
+            // one and why: give it a moment to do so before stopping it.
+            let t0 = Instant::now();
+            while nodes[0].status.is_none() && t0.elapsed() < Duration::from_secs(2) {
+                if let Ok(Some(st)) = nodes[0].child.try_wait() {
+                    nodes[0].status = Some(st);
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
             stop_all(&mut nodes);
             Err(CliError::Failed(anyhow!(
                 "the distributed run failed: {f} (each node's own message is above)"
@@ -226,6 +267,26 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             Ok(())
         }
     }
+}
+
+/// The train's cars in `n` contiguous ranges, as even as possible.
+fn split_train(cars: usize, n: usize) -> Result<Vec<CarRange>, CliError> {
+    if n == 0 || n > cars {
+        return Err(CliError::BadInput(anyhow!(
+            "--vehicle-nodes {n}: must be between 1 and the train's {cars} cars"
+        )));
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut first = 1;
+    for i in 0..n {
+        let count = cars / n + usize::from(i < cars % n);
+        out.push(CarRange {
+            first,
+            last: first + count - 1,
+        });
+        first += count;
+    }
+    Ok(out)
 }
 
 fn describe(s: std::process::ExitStatus) -> String {

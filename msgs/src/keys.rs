@@ -5,25 +5,47 @@
 pub fn root(run_id: &str) -> String {
     format!("railcosim/{run_id}")
 }
-/// Vehicle → master: hello (handshake).
-pub fn vehicle_hello(run_id: &str) -> String {
-    format!("railcosim/{run_id}/vehicle_to_master/hello")
+/// Vehicle `vid` → master: hello (handshake). `vid` is one key chunk naming
+/// the vehicle participant, by default its cars (`cars-1-5`).
+pub fn vehicle_hello(run_id: &str, vid: &str) -> String {
+    format!("railcosim/{run_id}/vehicle_to_master/{vid}/hello")
 }
-/// Master → vehicle: handshake answer.
-pub fn vehicle_welcome(run_id: &str) -> String {
-    format!("railcosim/{run_id}/master_to_vehicle/welcome")
+/// Every vehicle's hello (the master's handshake subscription).
+pub fn vehicle_hello_all(run_id: &str) -> String {
+    format!("railcosim/{run_id}/vehicle_to_master/*/hello")
 }
-/// Master → vehicle: advance under these forces.
-pub fn advance(run_id: &str) -> String {
-    format!("railcosim/{run_id}/master_to_vehicle/advance")
+/// Master → vehicle `vid`: handshake answer.
+pub fn vehicle_welcome(run_id: &str, vid: &str) -> String {
+    format!("railcosim/{run_id}/master_to_vehicle/{vid}/welcome")
 }
-/// Master → vehicle: commit the last prediction.
-pub fn commit(run_id: &str) -> String {
-    format!("railcosim/{run_id}/master_to_vehicle/commit")
+/// Master → vehicle `vid`: advance under these forces.
+pub fn advance(run_id: &str, vid: &str) -> String {
+    format!("railcosim/{run_id}/master_to_vehicle/{vid}/advance")
 }
-/// Vehicle → master: predicted wheel states.
-pub fn wheels(run_id: &str) -> String {
-    format!("railcosim/{run_id}/vehicle_to_master/wheels")
+/// Master → vehicle `vid`: commit the last prediction.
+pub fn commit(run_id: &str, vid: &str) -> String {
+    format!("railcosim/{run_id}/master_to_vehicle/{vid}/commit")
+}
+/// Vehicle `vid` → master: predicted wheel states.
+pub fn wheels(run_id: &str, vid: &str) -> String {
+    format!("railcosim/{run_id}/vehicle_to_master/{vid}/wheels")
+}
+/// Everything the master sends vehicle `vid` (its subscription).
+pub fn to_vehicle(run_id: &str, vid: &str) -> String {
+    format!("railcosim/{run_id}/master_to_vehicle/{vid}/*")
+}
+/// Master's queryable: the resolved scenario as JSON (`ScenarioReply`), so
+/// a model in any language reads exactly the master's parameters.
+pub fn scenario(run_id: &str) -> String {
+    format!("railcosim/{run_id}/master/scenario")
+}
+/// The liveliness node name of vehicle `vid`.
+pub fn vehicle_node(vid: &str) -> String {
+    format!("vehicle-{vid}")
+}
+/// The default vehicle id of the cars `first..=last` (1-based).
+pub fn vehicle_id(first_car: usize, last_car: usize) -> String {
+    format!("cars-{first_car}-{last_car}")
 }
 /// Master → monitor and logger: one committed step.
 pub fn step(run_id: &str) -> String {
@@ -41,7 +63,7 @@ pub fn monitor_running(run_id: &str) -> String {
 pub fn monitor_summary(run_id: &str) -> String {
     format!("railcosim/{run_id}/monitor/summary")
 }
-/// Liveliness token of a node (`track-bridge`, `vehicle`, `comfort-monitor`, `mcap-logger`).
+/// Liveliness token of a node (`track-bridge`, `vehicle-<vid>`, `comfort-monitor`, `mcap-logger`).
 pub fn alive(run_id: &str, node: &str) -> String {
     format!("railcosim/{run_id}/alive/{node}")
 }
@@ -50,7 +72,7 @@ pub fn alive_all(run_id: &str) -> String {
     format!("railcosim/{run_id}/alive/*")
 }
 
-/// A run id is one key chunk: letters, digits, '-', '_'.
+/// A run id (or vehicle id) is one key chunk: letters, digits, '-', '_'.
 pub fn valid_run_id(run_id: &str) -> bool {
     !run_id.is_empty()
         && run_id.len() <= 64

@@ -17,7 +17,7 @@ pub mod vehicle_to_master;
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
 /// Version of this contract; a node that speaks another is refused at handshake.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Largest payload any message may have (bytes): 64 cars × 4 wheelsets is far below.
 pub const MAX_PAYLOAD_BYTES: usize = 1 << 20;
@@ -127,6 +127,18 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, WireError> {
     }
     m.check()?;
     Ok(m)
+}
+
+/// The `StepHeader` a per-step payload starts with, read without decoding
+/// the rest: lets a receiver tell a wrong answer to *its* request (a fault of
+/// the sender) from stray bytes.
+pub fn peek_header(bytes: &[u8]) -> Option<StepHeader> {
+    let b = bytes.get(0..16)?;
+    Some(StepHeader {
+        protocol: u32::from_le_bytes(b[0..4].try_into().ok()?),
+        step: u64::from_le_bytes(b[4..12].try_into().ok()?),
+        iteration: u32::from_le_bytes(b[12..16].try_into().ok()?),
+    })
 }
 
 pub(crate) fn finite(

@@ -112,8 +112,48 @@ fn run_ids_and_keys() {
     assert!(keys::valid_run_id("run-42_a"));
     assert!(!keys::valid_run_id("a/b") && !keys::valid_run_id("") && !keys::valid_run_id("*"));
     assert_eq!(
-        keys::advance("r1"),
-        "railcosim/r1/master_to_vehicle/advance"
+        keys::advance("r1", "cars-1-5"),
+        "railcosim/r1/master_to_vehicle/cars-1-5/advance"
     );
+    assert_eq!(keys::vehicle_id(6, 10), "cars-6-10");
+    assert!(keys::valid_run_id(&keys::vehicle_id(6, 10)));
     assert!(keys::alive("r1", "vehicle").starts_with(&keys::root("r1")));
+}
+
+#[test]
+fn hello_names_its_cars_and_refuses_car_zero() {
+    let w = Wheel {
+        x_m: -20.0,
+        w_m: 0.0,
+        v_ms: 0.0,
+        prescribed_force_n: None,
+        assumed_force_n: 1e5,
+        compliance_m_per_n: -1e-9,
+    };
+    let mut h = Hello {
+        protocol: PROTOCOL_VERSION,
+        scenario_digest: "0123456789abcdef".into(),
+        model: "test".into(),
+        first_car: 3,
+        cars: 1,
+        wheelsets: 4,
+        static_forces_n: vec![1e5; 4],
+        initial_wheels: vec![w; 4],
+    };
+    assert_eq!(decode::<Hello>(&encode(&h)).unwrap(), h);
+    // Layout of docs/protocol.md: u32 version, String digest (u64 len + 16
+    // bytes), String model (u64 + 4), then u32 first_car, u32 cars, u32 wheelsets.
+    let b = encode(&h);
+    let at = 4 + 8 + 16 + 8 + 4;
+    assert_eq!(&b[at..at + 12], &[3, 0, 0, 0, 1, 0, 0, 0, 4, 0, 0, 0]);
+    h.first_car = 0;
+    let e = decode::<Hello>(&encode(&h)).unwrap_err();
+    assert!(e.to_string().contains("first_car"), "{e}");
+}
+
+#[test]
+fn peek_header_reads_the_first_sixteen_bytes() {
+    let w = wheels();
+    assert_eq!(peek_header(&encode(&w)), Some(w.header));
+    assert_eq!(peek_header(&[1, 2, 3]), None);
 }

@@ -11,8 +11,11 @@ pub struct Hello {
     pub scenario_digest: String,
     /// Free text: `sks300`, `sprung-mass`, `python sprung-mass`, …
     pub model: String,
-    pub wheelsets: u32,
+    /// The train's car this vehicle starts with (1-based); it owns the cars
+    /// `first_car ..= first_car + cars - 1`.
+    pub first_car: u32,
     pub cars: u32,
+    pub wheelsets: u32,
     /// Contact forces at static equilibrium (N), one per wheelset.
     pub static_forces_n: Vec<f64>,
     /// Wheel states at step 0 (where the train starts).
@@ -25,6 +28,12 @@ impl Message for Hello {
         self.protocol
     }
     fn check(&self) -> Result<(), WireError> {
+        if self.first_car == 0 {
+            return Err(WireError::Malformed {
+                what: Self::NAME,
+                detail: "first_car is 0 (cars count from 1)".into(),
+            });
+        }
         expect_count(
             Self::NAME,
             "static_forces_n",

@@ -1,8 +1,9 @@
 //! track-bridge-node: the track-bridge subsystem and the coupling master.
-//! Waits for a vehicle's hello, checks protocol version, scenario digest and
-//! wheelset count, then drives the crossing step by step over the bus with the
-//! same loop as the in-process run, publishing every committed step to the
-//! comfort monitor and the logger, and the summary at the end.
+//! Answers scenario queries, waits for vehicle hellos until their cars cover
+//! the train exactly once (checking protocol version, scenario digest and
+//! counts of each), then drives the crossing step by step over the bus with
+//! the same loop as the in-process run, publishing every committed step to
+//! the comfort monitor and the logger, and the summary at the end.
 
 use anyhow::anyhow;
 use clap::Parser;
@@ -13,6 +14,7 @@ use railcosim_msgs::master_to_vehicle::Welcome;
 use railcosim_msgs::to_monitor::{End, Step};
 use railcosim_msgs::vehicle_to_master::Hello;
 use railcosim_msgs::{decode, keys, StepHeader, WireError, PROTOCOL_VERSION};
+use railcosim_scenario::Scenario;
 use std::time::{Duration, Instant};
 
 #[derive(Parser)]
@@ -55,44 +57,37 @@ fn run(a: Args) -> Result<(), CliError> {
     let s = a.scenario.load()?;
     let run_id = a.bus.run_id.clone();
     let session = bus::open(&a.bus.options()).map_err(|e| CliError::BadInput(e.into()))?;
-    let inbox = bus::subscribe(
-        &session,
-        format!("{}/vehicle_to_master/*", keys::root(&run_id)),
-    )
-    .map_err(failed)?;
-    let welcome = bus::publisher(&session, keys::vehicle_welcome(&run_id)).map_err(failed)?;
+    let hellos = bus::subscribe(&session, keys::vehicle_hello_all(&run_id)).map_err(failed)?;
+    let _scenario_q = bus::serve_scenario(&session, &run_id, scenario_reply(&s)).map_err(failed)?;
     let step_pub = bus::publisher(&session, keys::step(&run_id)).map_err(failed)?;
     let end_pub = bus::publisher(&session, keys::end(&run_id)).map_err(failed)?;
     let mut live = bus::Liveliness::new(&session, &run_id).map_err(failed)?;
     // The token last: a peer that sees it already knows our subscriptions.
     let _token = bus::announce(&session, &run_id, "track-bridge").map_err(failed)?;
 
+    let mut vehicle_nodes: Vec<String> = Vec::new();
     let result = (|| -> Result<railcosim_run::Outcome, CliError> {
-        let hello = handshake(
+        let vehicles = handshake(
             &s,
-            &inbox,
-            &welcome,
+            &session,
+            &run_id,
+            &hellos,
             Duration::from_secs_f64(a.startup_timeout_s),
+            Duration::from_secs_f64(a.step_timeout_s),
         )?;
+        drop(hellos);
         for node in &a.wait_for {
             live.wait_for(node, Duration::from_secs_f64(a.startup_timeout_s))
                 .map_err(failed)?;
         }
-        let wheels = hello
-            .initial_wheels
+        vehicle_nodes = vehicles
             .iter()
-            .map(bus::wheel_from_wire)
+            .map(|v| keys::vehicle_node(v.id()))
             .collect();
-        let vehicle = RemoteVehicle::new(
-            &session,
-            &run_id,
-            hello,
-            wheels,
-            inbox,
-            Duration::from_secs_f64(a.step_timeout_s),
-        )
-        .map_err(failed)?;
-        let vehicles: Vec<Box<dyn VehicleParticipant>> = vec![Box::new(vehicle)];
+        let vehicles: Vec<Box<dyn VehicleParticipant>> = vehicles
+            .into_iter()
+            .map(|v| Box::new(v) as Box<dyn VehicleParticipant>)
+            .collect();
         let clock = {
             let t0 = Instant::now();
             move || t0.elapsed().as_secs_f64()
@@ -151,7 +146,9 @@ fn run(a: Args) -> Result<(), CliError> {
             }
             // Give the others a moment to receive the end before the session closes.
             let t0 = Instant::now();
-            while live.is_alive("vehicle") && t0.elapsed() < Duration::from_secs(2) {
+            while vehicle_nodes.iter().any(|n| live.is_alive(n))
+                && t0.elapsed() < Duration::from_secs(2)
+            {
                 std::thread::sleep(Duration::from_millis(10));
             }
             Ok(())
@@ -174,59 +171,146 @@ fn run(a: Args) -> Result<(), CliError> {
     }
 }
 
-/// Wait for a hello, check it, answer welcome or refusal.
+/// What the scenario query answers: the resolved scenario, its digest (to
+/// echo in the hello), and the derived numbers an external model needs.
+fn scenario_reply(s: &Scenario) -> String {
+    serde_json::json!({
+        "protocol": PROTOCOL_VERSION,
+        "digest": s.digest(),
+        "scenario": s,
+        "derived": {
+            "cars": s.train.cars,
+            "wheelsets": 4 * s.train.cars,
+            "dt_s": s.run.dt_s,
+            "steps": s.run_steps(),
+            "speed_ms": s.run.speed_ms(),
+            "front_axle_start_m": s.front_axle_start_m(),
+            "axle_offsets_m": s.axle_offsets_m(),
+            "static_axle_load_n": s.static_axle_load_n(),
+        },
+    })
+    .to_string()
+}
+
+/// A vehicle that joined: who it is and which cars it owns.
+fn describe(vid: &str, h: &Hello) -> String {
+    format!(
+        "vehicle {vid} ({}, cars {}-{})",
+        h.model,
+        h.first_car,
+        h.first_car + h.cars.max(1) - 1
+    )
+}
+
+/// Wait for hellos until the vehicles' cars cover the train exactly once;
+/// welcome each that fits, refuse (and stop) on the first that does not.
+/// Returns the vehicles in train order.
 fn handshake(
-    s: &railcosim_scenario::Scenario,
-    inbox: &bus::Inbox,
-    welcome: &bus::ZPublisher<'_>,
+    s: &Scenario,
+    session: &bus::ZSession,
+    run_id: &str,
+    hellos: &bus::Inbox,
     timeout: Duration,
-) -> Result<Hello, CliError> {
+    step_timeout: Duration,
+) -> Result<Vec<RemoteVehicle>, CliError> {
+    let train = s.train.cars as u32;
+    let mut joined: Vec<RemoteVehicle> = Vec::new();
     let t0 = Instant::now();
-    loop {
+    let covered = |j: &[RemoteVehicle]| j.iter().map(|v| v.hello().cars).sum::<u32>();
+    while covered(&joined) < train {
         let left = timeout.saturating_sub(t0.elapsed());
         if left.is_zero() {
+            let mut owned = vec![false; train as usize];
+            for v in &joined {
+                let h = v.hello();
+                for c in h.first_car..h.first_car + h.cars {
+                    owned[c as usize - 1] = true;
+                }
+            }
+            let missing: Vec<String> = (1..=train)
+                .filter(|c| !owned[*c as usize - 1])
+                .map(|c| c.to_string())
+                .collect();
             return Err(failed(BusError::Timeout {
-                what: "a vehicle node's hello".into(),
+                what: format!(
+                    "vehicle nodes for cars {} of the {train}-car train",
+                    missing.join(",")
+                ),
                 seconds: timeout.as_secs_f64(),
             }));
         }
-        let sample = match inbox.recv_timeout(left.min(Duration::from_millis(200))) {
+        let sample = match hellos.recv_timeout(left.min(Duration::from_millis(200))) {
             Ok(Some(x)) => x,
             Ok(None) => continue,
             Err(e) => return Err(failed(anyhow!("bus closed: {e}"))),
         };
-        if bus::suffix(&sample) != "hello" {
+        let vid = bus::parent_chunk(&sample);
+        let welcome =
+            bus::publisher(session, keys::vehicle_welcome(run_id, &vid)).map_err(failed)?;
+        if joined.iter().any(|v| v.id() == vid) {
+            // A repeated hello (sent before our welcome arrived): welcome again.
+            bus::put(&welcome, &Welcome::accept()).map_err(failed)?;
             continue;
         }
-        let refuse = |reason: String| -> CliError {
-            let _ = bus::put(welcome, &Welcome::refuse(reason.clone()));
+        let refuse = |who: String, reason: String| -> CliError {
+            let _ = bus::put(&welcome, &Welcome::refuse(reason.clone()));
             std::thread::sleep(Duration::from_millis(100));
-            failed(anyhow!("refused the vehicle node: {reason}"))
+            failed(anyhow!("refused {who}: {reason}"))
         };
         let hello: Hello = match decode(&bus::payload(&sample)) {
             Ok(h) => h,
             Err(WireError::Version { got, expected, .. }) => {
-                return Err(refuse(format!(
-                    "protocol version {got}, the track-bridge node speaks {expected}"
-                )))
+                return Err(refuse(
+                    format!("vehicle {vid}"),
+                    format!("protocol version {got}, the track-bridge node speaks {expected}"),
+                ))
             }
-            Err(e) => return Err(refuse(format!("malformed hello: {e}"))),
+            Err(e) => {
+                return Err(refuse(
+                    format!("vehicle {vid}"),
+                    format!("malformed hello: {e}"),
+                ))
+            }
         };
+        let who = describe(&vid, &hello);
         if hello.scenario_digest != s.digest() {
-            return Err(refuse(format!(
+            return Err(refuse(who, format!(
                 "scenario digest {} differs from the track-bridge node's {} (the two were given different scenarios)",
                 hello.scenario_digest,
                 s.digest()
             )));
         }
-        let expected = 4 * s.train.cars;
-        if hello.wheelsets as usize != expected {
-            return Err(refuse(format!(
-                "{} wheelsets, the scenario has {expected}",
-                hello.wheelsets
-            )));
+        let last = hello.first_car as u64 + hello.cars as u64 - 1;
+        if hello.cars == 0 || last > train as u64 {
+            return Err(refuse(who, format!("cars outside the {train}-car train")));
         }
-        bus::put(welcome, &Welcome::accept()).map_err(failed)?;
-        return Ok(hello);
+        if hello.wheelsets != 4 * hello.cars {
+            return Err(refuse(
+                who,
+                format!(
+                    "{} wheelsets for {} cars (4 per car)",
+                    hello.wheelsets, hello.cars
+                ),
+            ));
+        }
+        if let Some(o) = joined.iter().find(|v| {
+            let h = v.hello();
+            hello.first_car < h.first_car + h.cars && h.first_car < hello.first_car + hello.cars
+        }) {
+            return Err(refuse(
+                who,
+                format!(
+                    "its cars overlap those of {} (each car must be owned once)",
+                    describe(o.id(), o.hello())
+                ),
+            ));
+        }
+        // Our subscription to its answers first, then the welcome.
+        let v = RemoteVehicle::new(session, run_id, &vid, hello, step_timeout).map_err(failed)?;
+        bus::put(&welcome, &Welcome::accept()).map_err(failed)?;
+        tracing::info!("{who} joined");
+        joined.push(v);
     }
+    joined.sort_by_key(|v| v.hello().first_car);
+    Ok(joined)
 }

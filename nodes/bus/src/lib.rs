@@ -7,10 +7,8 @@
 //! Everything here uses Zenoh's blocking API (`Wait`): the coupling is strict
 //! lock-step, so the nodes need no async runtime of their own.
 
-use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
-use railcosim_msgs::master_to_vehicle::{Advance, Commit};
-use railcosim_msgs::vehicle_to_master::{expect_count, CarAcc, Hello, Wheel, Wheels};
-use railcosim_msgs::{decode, encode, keys, Message, StepHeader, WireError};
+use railcosim_msgs::vehicle_to_master::{CarAcc, Wheel};
+use railcosim_msgs::{encode, keys, Message, WireError};
 use std::time::{Duration, Instant};
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -32,11 +30,26 @@ pub enum BusError {
     Lost { node: String, when: String },
     #[error("{0}")]
     Refused(String),
+    /// The master ended the run with a failure, or went away.
+    #[error("{0}")]
+    Stopped(String),
+    #[error("the vehicle model failed: {0}")]
+    Model(String),
 }
 
 pub use zenoh::pubsub::Publisher as ZPublisher;
 pub use zenoh::sample::Sample as ZSample;
 pub use zenoh::Session as ZSession;
+
+mod remote;
+mod scenario_query;
+mod serve;
+/// The interface a vehicle model implements, re-exported so that a vehicle
+/// node needs only this crate and `railcosim-msgs`.
+pub use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
+pub use remote::RemoteVehicle;
+pub use scenario_query::{fetch_scenario, serve_scenario, ScenarioQueryable};
+pub use serve::{serve_vehicle, VehicleIdentity};
 
 /// Declare this node's liveliness token; the node is alive while it is held.
 pub fn announce(
@@ -253,172 +266,9 @@ pub fn wheel_from_wire(w: &Wheel) -> WheelState {
     }
 }
 
-/// A vehicle node seen from the master: advance/commit over the bus.
-pub struct RemoteVehicle {
-    hello: Hello,
-    advance: Publisher<'static>,
-    commit: Publisher<'static>,
-    inbox: Inbox,
-    liveliness: Liveliness,
-    committed_step: u64,
-    iteration: u32,
-    timeout: Duration,
-    committed_wheels: Vec<WheelState>,
-    last_refusal: Option<String>,
-    /// Car-body accelerations that came with the last wheels.
-    predicted_cars: Vec<CarAcceleration>,
-}
-
-impl RemoteVehicle {
-    /// `inbox` subscribes `vehicle_to_master/*`; the hello was accepted.
-    pub fn new(
-        session: &Session,
-        run_id: &str,
-        hello: Hello,
-        initial_wheels: Vec<WheelState>,
-        inbox: Inbox,
-        timeout: Duration,
-    ) -> Result<Self, BusError> {
-        Ok(RemoteVehicle {
-            advance: publisher(session, keys::advance(run_id))?,
-            commit: publisher(session, keys::commit(run_id))?,
-            liveliness: Liveliness::new(session, run_id)?,
-            hello,
-            inbox,
-            committed_step: 0,
-            iteration: 0,
-            timeout,
-            committed_wheels: initial_wheels,
-            last_refusal: None,
-            predicted_cars: Vec::new(),
-        })
-    }
-
-    fn fail(&self, m: impl Into<String>) -> ParticipantError {
-        ParticipantError::new(format!("vehicle node ({})", self.hello.model), m.into())
-    }
-
-    /// Wait for a reply of kind `want` for `header`, watching the vehicle's liveliness.
-    fn await_reply<M: Message>(
-        &mut self,
-        want: &str,
-        header: StepHeader,
-        get: impl Fn(&M) -> StepHeader,
-    ) -> Result<M, ParticipantError> {
-        let t0 = Instant::now();
-        loop {
-            if !self.liveliness.is_alive("vehicle") {
-                return Err(self.fail(format!(
-                    "lost (its liveliness token went away) at step {}, iteration {}",
-                    header.step, header.iteration
-                )));
-            }
-            let left = self.timeout.saturating_sub(t0.elapsed());
-            if left.is_zero() {
-                let refused = self
-                    .last_refusal
-                    .as_ref()
-                    .map(|r| format!(" (last refused message: {r})"))
-                    .unwrap_or_default();
-                return Err(self.fail(format!(
-                    "no answer to step {}, iteration {} within {} s{refused}",
-                    header.step,
-                    header.iteration,
-                    self.timeout.as_secs_f64()
-                )));
-            }
-            let sample = match self
-                .inbox
-                .recv_timeout(left.min(Duration::from_millis(100)))
-            {
-                Ok(Some(s)) => s,
-                Ok(None) => continue,
-                Err(e) => return Err(self.fail(format!("bus closed: {e}"))),
-            };
-            let kind = suffix(&sample);
-            if kind != want {
-                // Not the awaited kind: still refuse it loudly if it is malformed.
-                let bytes = payload(&sample);
-                let check = match kind.as_str() {
-                    "wheels" => decode::<Wheels>(&bytes).map(|_| ()),
-                    "hello" => decode::<Hello>(&bytes).map(|_| ()),
-                    _ => Ok(()),
-                };
-                if let Err(e) = check {
-                    eprintln!(
-                        "track-bridge-node: refused a malformed {kind} at step {}: {e}",
-                        header.step
-                    );
-                    self.last_refusal = Some(e.to_string());
-                }
-                continue;
-            }
-            let m: M = match decode(&payload(&sample)) {
-                Ok(m) => m,
-                Err(e) => {
-                    // Refused, reported, and the wait goes on: a valid answer may still come.
-                    eprintln!(
-                        "track-bridge-node: refused a malformed {want} at step {}: {e}",
-                        header.step
-                    );
-                    self.last_refusal = Some(e.to_string());
-                    continue;
-                }
-            };
-            if get(&m) == header {
-                return Ok(m);
-            }
-            // A stale answer (an earlier iteration): skip it.
-        }
-    }
-}
-
-impl VehicleParticipant for RemoteVehicle {
-    /// The vehicle's own name (from its hello): the same as in-process.
-    fn name(&self) -> String {
-        self.hello.model.clone()
-    }
-    fn wheel_count(&self) -> usize {
-        self.hello.wheelsets as usize
-    }
-    fn car_count(&self) -> usize {
-        self.hello.cars as usize
-    }
-    fn static_contact_forces(&self) -> Vec<f64> {
-        self.hello.static_forces_n.clone()
-    }
-    fn committed_wheels(&self) -> Vec<WheelState> {
-        self.committed_wheels.clone()
-    }
-    fn advance(&mut self, forces: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
-        self.iteration += 1;
-        let header = StepHeader::new(self.committed_step + 1, self.iteration);
-        put(
-            &self.advance,
-            &Advance {
-                header,
-                contact_forces_n: forces.to_vec(),
-            },
-        )
-        .map_err(|e| self.fail(e.to_string()))?;
-        let w: Wheels = self.await_reply("wheels", header, |m: &Wheels| m.header)?;
-        expect_count("Wheels", "wheels", w.wheels.len(), self.wheel_count())
-            .map_err(|e| self.fail(e.to_string()))?;
-        expect_count("Wheels", "cars", w.cars.len(), self.car_count())
-            .map_err(|e| self.fail(e.to_string()))?;
-        self.predicted_cars = w.cars.iter().map(car_from_wire).collect();
-        Ok(w.wheels.iter().map(wheel_from_wire).collect())
-    }
-    /// One-way: the vehicle commits on receipt (links are ordered, so it does
-    /// so before the next advance); the accelerations came with the wheels.
-    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
-        let header = StepHeader::new(self.committed_step + 1, 0);
-        if self.iteration == 0 {
-            return Err(self.fail(format!("commit of step {} without an advance", header.step)));
-        }
-        put(&self.commit, &Commit { header }).map_err(|e| self.fail(e.to_string()))?;
-        self.committed_step += 1;
-        self.iteration = 0;
-        Ok(std::mem::take(&mut self.predicted_cars))
-    }
+/// The key chunk before the last (`.../vehicle_to_master/<vid>/hello` → `<vid>`).
+pub fn parent_chunk(s: &Sample) -> String {
+    let mut it = s.key_expr().as_str().rsplit('/');
+    it.next();
+    it.next().unwrap_or("").to_string()
 }

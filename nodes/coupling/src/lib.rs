@@ -78,6 +78,23 @@ pub trait VehicleParticipant {
     /// under `contact_forces_n` (one per wheelset). Does not commit: the same
     /// request always gives the same answer.
     fn advance(&mut self, contact_forces_n: &[f64]) -> Result<Vec<WheelState>, ParticipantError>;
+    /// Start an advance and return without its answer when the answer comes
+    /// from elsewhere (`None`), so the master can ask every vehicle before it
+    /// waits for any: vehicles in several processes then compute at once.
+    /// The default answers at once; the result is the same either way.
+    fn begin_advance(
+        &mut self,
+        contact_forces_n: &[f64],
+    ) -> Result<Option<Vec<WheelState>>, ParticipantError> {
+        self.advance(contact_forces_n).map(Some)
+    }
+    /// The answer to the advance that `begin_advance` started with `None`.
+    fn finish_advance(&mut self) -> Result<Vec<WheelState>, ParticipantError> {
+        Err(ParticipantError::new(
+            self.name(),
+            "finish_advance without a pending advance",
+        ))
+    }
     /// Car-body accelerations of the last prediction (what `commit` will
     /// return); empty when there is none.
     fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {

@@ -110,7 +110,13 @@ impl<T: TrackParticipant> Master<T> {
         iteration: usize,
     ) -> Result<Vec<WheelState>, CouplingError> {
         let step = self.step + 1;
-        let mut wheels = Vec::with_capacity(forces.len());
+        let err = |source| CouplingError::Participant {
+            step,
+            iteration,
+            source,
+        };
+        // Ask every vehicle first, then collect: remote vehicles work in parallel.
+        let mut answers = Vec::with_capacity(self.vehicles.len());
         let mut off = 0;
         for v in self.vehicles.iter_mut() {
             let n = v.wheel_count();
@@ -120,13 +126,16 @@ impl<T: TrackParticipant> Master<T> {
                 got: forces.len(),
                 expected: off + n,
             })?;
-            let w = v
-                .advance(part)
-                .map_err(|source| CouplingError::Participant {
-                    step,
-                    iteration,
-                    source,
-                })?;
+            answers.push(v.begin_advance(part).map_err(err)?);
+            off += n;
+        }
+        let mut wheels = Vec::with_capacity(forces.len());
+        for (v, a) in self.vehicles.iter_mut().zip(answers) {
+            let n = v.wheel_count();
+            let w = match a {
+                Some(w) => w,
+                None => v.finish_advance().map_err(err)?,
+            };
             if w.len() != n {
                 return Err(CouplingError::Shape {
                     step,
@@ -136,7 +145,6 @@ impl<T: TrackParticipant> Master<T> {
                 });
             }
             wheels.extend(w);
-            off += n;
         }
         Ok(wheels)
     }

@@ -302,11 +302,11 @@ pub fn drive(
     clock: &dyn Fn() -> f64,
 ) -> Result<Outcome, RunError> {
     let t0 = clock();
-    let vname = vehicles
-        .iter()
-        .map(|v| v.name())
-        .collect::<Vec<_>>()
-        .join(" + ");
+    // A train split over several participants of one model is still that
+    // model: consecutive equal names are one.
+    let mut names: Vec<String> = vehicles.iter().map(|v| v.name()).collect();
+    names.dedup();
+    let vname = names.join(" + ");
     let track = build_track(s, &vehicles)?;
     let initial: Vec<f64> = vehicles
         .iter()

@@ -12,6 +12,61 @@ use std::fmt;
 mod validate;
 pub use validate::ValidationIssue;
 
+/// The cars `first..=last` of the train (1-based) that one vehicle
+/// participant owns: a train can be split over processes by car.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CarRange {
+    pub first: usize,
+    pub last: usize,
+}
+
+impl CarRange {
+    /// The whole train of `s`.
+    pub fn all(s: &Scenario) -> Self {
+        CarRange {
+            first: 1,
+            last: s.train.cars,
+        }
+    }
+
+    pub fn count(&self) -> usize {
+        self.last + 1 - self.first
+    }
+
+    /// Index of the first wheelset in the train (0-based).
+    pub fn first_wheelset(&self) -> usize {
+        4 * (self.first - 1)
+    }
+
+    /// `A-B` or `A` (1-based, inclusive) or `all`, within a train of `cars`.
+    pub fn parse(text: &str, cars: usize) -> Result<Self, String> {
+        let bad =
+            || format!("--cars `{text}`: expected A-B or A with 1 <= A <= B <= {cars}, or `all`");
+        if text.trim() == "all" {
+            return Ok(CarRange {
+                first: 1,
+                last: cars,
+            });
+        }
+        let (a, b) = match text.split_once('-') {
+            Some((a, b)) => (a, b),
+            None => (text, text),
+        };
+        let first: usize = a.trim().parse().map_err(|_| bad())?;
+        let last: usize = b.trim().parse().map_err(|_| bad())?;
+        if first == 0 || first > last || last > cars {
+            return Err(bad());
+        }
+        Ok(CarRange { first, last })
+    }
+}
+
+impl fmt::Display for CarRange {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}-{}", self.first, self.last)
+    }
+}
+
 /// The paper's case (10 SKS300 cars, type-1 suspension, linear track, class 5,
 /// simply supported bridge, 300 km/h), embedded so that a fresh checkout runs
 /// without any file.
@@ -430,6 +485,11 @@ impl Scenario {
         (0..self.train.cars)
             .flat_map(|i| o.map(|x| o[0] - x + i as f64 * self.train.car_spacing_m))
             .collect()
+    }
+
+    /// Distance behind the train's leading wheelset (m) of the wheelsets of `cars`.
+    pub fn axle_offsets_of_m(&self, cars: CarRange) -> Vec<f64> {
+        self.axle_offsets_m()[cars.first_wheelset()..4 * cars.last].to_vec()
     }
 
     /// Leading wheelset to last wheelset (m).

@@ -23,7 +23,7 @@ pub use simple::{MovingForces, SprungMasses};
 pub use sks300::{Sks300Train, TrainState};
 
 use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
-use railcosim_scenario::{Scenario, VehicleKind};
+use railcosim_scenario::{CarRange, Scenario, VehicleKind};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VehicleError {
@@ -90,12 +90,14 @@ pub struct Kinematic {
 }
 
 impl Kinematic {
-    pub fn from_scenario(s: &Scenario) -> Self {
+    /// The wheelsets of `cars`; positions are those of the whole train, so a
+    /// split train puts every wheel where the unsplit one does, to the bit.
+    pub fn for_cars(s: &Scenario, cars: CarRange) -> Self {
         Kinematic {
             x_front0_m: s.front_axle_start_m(),
             speed_ms: s.run.speed_ms(),
             dt_s: s.run.dt_s,
-            offsets_m: s.axle_offsets_m(),
+            offsets_m: s.axle_offsets_of_m(cars),
         }
     }
 
@@ -172,14 +174,26 @@ impl<M: VehicleModel> VehicleParticipant for Participant<M> {
 
 /// The vehicle the scenario asks for, behind the participant interface.
 pub fn build(s: &Scenario) -> Result<Box<dyn VehicleParticipant>, VehicleError> {
+    build_cars(s, CarRange::all(s))
+}
+
+/// The scenario's vehicle model for the cars `cars` only. Cars are not
+/// coupled to each other, so the train split by car gives the same bits.
+pub fn build_cars(
+    s: &Scenario,
+    cars: CarRange,
+) -> Result<Box<dyn VehicleParticipant>, VehicleError> {
     Ok(match s.train.model {
-        VehicleKind::Sks300 => Box::new(Participant::new(Sks300Train::new(s)?, "vehicle sks300")),
+        VehicleKind::Sks300 => Box::new(Participant::new(
+            Sks300Train::for_cars(s, cars)?,
+            "vehicle sks300",
+        )),
         VehicleKind::MovingForce => Box::new(Participant::new(
-            MovingForces::new(s),
+            MovingForces::for_cars(s, cars),
             "vehicle moving-force",
         )),
         VehicleKind::SprungMass => Box::new(Participant::new(
-            SprungMasses::new(s)?,
+            SprungMasses::for_cars(s, cars)?,
             "vehicle sprung-mass",
         )),
     })

@@ -4,7 +4,7 @@ use crate::{check_forces, Kinematic, VehicleError, VehicleModel};
 use nalgebra::{DMatrix, DVector};
 use railcosim_coupling::{CarAcceleration, WheelState};
 use railcosim_dynamics::{Kinematics, LinearNewmark, Newmark};
-use railcosim_scenario::Scenario;
+use railcosim_scenario::{CarRange, Scenario};
 
 /// Constant vertical forces (the static axle loads) moving at the train speed.
 pub struct MovingForces {
@@ -15,9 +15,13 @@ pub struct MovingForces {
 
 impl MovingForces {
     pub fn new(s: &Scenario) -> Self {
+        Self::for_cars(s, CarRange::all(s))
+    }
+
+    pub fn for_cars(s: &Scenario, cars: CarRange) -> Self {
         MovingForces {
-            kinematic: Kinematic::from_scenario(s),
-            cars: s.train.cars,
+            kinematic: Kinematic::for_cars(s, cars),
+            cars: cars.count(),
             force_n: s.static_axle_load_n(),
         }
     }
@@ -86,6 +90,10 @@ pub struct SprungState {
 
 impl SprungMasses {
     pub fn new(s: &Scenario) -> Result<Self, VehicleError> {
+        Self::for_cars(s, CarRange::all(s))
+    }
+
+    pub fn for_cars(s: &Scenario, cars: CarRange) -> Result<Self, VehicleError> {
         let c = &s.train.car;
         let ms = c.body_mass_kg / 4.0 + c.bogie_mass_kg / 2.0;
         let mw = c.wheelset_mass_kg;
@@ -102,8 +110,8 @@ impl SprungMasses {
         let axle = LinearNewmark::new(m, cc, kk, scheme, s.run.dt_s)
             .map_err(|source| VehicleError::Integration { car: 0, source })?;
         Ok(SprungMasses {
-            kinematic: Kinematic::from_scenario(s),
-            cars: s.train.cars,
+            kinematic: Kinematic::for_cars(s, cars),
+            cars: cars.count(),
             sprung_mass_kg: ms,
             unsprung_mass_kg: mw,
             stiffness_n_per_m: k,

@@ -13,7 +13,7 @@ use railcosim_coupling::{CarAcceleration, WheelState};
 use railcosim_dynamics::{
     step_nonlinear, Internal, Kinematics, LinearNewmark, Newmark, NewtonSettings, NonlinearSystem,
 };
-use railcosim_scenario::Scenario;
+use railcosim_scenario::{CarRange, Scenario};
 
 pub const DOF: usize = 10;
 
@@ -225,6 +225,10 @@ pub struct Sks300Train {
 
 impl Sks300Train {
     pub fn new(s: &Scenario) -> Result<Self, VehicleError> {
+        Self::for_cars(s, CarRange::all(s))
+    }
+
+    pub fn for_cars(s: &Scenario, cars: CarRange) -> Result<Self, VehicleError> {
         let car = Car::new(s)?;
         let scheme = Newmark {
             beta: s.integration.newmark_beta,
@@ -254,8 +258,8 @@ impl Sks300Train {
         Ok(Sks300Train {
             compliance,
             car,
-            cars: s.train.cars,
-            kinematic: Kinematic::from_scenario(s),
+            cars: cars.count(),
+            kinematic: Kinematic::for_cars(s, cars),
             linear,
             scheme,
             newton: NewtonSettings {

@@ -356,3 +356,54 @@ fn moving_force_prescribes_the_static_load() {
         .iter()
         .all(|w| w.prescribed_force_n == Some(s.static_axle_load_n())));
 }
+
+#[test]
+fn a_train_split_by_car_gives_the_same_bits_as_the_whole() {
+    // Berg suspensions (type 3): the nonlinear path, where any shared state
+    // between cars would show.
+    let s = scenario(&["train.cars=4", "train.suspension=3"]);
+    let mut whole = build(&s).unwrap();
+    let ranges = [
+        CarRange { first: 1, last: 1 },
+        CarRange { first: 2, last: 4 },
+    ];
+    let mut parts: Vec<_> = ranges.iter().map(|r| build_cars(&s, *r).unwrap()).collect();
+    assert_eq!(parts[1].wheel_count(), 12);
+    assert_eq!(parts[1].car_count(), 3);
+    let joined = |p: &[Box<dyn VehicleParticipant>]| -> Vec<WheelState> {
+        p.iter().flat_map(|v| v.committed_wheels()).collect()
+    };
+    assert_eq!(joined(&parts), whole.committed_wheels());
+    let f0 = s.static_axle_load_n();
+    for step in 0..50 {
+        // Forces that differ by wheel and step.
+        let f: Vec<f64> = (0..16)
+            .map(|j| f0 * (1.0 + 0.05 * ((step * 16 + j) as f64 * 0.37).sin()))
+            .collect();
+        let w = whole.advance(&f).unwrap();
+        let mut wp = parts[0].advance(&f[..4]).unwrap();
+        wp.extend(parts[1].advance(&f[4..]).unwrap());
+        assert_eq!(wp, w, "step {step}");
+        let c = whole.commit().unwrap();
+        let mut cp = parts[0].commit().unwrap();
+        cp.extend(parts[1].commit().unwrap());
+        assert_eq!(cp, c);
+    }
+}
+
+#[test]
+fn car_ranges_parse_within_the_train() {
+    assert_eq!(
+        CarRange::parse("6-10", 10),
+        Ok(CarRange { first: 6, last: 10 })
+    );
+    assert_eq!(CarRange::parse("3", 10), Ok(CarRange { first: 3, last: 3 }));
+    assert_eq!(
+        CarRange::parse("all", 4),
+        Ok(CarRange { first: 1, last: 4 })
+    );
+    for bad in ["0-2", "5-3", "9-11", "x", "1-"] {
+        let e = CarRange::parse(bad, 10).unwrap_err();
+        assert!(e.contains(bad) && e.contains("<= 10"), "{e}");
+    }
+}

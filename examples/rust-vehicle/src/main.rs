@@ -1,0 +1,155 @@
+//! Template of a vehicle node in Rust: depends only on `railcosim-msgs` (the
+//! wire contract) and `railcosim-bus` (Zenoh plumbing and the protocol loop),
+//! not on railcosim's own vehicle models. Replace `MyVehicle`'s physics with
+//! yours; the rest (scenario query, handshake, advance/commit, end) is done by
+//! `railcosim_bus::serve_vehicle`.
+//!
+//! The model here is the simplest there is: constant forces (the static axle
+//! loads) moving at the train speed, i.e. the built-in `moving-force`
+//! vehicle, so that a test can check the template against it bit for bit.
+//!
+//!     rust-vehicle --run-id RUN --connect tcp/127.0.0.1:7447 [--cars 1-10]
+
+use anyhow::{anyhow, Context};
+use clap::Parser;
+use railcosim_bus::{
+    self as bus, BusOptions, CarAcceleration, ParticipantError, VehicleIdentity,
+    VehicleParticipant, WheelState,
+};
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "rust-vehicle", about = "railcosim vehicle node template")]
+struct Args {
+    #[arg(long)]
+    run_id: String,
+    /// The track-bridge node's endpoint, e.g. tcp/127.0.0.1:7447.
+    #[arg(long)]
+    connect: String,
+    /// The cars this node owns: A-B (1-based) or all.
+    #[arg(long, default_value = "all")]
+    cars: String,
+}
+
+/// Your model's state and parameters. Everything the master needs to know
+/// about it goes through the five methods of `VehicleParticipant`.
+struct MyVehicle {
+    /// Where each of this vehicle's wheelsets is at step n: x0 + v·n·dt − offset (m).
+    x_front0_m: f64,
+    speed_ms: f64,
+    dt_s: f64,
+    offsets_m: Vec<f64>,
+    cars: usize,
+    axle_load_n: f64,
+    /// Committed step, and the step of the last prediction.
+    committed: u64,
+    predicted: Option<u64>,
+}
+
+impl MyVehicle {
+    fn wheels_at(&self, step: u64) -> Vec<WheelState> {
+        self.offsets_m
+            .iter()
+            .map(|off| WheelState {
+                x_m: self.x_front0_m + self.speed_ms * (step as f64 * self.dt_s) - off,
+                // A prescribed force: the track applies it whatever the rail does.
+                prescribed_force_n: Some(self.axle_load_n),
+                assumed_force_n: self.axle_load_n,
+                ..WheelState::default()
+            })
+            .collect()
+    }
+}
+
+impl VehicleParticipant for MyVehicle {
+    fn name(&self) -> String {
+        "vehicle moving-force (rust template)".into()
+    }
+    fn wheel_count(&self) -> usize {
+        self.offsets_m.len()
+    }
+    fn car_count(&self) -> usize {
+        self.cars
+    }
+    fn static_contact_forces(&self) -> Vec<f64> {
+        vec![self.axle_load_n; self.wheel_count()]
+    }
+    fn committed_wheels(&self) -> Vec<WheelState> {
+        self.wheels_at(self.committed)
+    }
+    /// Predict step n+1 under these contact forces; must not change the
+    /// committed state (the master may ask again with other forces).
+    fn advance(&mut self, contact_forces_n: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
+        if contact_forces_n.len() != self.wheel_count() {
+            return Err(ParticipantError::new(self.name(), "wrong force count"));
+        }
+        self.predicted = Some(self.committed + 1);
+        Ok(self.wheels_at(self.committed + 1))
+    }
+    fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {
+        vec![CarAcceleration::default(); self.cars]
+    }
+    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
+        self.committed = self
+            .predicted
+            .take()
+            .ok_or_else(|| ParticipantError::new(self.name(), "commit without an advance"))?;
+        Ok(self.predicted_car_accelerations())
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let a = Args::parse();
+    let session = bus::open(&BusOptions {
+        run_id: a.run_id.clone(),
+        listen: vec![],
+        connect: vec![a.connect.clone()],
+        config_file: None,
+        lease_ms: 1000,
+    })?;
+    // The master's resolved scenario: parameters and derived geometry.
+    let reply = bus::fetch_scenario(&session, &a.run_id, Duration::from_secs(30))?;
+    let d = &reply["derived"];
+    let num = |k: &str| {
+        d[k].as_f64()
+            .ok_or_else(|| anyhow!("scenario reply: no {k}"))
+    };
+    let train = d["cars"].as_u64().context("scenario reply: no cars")? as usize;
+    let (first, last) = match a.cars.as_str() {
+        "all" => (1, train),
+        s => {
+            let (x, y) = s.split_once('-').unwrap_or((s, s));
+            (x.parse()?, y.parse()?)
+        }
+    };
+    if first == 0 || first > last || last > train {
+        return Err(anyhow!("--cars {}: outside the {train}-car train", a.cars));
+    }
+    let offsets: Vec<f64> = d["axle_offsets_m"]
+        .as_array()
+        .context("scenario reply: no axle_offsets_m")?
+        .iter()
+        .filter_map(|v| v.as_f64())
+        .collect();
+    let mut vehicle = MyVehicle {
+        x_front0_m: num("front_axle_start_m")?,
+        speed_ms: num("speed_ms")?,
+        dt_s: num("dt_s")?,
+        offsets_m: offsets[4 * (first - 1)..4 * last].to_vec(),
+        cars: last + 1 - first,
+        axle_load_n: num("static_axle_load_n")?,
+        committed: 0,
+        predicted: None,
+    };
+    let digest = reply["digest"]
+        .as_str()
+        .context("scenario reply: no digest")?;
+    let id = VehicleIdentity::new(
+        railcosim_msgs::keys::vehicle_id(first, last),
+        first as u32,
+        digest,
+    );
+    let steps = bus::serve_vehicle(&session, &a.run_id, &id, &mut vehicle)?;
+    eprintln!("rust-vehicle: {steps} steps");
+    Ok(())
+}
