@@ -21,8 +21,8 @@ $B/track-bridge-node --run-id "$RUN" --listen "$EP" --wait-for comfort-monitor,m
 MASTER=$!
 $B/vehicle-node      --run-id "$RUN" --connect "$EP" ${VARGS[@]+"${VARGS[@]}"} &
 $B/comfort-monitor   --run-id "$RUN" --connect "$EP" --dt "$DT" --out "comfort-$RUN.json" &
-$B/mcap-logger       --run-id "$RUN" --connect "$EP" --out "logger-$RUN.json" &
+$B/mcap-logger       --run-id "$RUN" --connect "$EP" --out "logs/$RUN.mcap" &
 
 wait $MASTER
 wait
-echo "summary: summary-$RUN.json, comfort monitor: comfort-$RUN.json, logger counts: logger-$RUN.json"
+echo "summary: summary-$RUN.json, comfort monitor: comfort-$RUN.json, log: logs/$RUN.mcap (railcosim inspect logs/$RUN.mcap)"

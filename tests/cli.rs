@@ -5,10 +5,10 @@ mod common;
 use common::{text, tmp};
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
 fn railcosim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_railcosim"))
+    common::cmd(env!("CARGO_BIN_EXE_railcosim"))
         .args(args)
         .output()
         .expect("railcosim runs")

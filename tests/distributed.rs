@@ -2,7 +2,7 @@
 //! Zenoh sessions on loopback (ports picked free per test), real faults.
 
 mod common;
-use common::{text, tmp};
+use common::{pids_with, text, tmp};
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Output, Stdio};
@@ -80,7 +80,7 @@ fn summary(path: &std::path::Path) -> serde_json::Value {
 }
 
 fn railcosim(args: &[String]) -> Output {
-    Command::new(BIN).args(args).output().unwrap()
+    common::cmd(BIN).args(args).output().unwrap()
 }
 
 fn run_summary(
@@ -104,22 +104,6 @@ fn run_summary(
     let out = railcosim(&args);
     assert!(out.status.success(), "{name}: {}", text(&out.stderr));
     summary(&json)
-}
-
-/// Processes whose command line contains `needle` (from /proc).
-fn pids_with(needle: &str) -> Vec<u32> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        if let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() {
-            if let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) {
-                let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-                if cmd.contains(needle) && pid != std::process::id() {
-                    out.push(pid);
-                }
-            }
-        }
-    }
-    out
 }
 
 fn signal(pid: u32, sig: &str) {
@@ -219,7 +203,7 @@ fn fault(node: &str, sig: &str, run_id: &str) {
         run_id.into(),
     ];
     args.extend(long());
-    let cli = Command::new(BIN)
+    let cli = common::cmd(BIN)
         .args(&args)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

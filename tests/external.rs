@@ -33,7 +33,7 @@ fn python_vehicle(extra: &str) -> String {
 }
 
 fn run(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().unwrap()
+    common::cmd(BIN).args(args).output().unwrap()
 }
 
 fn flags(s: &str) -> Vec<String> {

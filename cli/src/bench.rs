@@ -39,6 +39,10 @@ pub struct Distributed {
     pub coupling_iterations_mean: f64,
     pub in_process_step_us: f64,
     pub distributed_step_us: f64,
+    /// The same without the logger (`--no-log`).
+    pub distributed_no_log_step_us: f64,
+    /// What writing the log costs the master: with / without − 1.
+    pub logger_cost_fraction: f64,
     pub distributed_pinned_step_us: Option<f64>,
     pub payload_bytes: usize,
     pub raw_round_trip_median_us: f64,
@@ -292,7 +296,7 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
     let clock = crate::commands::wall_clock();
     let inproc = railcosim_run::run_in_process(s, false, &mut |_, _| {}, &clock)?.summary;
     let exe = std::env::current_exe()?;
-    let dist_run = |pin: bool| -> anyhow::Result<railcosim_run::Summary> {
+    let dist_run = |pin: bool, log: bool| -> anyhow::Result<railcosim_run::Summary> {
         let dir = std::env::temp_dir().join(format!("railcosim-bench-{}", std::process::id()));
         std::fs::create_dir_all(&dir)?;
         let json = dir.join(if pin { "pinned.json" } else { "spread.json" });
@@ -307,6 +311,11 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
         if pin {
             cmd.args(["--pin-core", "0"]);
         }
+        if log {
+            cmd.arg("--out").arg(dir.join("bench.mcap"));
+        } else {
+            cmd.arg("--no-log");
+        }
         let out = cmd.stdout(std::process::Stdio::null()).output()?;
         if !out.status.success() {
             anyhow::bail!(
@@ -316,8 +325,21 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
         }
         Ok(serde_json::from_str(&std::fs::read_to_string(&json)?)?)
     };
-    let spread = dist_run(false)?;
-    let pinned = dist_run(true).ok();
+    // With and without the logger, alternated (A B A B) so drift on a
+    // shared machine falls on both; the faster of each pair is kept.
+    let mut with_log: Vec<railcosim_run::Summary> = Vec::new();
+    let mut without: Vec<railcosim_run::Summary> = Vec::new();
+    for _ in 0..2 {
+        with_log.push(dist_run(false, true)?);
+        without.push(dist_run(false, false)?);
+    }
+    let fastest = |v: Vec<railcosim_run::Summary>| {
+        v.into_iter()
+            .min_by(|a, b| a.wall_time_s.total_cmp(&b.wall_time_s))
+            .expect("two runs")
+    };
+    let (spread, no_log) = (fastest(with_log), fastest(without));
+    let pinned = dist_run(true, true).ok();
     let wheels = 4 * s.train.cars;
     let payload = 16 + 8 + wheels * 41;
     let (rtt, p90) = raw_round_trip(payload, 2000, None)?;
@@ -328,6 +350,8 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
         coupling_iterations_mean: inproc.coupling_iterations_mean,
         in_process_step_us: per(&inproc),
         distributed_step_us: per(&spread),
+        distributed_no_log_step_us: per(&no_log),
+        logger_cost_fraction: per(&spread) / per(&no_log) - 1.0,
         distributed_pinned_step_us: pinned.as_ref().map(per),
         payload_bytes: payload,
         raw_round_trip_median_us: rtt,
@@ -351,6 +375,11 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
         "  distributed (spread):  {:9.1} µs/step  (RTF {:.2}); summary bit-identical to in-process",
         d.distributed_step_us,
         d.distributed_real_time_factor
+    );
+    outln!(
+        "  distributed, no log:   {:9.1} µs/step: the MCAP logger costs the master {:+.1}% (target ≤ 5%)",
+        d.distributed_no_log_step_us,
+        100.0 * d.logger_cost_fraction
     );
     if let Some(p) = d.distributed_pinned_step_us {
         outln!("  distributed (1 core):  {:9.1} µs/step", p);

@@ -4,13 +4,20 @@ use crate::plot::{self, Chart, Limit, Series};
 use crate::{CliError, ScenarioArgs};
 use anyhow::{Context, Result};
 use clap::Args;
+use railcosim_cli::record::{whole_train_id, Recorded, SharedLog};
+use railcosim_cli::runlog::{scenario_reply, RunLog};
+use railcosim_cli::step_message;
 use railcosim_cli::Progress;
 use railcosim_comfort::comfort_label;
+use railcosim_msgs::to_monitor::End;
+use railcosim_msgs::{encode, PROTOCOL_VERSION};
 use railcosim_run::Summary;
 use railcosim_scenario::Scenario;
 use railcosim_vehicle::rubber;
+use std::cell::RefCell;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 use std::time::Instant;
 
 #[derive(Args)]
@@ -44,9 +51,33 @@ pub struct RunArgs {
     /// must own every car once.
     #[arg(long, value_name = "COMMAND")]
     pub vehicle_cmd: Vec<String>,
+    /// Write the run's MCAP log here (default: logs/<run-id>.mcap).
+    #[arg(long)]
+    pub out: Option<String>,
+    /// Write no log (the distributed run then has no logger node).
+    #[arg(long)]
+    pub no_log: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+}
+
+impl RunArgs {
+    /// The run id: given, or run-<pid>.
+    pub fn run_id(&self) -> String {
+        self.run_id
+            .clone()
+            .unwrap_or_else(|| format!("run-{}", std::process::id()))
+    }
+
+    /// Where the log goes, unless --no-log.
+    pub fn log_path(&self, run_id: &str) -> Option<String> {
+        (!self.no_log).then(|| {
+            self.out
+                .clone()
+                .unwrap_or_else(|| format!("logs/{run_id}.mcap"))
+        })
+    }
 }
 
 pub fn wall_clock() -> impl Fn() -> f64 {
@@ -60,15 +91,70 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     }
     let s = a.scenario.load()?;
     let total = s.run_steps();
+    let run_id = a.run_id();
+    // The same log as the distributed run's: the wire messages the vehicle
+    // would exchange with the master, every step, the end.
+    let log: SharedLog = Rc::new(RefCell::new(match a.log_path(&run_id) {
+        Some(p) => Some(
+            RunLog::create(
+                Path::new(&p),
+                &run_id,
+                &scenario_reply(&s, a.scenario.scenario.as_deref(), &a.scenario.overrides()),
+            )
+            .map_err(CliError::Failed)?,
+        ),
+        None => None,
+    }));
+    let vehicle = railcosim_vehicle::build(&s)
+        .map_err(|e| CliError::BadInput(anyhow::anyhow!("vehicle: {e}")))?;
+    let vehicle =
+        Recorded::new(vehicle, &whole_train_id(&s), log.clone()).map_err(CliError::Failed)?;
     let mut progress = Progress::new(total, a.quiet);
     let clock = wall_clock();
-    let outcome = railcosim_run::run_in_process(
+    let mut log_error: Option<anyhow::Error> = None;
+    let dt = s.run.dt_s;
+    let result = railcosim_run::drive(
         &s,
+        vec![Box::new(vehicle)],
         a.csv.is_some(),
-        &mut |st, _| progress.update(st),
+        &mut |r, _| {
+            if let Some(l) = log.borrow_mut().as_mut() {
+                if log_error.is_none() {
+                    if let Err(e) = l.push("to_monitor/step", encode(&step_message(r, dt))) {
+                        log_error = Some(e);
+                    }
+                }
+            }
+            progress.update(r.step)
+        },
         &clock,
-    )
-    .map_err(|e| CliError::Failed(anyhow::Error::new(e).context("the run failed")))?;
+    );
+    let end = match &result {
+        Ok(o) => End {
+            protocol: PROTOCOL_VERSION,
+            ok: true,
+            steps: o.summary.steps,
+            reason: String::new(),
+            summary_json: serde_json::to_string_pretty(&o.summary).context("summary")?,
+        },
+        Err(e) => End {
+            protocol: PROTOCOL_VERSION,
+            ok: false,
+            steps: 0,
+            reason: e.to_string(),
+            summary_json: String::new(),
+        },
+    };
+    if let Some(mut l) = log.borrow_mut().take() {
+        l.push("control/end", encode(&end))
+            .map_err(CliError::Failed)?;
+        l.finish(end.ok).map_err(CliError::Failed)?;
+    }
+    if let Some(e) = log_error {
+        return Err(CliError::Failed(e.context("writing the log")));
+    }
+    let outcome =
+        result.map_err(|e| CliError::Failed(anyhow::Error::new(e).context("the run failed")))?;
     progress.finish();
     out!("{}", format_summary(&s, &outcome.summary));
     if let Some(p) = &a.summary_json {

@@ -50,10 +50,8 @@ fn stop_all(nodes: &mut [Node]) {
 
 pub fn run(a: RunArgs) -> Result<(), CliError> {
     let s = a.scenario.load()?;
-    let run_id = a
-        .run_id
-        .clone()
-        .unwrap_or_else(|| format!("run-{}", std::process::id()));
+    let run_id = a.run_id();
+    let log = a.log_path(&run_id);
     if !railcosim_msgs::keys::valid_run_id(&run_id) {
         return Err(CliError::BadInput(anyhow!(
             "bad --run-id `{run_id}`: use letters, digits, '-' and '_'"
@@ -83,7 +81,11 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
         "--summary-json".into(),
         summary_path.to_string_lossy().into_owned(),
         "--wait-for".into(),
-        "comfort-monitor,mcap-logger".into(),
+        if log.is_some() {
+            "comfort-monitor,mcap-logger".into()
+        } else {
+            "comfort-monitor".into()
+        },
     ];
     if let Some(c) = &a.csv {
         master_args.extend(["--csv".to_string(), c.clone()]);
@@ -153,13 +155,9 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
             dir.join("comfort.json").to_string_lossy().into_owned(),
         ]),
     )?);
-    specs.push(node(
-        "mcap-logger",
-        connect(&[
-            "--out".into(),
-            dir.join("logger.json").to_string_lossy().into_owned(),
-        ]),
-    )?);
+    if let Some(p) = &log {
+        specs.push(node("mcap-logger", connect(&["--out".into(), p.clone()]))?);
+    }
     let mut nodes: Vec<Node> = Vec::new();
     for (name, mut cmd) in specs {
         // The vehicle command's output is the user's to see; the nodes' stdout is not.

@@ -2,6 +2,8 @@
 //! exit codes.
 
 pub mod histories;
+pub mod record;
+pub mod runlog;
 
 use clap::Args;
 use railcosim_scenario::Scenario;
@@ -237,5 +239,23 @@ impl Progress {
     }
     pub fn finish(&self) {
         self.bar.finish_and_clear();
+    }
+}
+
+/// The `Step` message of a committed step (to the monitor and the logger).
+pub fn step_message(
+    r: &railcosim_coupling::StepReport,
+    dt_s: f64,
+) -> railcosim_msgs::to_monitor::Step {
+    railcosim_msgs::to_monitor::Step {
+        header: railcosim_msgs::StepHeader::new(r.step, r.iterations as u32),
+        t_s: r.step as f64 * dt_s,
+        cars: r.cars.iter().map(railcosim_bus::car_to_wire).collect(),
+        midspan_deflection_m: r.track.midspan_deflection_m,
+        midspan_acc_ms2: r.track.midspan_acc_ms2,
+        contact_forces_n: r.contact_forces_n.clone(),
+        coupling_residual: r.residual,
+        front_x_m: r.wheels.first().map(|w| w.x_m).unwrap_or(0.0),
+        front_irregularity_m: r.track.irregularity_front_m,
     }
 }

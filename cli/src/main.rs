@@ -25,6 +25,7 @@ macro_rules! out {
 mod bench;
 mod commands;
 mod distributed;
+mod logcmd;
 mod plot;
 
 use clap::{Parser, Subcommand};
@@ -70,6 +71,16 @@ enum Command {
     },
     /// Benchmark: wall time per coupled step and real-time factor, by cars and rail length.
     Bench(bench::BenchArgs),
+    /// What a log holds: channels, counts, time span, summary, complete or not.
+    Inspect(logcmd::InspectArgs),
+    /// Are two logs the same run, message for message; where do they first differ.
+    Diff(logcmd::DiffArgs),
+    /// Re-run one node against a log's recorded inputs and compare its outputs bit for bit.
+    Replay(logcmd::ReplayArgs),
+    /// Rewrite a truncated log (a killed logger) into a finished MCAP file.
+    Recover(logcmd::RecoverArgs),
+    /// The log's plot channels as CSV files.
+    Export(logcmd::ExportArgs),
     /// The echo end of the bench's raw Zenoh round trip (internal).
     #[command(hide = true)]
     BenchEcho(bench::EchoArgs),
@@ -85,6 +96,11 @@ fn main() -> ExitCode {
         Command::ValidateScenario { file, set } => commands::validate(&file, &set),
         Command::Bench(a) => bench::bench(a),
         Command::BenchEcho(a) => bench::echo(a),
+        Command::Inspect(a) => logcmd::inspect(a),
+        Command::Diff(a) => logcmd::diff(a),
+        Command::Replay(a) => logcmd::replay(a),
+        Command::Recover(a) => logcmd::recover(a),
+        Command::Export(a) => logcmd::export(a),
     };
     railcosim_cli::exit_with(result)
 }

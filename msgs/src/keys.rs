@@ -39,6 +39,15 @@ pub fn to_vehicle(run_id: &str, vid: &str) -> String {
 pub fn scenario(run_id: &str) -> String {
     format!("railcosim/{run_id}/master/scenario")
 }
+/// Master → logger: a message the master accepted from a vehicle, relayed
+/// byte for byte (`relay/vehicle_to_master/<vid>/<kind>`).
+pub fn relay(run_id: &str, key_below_root: &str) -> String {
+    format!("railcosim/{run_id}/relay/{key_below_root}")
+}
+/// Logger → master: the log is written and closed (UTF-8 JSON `{"steps": n, …}`).
+pub fn logger_done(run_id: &str) -> String {
+    format!("railcosim/{run_id}/logger/done")
+}
 /// The liveliness node name of vehicle `vid`.
 pub fn vehicle_node(vid: &str) -> String {
     format!("vehicle-{vid}")

@@ -15,6 +15,9 @@ pub struct Step {
     pub midspan_acc_ms2: f64,
     pub contact_forces_n: Vec<f64>,
     pub coupling_residual: f64,
+    /// Position (m) and irregularity (m) under the leading wheelset.
+    pub front_x_m: f64,
+    pub front_irregularity_m: f64,
 }
 
 impl Message for Step {
@@ -38,6 +41,12 @@ impl Message for Step {
         for (j, f) in self.contact_forces_n.iter().enumerate() {
             finite(Self::NAME, || format!("contact_forces_n[{j}]"), *f)?;
         }
+        finite(Self::NAME, || "front_x_m".into(), self.front_x_m)?;
+        finite(
+            Self::NAME,
+            || "front_irregularity_m".into(),
+            self.front_irregularity_m,
+        )?;
         Ok(())
     }
 }

@@ -16,3 +16,29 @@ pub fn tmp(name: &str) -> PathBuf {
 pub fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
+
+/// A command for one of our binaries, run from a scratch directory: runs
+/// write their logs to ./logs, which must not land in the source tree.
+pub fn cmd(bin: impl AsRef<std::ffi::OsStr>) -> std::process::Command {
+    let d = std::env::temp_dir().join("railcosim-test-cwd");
+    std::fs::create_dir_all(&d).unwrap();
+    let mut c = std::process::Command::new(bin);
+    c.current_dir(d);
+    c
+}
+
+/// Processes whose command line contains `needle` (from /proc), not this one.
+pub fn pids_with(needle: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        if let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() {
+            if let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) {
+                let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+                if cmd.contains(needle) && pid != std::process::id() {
+                    out.push(pid);
+                }
+            }
+        }
+    }
+    out
+}

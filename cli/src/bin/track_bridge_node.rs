@@ -11,9 +11,9 @@ use railcosim_bus::{self as bus, BusError, RemoteVehicle};
 use railcosim_cli::{failed, BusArgs, CliError, ScenarioArgs};
 use railcosim_coupling::VehicleParticipant;
 use railcosim_msgs::master_to_vehicle::Welcome;
-use railcosim_msgs::to_monitor::{End, Step};
+use railcosim_msgs::to_monitor::End;
 use railcosim_msgs::vehicle_to_master::Hello;
-use railcosim_msgs::{decode, keys, StepHeader, WireError, PROTOCOL_VERSION};
+use railcosim_msgs::{decode, keys, WireError, PROTOCOL_VERSION};
 use railcosim_scenario::Scenario;
 use std::time::{Duration, Instant};
 
@@ -58,7 +58,16 @@ fn run(a: Args) -> Result<(), CliError> {
     let run_id = a.bus.run_id.clone();
     let session = bus::open(&a.bus.options()).map_err(|e| CliError::BadInput(e.into()))?;
     let hellos = bus::subscribe(&session, keys::vehicle_hello_all(&run_id)).map_err(failed)?;
-    let _scenario_q = bus::serve_scenario(&session, &run_id, scenario_reply(&s)).map_err(failed)?;
+    let reply = railcosim_cli::runlog::scenario_reply(
+        &s,
+        a.scenario.scenario.as_deref(),
+        &a.scenario.overrides(),
+    );
+    let _scenario_q = bus::serve_scenario(&session, &run_id, reply).map_err(failed)?;
+    // A logger hears the master only (peers do not forward): the master
+    // relays what it accepted from the vehicles, in the order it used it.
+    let relay = a.wait_for.iter().any(|n| n == "mcap-logger");
+    let logger_done = bus::subscribe(&session, keys::logger_done(&run_id)).map_err(failed)?;
     let step_pub = bus::publisher(&session, keys::step(&run_id)).map_err(failed)?;
     let end_pub = bus::publisher(&session, keys::end(&run_id)).map_err(failed)?;
     let mut live = bus::Liveliness::new(&session, &run_id).map_err(failed)?;
@@ -67,6 +76,11 @@ fn run(a: Args) -> Result<(), CliError> {
 
     let mut vehicle_nodes: Vec<String> = Vec::new();
     let result = (|| -> Result<railcosim_run::Outcome, CliError> {
+        // The others first, so that a logger sees the handshake too.
+        for node in &a.wait_for {
+            live.wait_for(node, Duration::from_secs_f64(a.startup_timeout_s))
+                .map_err(failed)?;
+        }
         let vehicles = handshake(
             &s,
             &session,
@@ -74,12 +88,9 @@ fn run(a: Args) -> Result<(), CliError> {
             &hellos,
             Duration::from_secs_f64(a.startup_timeout_s),
             Duration::from_secs_f64(a.step_timeout_s),
+            relay,
         )?;
         drop(hellos);
-        for node in &a.wait_for {
-            live.wait_for(node, Duration::from_secs_f64(a.startup_timeout_s))
-                .map_err(failed)?;
-        }
         vehicle_nodes = vehicles
             .iter()
             .map(|v| keys::vehicle_node(v.id()))
@@ -100,15 +111,7 @@ fn run(a: Args) -> Result<(), CliError> {
             vehicles,
             a.csv.is_some(),
             &mut |r, _| {
-                let m = Step {
-                    header: StepHeader::new(r.step, r.iterations as u32),
-                    t_s: r.step as f64 * dt,
-                    cars: r.cars.iter().map(bus::car_to_wire).collect(),
-                    midspan_deflection_m: r.track.midspan_deflection_m,
-                    midspan_acc_ms2: r.track.midspan_acc_ms2,
-                    contact_forces_n: r.contact_forces_n.clone(),
-                    coupling_residual: r.residual,
-                };
+                let m = railcosim_cli::step_message(r, dt);
                 if publish_error.is_none() {
                     if let Err(e) = bus::put(&step_pub, &m) {
                         publish_error = Some(e);
@@ -138,6 +141,10 @@ fn run(a: Args) -> Result<(), CliError> {
                 summary_json: json.clone(),
             };
             bus::put(&end_pub, &end).map_err(failed)?;
+            if relay {
+                // Nothing lost: the run is over when the logger has written it all.
+                wait_logger(&logger_done, outcome.summary.steps, &mut live)?;
+            }
             if let Some(p) = &a.summary_json {
                 std::fs::write(p, json + "\n").map_err(|e| failed(anyhow!("writing {p}: {e}")))?;
             }
@@ -171,27 +178,6 @@ fn run(a: Args) -> Result<(), CliError> {
     }
 }
 
-/// What the scenario query answers: the resolved scenario, its digest (to
-/// echo in the hello), and the derived numbers an external model needs.
-fn scenario_reply(s: &Scenario) -> String {
-    serde_json::json!({
-        "protocol": PROTOCOL_VERSION,
-        "digest": s.digest(),
-        "scenario": s,
-        "derived": {
-            "cars": s.train.cars,
-            "wheelsets": 4 * s.train.cars,
-            "dt_s": s.run.dt_s,
-            "steps": s.run_steps(),
-            "speed_ms": s.run.speed_ms(),
-            "front_axle_start_m": s.front_axle_start_m(),
-            "axle_offsets_m": s.axle_offsets_m(),
-            "static_axle_load_n": s.static_axle_load_n(),
-        },
-    })
-    .to_string()
-}
-
 /// A vehicle that joined: who it is and which cars it owns.
 fn describe(vid: &str, h: &Hello) -> String {
     format!(
@@ -212,6 +198,7 @@ fn handshake(
     hellos: &bus::Inbox,
     timeout: Duration,
     step_timeout: Duration,
+    relay: bool,
 ) -> Result<Vec<RemoteVehicle>, CliError> {
     let train = s.train.cars as u32;
     let mut joined: Vec<RemoteVehicle> = Vec::new();
@@ -306,11 +293,40 @@ fn handshake(
             ));
         }
         // Our subscription to its answers first, then the welcome.
-        let v = RemoteVehicle::new(session, run_id, &vid, hello, step_timeout).map_err(failed)?;
+        let v = RemoteVehicle::new(session, run_id, &vid, hello, step_timeout, relay)
+            .map_err(failed)?;
         bus::put(&welcome, &Welcome::accept()).map_err(failed)?;
         tracing::info!("{who} joined");
         joined.push(v);
     }
     joined.sort_by_key(|v| v.hello().first_car);
     Ok(joined)
+}
+
+/// Wait for the logger's confirmation that it wrote every step and closed its file.
+fn wait_logger(done: &bus::Inbox, steps: u64, live: &mut bus::Liveliness) -> Result<(), CliError> {
+    let t0 = Instant::now();
+    loop {
+        if let Ok(Some(s)) = done.recv_timeout(Duration::from_millis(100)) {
+            let v: serde_json::Value = serde_json::from_slice(&bus::payload(&s))
+                .map_err(|e| failed(anyhow!("malformed logger confirmation: {e}")))?;
+            let written = v["steps"].as_u64().unwrap_or(0);
+            if written != steps {
+                return Err(failed(anyhow!(
+                    "the logger wrote {written} steps of {steps}"
+                )));
+            }
+            return Ok(());
+        }
+        if !live.is_alive("mcap-logger") {
+            return Err(failed(anyhow!(
+                "mcap-logger lost before it confirmed the log"
+            )));
+        }
+        if t0.elapsed() > Duration::from_secs(60) {
+            return Err(failed(anyhow!(
+                "the logger did not confirm the log within 60 s"
+            )));
+        }
+    }
 }

@@ -49,7 +49,7 @@ mod serve;
 pub use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
 pub use remote::RemoteVehicle;
 pub use scenario_query::{fetch_scenario, serve_scenario, ScenarioQueryable};
-pub use serve::{serve_vehicle, VehicleIdentity};
+pub use serve::{hello_of, serve_vehicle, wheels_of, VehicleIdentity};
 
 /// Declare this node's liveliness token; the node is alive while it is held.
 pub fn announce(
@@ -151,6 +151,16 @@ pub type Inbox = Subscriber<FifoChannelHandler<Sample>>;
 
 pub fn subscribe(s: &Session, key: String) -> Result<Inbox, BusError> {
     s.declare_subscriber(key).wait().map_err(z)
+}
+
+/// A subscriber that hands every sample to `f` on Zenoh's own thread (no
+/// queue that could fill and block the publishers).
+pub fn subscribe_callback(
+    s: &Session,
+    key: String,
+    f: impl Fn(Sample) + Send + Sync + 'static,
+) -> Result<Subscriber<()>, BusError> {
+    s.declare_subscriber(key).callback(f).wait().map_err(z)
 }
 
 /// The last key chunk of a sample (`.../wheels` → `wheels`).

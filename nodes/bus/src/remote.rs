@@ -29,6 +29,8 @@ pub struct RemoteVehicle {
     pending: Option<StepHeader>,
     /// Car-body accelerations that came with the last wheels.
     predicted_cars: Vec<CarAcceleration>,
+    /// Relays every accepted wheels message to the logger, byte for byte.
+    relay: Option<Publisher<'static>>,
 }
 
 impl RemoteVehicle {
@@ -41,7 +43,19 @@ impl RemoteVehicle {
         vid: &str,
         hello: Hello,
         timeout: Duration,
+        relay: bool,
     ) -> Result<Self, BusError> {
+        let relay = if relay {
+            let below = format!("vehicle_to_master/{vid}");
+            let hp = publisher(session, keys::relay(run_id, &format!("{below}/hello")))?;
+            put(&hp, &hello)?;
+            Some(publisher(
+                session,
+                keys::relay(run_id, &format!("{below}/wheels")),
+            )?)
+        } else {
+            None
+        };
         let committed_wheels = hello.initial_wheels.iter().map(wheel_from_wire).collect();
         Ok(RemoteVehicle {
             vid: vid.to_string(),
@@ -60,6 +74,7 @@ impl RemoteVehicle {
             last_refusal: None,
             pending: None,
             predicted_cars: Vec::new(),
+            relay,
         })
     }
 
@@ -163,6 +178,9 @@ impl RemoteVehicle {
             expect_count(Wheels::NAME, "wheels", w.wheels.len(), self.wheel_count())
                 .map_err(wrong)?;
             expect_count(Wheels::NAME, "cars", w.cars.len(), self.car_count()).map_err(wrong)?;
+            if let Some(r) = &self.relay {
+                crate::put_raw(r, bytes).map_err(|e| self.fail(e.to_string()))?;
+            }
             return Ok(w);
         }
     }

@@ -42,6 +42,41 @@ impl VehicleIdentity {
     }
 }
 
+/// The hello a vehicle sends: who it is and what it was built from.
+pub fn hello_of(id: &VehicleIdentity, vehicle: &dyn VehicleParticipant) -> Hello {
+    Hello {
+        protocol: id.protocol,
+        scenario_digest: id.scenario_digest.clone(),
+        model: vehicle.name(),
+        first_car: id.first_car,
+        cars: vehicle.car_count() as u32,
+        wheelsets: vehicle.wheel_count() as u32,
+        static_forces_n: vehicle.static_contact_forces(),
+        initial_wheels: vehicle
+            .committed_wheels()
+            .iter()
+            .map(wheel_to_wire)
+            .collect(),
+    }
+}
+
+/// The wheels message answering an advance (`header`) with a prediction.
+pub fn wheels_of(
+    header: StepHeader,
+    wheels: &[railcosim_coupling::WheelState],
+    vehicle: &dyn VehicleParticipant,
+) -> Wheels {
+    Wheels {
+        header,
+        wheels: wheels.iter().map(wheel_to_wire).collect(),
+        cars: vehicle
+            .predicted_car_accelerations()
+            .iter()
+            .map(car_to_wire)
+            .collect(),
+    }
+}
+
 /// Serve `vehicle` in run `run_id` until the master ends it; returns the
 /// number of committed steps.
 pub fn serve_vehicle(
@@ -64,20 +99,7 @@ pub fn serve_vehicle(
     // The token last: a peer that sees it already knows our subscriptions.
     let _token = announce(session, run_id, &keys::vehicle_node(&id.vid))?;
 
-    let hello = Hello {
-        protocol: id.protocol,
-        scenario_digest: id.scenario_digest.clone(),
-        model: vehicle.name(),
-        first_car: id.first_car,
-        cars: vehicle.car_count() as u32,
-        wheelsets: vehicle.wheel_count() as u32,
-        static_forces_n: vehicle.static_contact_forces(),
-        initial_wheels: vehicle
-            .committed_wheels()
-            .iter()
-            .map(wheel_to_wire)
-            .collect(),
-    };
+    let hello = hello_of(id, vehicle);
     // Handshake: repeat the hello until the master answers (a first put
     // before the master's subscription has arrived is lost silently).
     let t0 = Instant::now();
@@ -155,18 +177,7 @@ pub fn serve_vehicle(
                     .advance(&m.contact_forces_n)
                     .map_err(|e| BusError::Model(e.to_string()))?;
                 predicted = Some(m.header);
-                put(
-                    &wheels_pub,
-                    &Wheels {
-                        header: m.header,
-                        wheels: wheels.iter().map(wheel_to_wire).collect(),
-                        cars: vehicle
-                            .predicted_car_accelerations()
-                            .iter()
-                            .map(car_to_wire)
-                            .collect(),
-                    },
-                )?;
+                put(&wheels_pub, &wheels_of(m.header, &wheels, vehicle))?;
             }
             "commit" => {
                 let m: Commit = match decode(&bytes) {

@@ -16,7 +16,7 @@ pub mod irregularity;
 pub mod rail;
 mod system;
 
-pub use system::{Location, TrackBridge, TrackState};
+pub use system::{irregularity_profile, Location, TrackBridge, TrackState};
 
 use railcosim_coupling::{ParticipantError, TrackParticipant, TrackReport, WheelState};
 use railcosim_scenario::{BridgeSupport, Scenario};

@@ -121,6 +121,20 @@ pub struct TrackBridge {
     pub newton_iterations_total: u64,
 }
 
+/// The scenario's irregularity profile over the modelled rail (with the
+/// fade-in ramp at the start): what the wheels roll over.
+pub fn irregularity_profile(s: &Scenario) -> Profile {
+    let (x_start, x_end) = s.rail_extent_m();
+    Profile::generate(
+        s.track.irregularity,
+        &s.track.psd,
+        s.track.seed,
+        x_start - 1.0,
+        x_end + 1.0,
+    )
+    .with_ramp(s.front_axle_start_m(), s.track.psd.ramp_m)
+}
+
 impl TrackBridge {
     /// Build from a scenario, with the wheels' initial states (step 0) and
     /// their static forces: the track starts in static equilibrium under them.
@@ -132,14 +146,7 @@ impl TrackBridge {
         let bridge = BridgeModes::new(&s.bridge);
         let m = bridge.as_ref().map(|b| b.count()).unwrap_or(0);
         let (x_start, x_end) = s.rail_extent_m();
-        let profile = Profile::generate(
-            s.track.irregularity,
-            &s.track.psd,
-            s.track.seed,
-            x_start - 1.0,
-            x_end + 1.0,
-        )
-        .with_ramp(s.front_axle_start_m(), s.track.psd.ramp_m);
+        let profile = irregularity_profile(s);
         let scheme = Newmark {
             beta: s.integration.newmark_beta,
             gamma: s.integration.newmark_gamma,

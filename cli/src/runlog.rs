@@ -1,0 +1,215 @@
+//! A run's MCAP log as both the mcap-logger node and the in-process run
+//! write it: the wire messages in the master's order, plot channels from
+//! each step, metadata and attachments that make the file self-contained.
+
+use anyhow::{anyhow, Context};
+use railcosim_log::{LogMessage, LogWriter, META_LOGGER, META_RUN, META_SCENARIO, META_SUMMARY};
+use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
+use railcosim_msgs::to_monitor::{End, Step};
+use railcosim_msgs::vehicle_to_master::{Hello, Wheels};
+use railcosim_msgs::{decode, peek_header, PROTOCOL_VERSION};
+use railcosim_scenario::Scenario;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Steps between chunk flushes: a killed logger loses at most this many.
+pub const FLUSH_EVERY_STEPS: u64 = 250;
+
+/// What the master's scenario query answers (and the log's metadata holds):
+/// the resolved scenario, its digest, how it was given, and the derived
+/// numbers an external model needs.
+pub fn scenario_reply(s: &Scenario, given_file: Option<&str>, overrides: &[String]) -> String {
+    let given = given_file.and_then(|p| std::fs::read_to_string(p).ok());
+    serde_json::json!({
+        "protocol": PROTOCOL_VERSION,
+        "digest": s.digest(),
+        "scenario": s,
+        "resolved_toml": s.to_toml_string(),
+        "given": { "file": given_file, "file_text": given, "overrides": overrides },
+        "derived": {
+            "cars": s.train.cars,
+            "wheelsets": 4 * s.train.cars,
+            "dt_s": s.run.dt_s,
+            "steps": s.run_steps(),
+            "speed_ms": s.run.speed_ms(),
+            "front_axle_start_m": s.front_axle_start_m(),
+            "axle_offsets_m": s.axle_offsets_m(),
+            "static_axle_load_n": s.static_axle_load_n(),
+        },
+    })
+    .to_string()
+}
+
+fn wall_ns() -> u64 {
+    // The only wall-clock value in a log: MCAP's publish_time.
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+pub struct RunLog {
+    w: LogWriter,
+    dt_ns: u64,
+    /// Last payload of each handshake topic: repeats are not written.
+    last_handshake: BTreeMap<String, Vec<u8>>,
+    pub steps: u64,
+}
+
+impl RunLog {
+    /// Create the log for the run described by `reply` (the scenario query's JSON).
+    pub fn create(path: &Path, run_id: &str, reply: &str) -> anyhow::Result<RunLog> {
+        let v: serde_json::Value = serde_json::from_str(reply).context("scenario reply")?;
+        let toml_text = v["resolved_toml"]
+            .as_str()
+            .ok_or_else(|| anyhow!("scenario reply without resolved_toml"))?;
+        let s = Scenario::from_toml_str(toml_text, &[]).context("the resolved scenario")?;
+        let mut w = LogWriter::create(path, FLUSH_EVERY_STEPS)?;
+        let m = |pairs: &[(&str, String)]| -> BTreeMap<String, String> {
+            pairs
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.clone()))
+                .collect()
+        };
+        w.metadata(
+            META_RUN,
+            m(&[
+                ("run_id", run_id.to_string()),
+                ("railcosim_version", env!("CARGO_PKG_VERSION").to_string()),
+                ("git_revision", env!("RAILCOSIM_GIT_REV").to_string()),
+                ("protocol", PROTOCOL_VERSION.to_string()),
+                ("seed", s.track.seed.to_string()),
+                ("dt_s", format!("{:e}", s.run.dt_s)),
+                ("steps", s.run_steps().to_string()),
+                (
+                    "coupling",
+                    serde_json::to_string(&s.coupling).unwrap_or_default(),
+                ),
+            ]),
+        )?;
+        w.metadata(
+            META_SCENARIO,
+            m(&[
+                ("digest", s.digest()),
+                ("resolved_toml", toml_text.to_string()),
+                ("given", v["given"].to_string()),
+            ]),
+        )?;
+        w.attach(
+            "scenario.resolved.toml",
+            "application/toml",
+            toml_text.as_bytes(),
+        )?;
+        if let Some(text) = v["given"]["file_text"].as_str() {
+            w.attach("scenario.given.toml", "application/toml", text.as_bytes())?;
+        }
+        let profile = railcosim_track_bridge::irregularity_profile(&s);
+        let (x0, x1) = s.rail_extent_m();
+        let mut csv = String::from("x_m,irregularity_m\n");
+        let n = ((x1 - x0) / 0.01).floor() as usize;
+        for i in 0..=n {
+            let x = x0 + i as f64 * 0.01;
+            csv.push_str(&format!("{x:e},{:e}\n", profile.at(x)));
+        }
+        w.attach("irregularity.csv", "text/csv", csv.as_bytes())?;
+        Ok(RunLog {
+            w,
+            dt_ns: (s.run.dt_s * 1e9).round() as u64,
+            last_handshake: BTreeMap::new(),
+            steps: 0,
+        })
+    }
+
+    /// One wire message, topic relative to the run's root. Returns the End
+    /// when this was it (the caller then calls [`RunLog::finish`]).
+    pub fn push(&mut self, topic: &str, data: Vec<u8>) -> anyhow::Result<Option<End>> {
+        let ty = railcosim_log::message_type(topic);
+        // Only well-formed messages go in the log (a third party's garbage
+        // on the bus does not).
+        let valid = match ty {
+            "Hello" => decode::<Hello>(&data).map(|_| ()),
+            "Welcome" => decode::<Welcome>(&data).map(|_| ()),
+            "Advance" => decode::<Advance>(&data).map(|_| ()),
+            "Wheels" => decode::<Wheels>(&data).map(|_| ()),
+            "Commit" => decode::<Commit>(&data).map(|_| ()),
+            "Step" => decode::<Step>(&data).map(|_| ()),
+            "End" => decode::<End>(&data).map(|_| ()),
+            _ => Ok(()),
+        };
+        valid.map_err(|e| anyhow!("refused a malformed {}: {e}", ty.to_lowercase()))?;
+        if matches!(ty, "Hello" | "Welcome") {
+            if self.last_handshake.get(topic) == Some(&data) {
+                return Ok(None);
+            }
+            self.last_handshake.insert(topic.to_string(), data.clone());
+        }
+        let (step, end) = match ty {
+            "Advance" | "Wheels" | "Commit" | "Step" => {
+                (peek_header(&data).map(|h| h.step).unwrap_or(0), None)
+            }
+            "End" => {
+                let e: End = decode(&data).context("the end message")?;
+                (e.steps, Some(e))
+            }
+            _ => (0, None),
+        };
+        let (t, p) = (step * self.dt_ns, wall_ns());
+        let step_msg: Option<Step> = if ty == "Step" {
+            Some(decode(&data).context("a step message")?)
+        } else {
+            None
+        };
+        self.w.write(&LogMessage {
+            topic: topic.to_string(),
+            step,
+            log_time_ns: t,
+            publish_time_ns: p,
+            data,
+        })?;
+        if let Some(s) = step_msg {
+            for m in railcosim_log::plot_messages(&s, t, p) {
+                self.w.write(&m)?;
+            }
+            self.steps = self.steps.max(step);
+        }
+        if let Some(e) = &end {
+            if e.ok {
+                let v: serde_json::Value =
+                    serde_json::from_str(&e.summary_json).context("the summary")?;
+                let comfort = serde_json::json!({
+                    "cars": v["cars"],
+                    "sperling_wz": v["sperling_wz"],
+                    "max_acc_ms2": v["max_acc_ms2"],
+                });
+                self.w.write(&LogMessage {
+                    topic: "plot/comfort".into(),
+                    step,
+                    log_time_ns: t,
+                    publish_time_ns: p,
+                    data: comfort.to_string().into_bytes(),
+                })?;
+                self.w.metadata(
+                    META_SUMMARY,
+                    [("summary_json".to_string(), e.summary_json.clone())].into(),
+                )?;
+            }
+        }
+        Ok(end)
+    }
+
+    /// Close the file: complete when the run ended well.
+    pub fn finish(mut self, ok: bool) -> anyhow::Result<u64> {
+        let steps = self.steps;
+        self.w.metadata(
+            META_LOGGER,
+            [
+                ("complete".to_string(), ok.to_string()),
+                ("steps".to_string(), steps.to_string()),
+                ("messages".to_string(), self.w.messages.to_string()),
+            ]
+            .into(),
+        )?;
+        self.w.finish()?;
+        Ok(steps)
+    }
+}

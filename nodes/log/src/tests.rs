@@ -1,0 +1,112 @@
+use super::*;
+use railcosim_msgs::to_monitor::Step;
+use railcosim_msgs::vehicle_to_master::CarAcc;
+use railcosim_msgs::{encode, StepHeader};
+
+fn step(n: u64) -> Step {
+    Step {
+        header: StepHeader::new(n, 2),
+        t_s: n as f64 * 4e-4,
+        cars: vec![CarAcc {
+            centre_ms2: 0.1 * n as f64,
+            front_ms2: 0.2,
+            rear_ms2: -0.3,
+        }],
+        midspan_deflection_m: 1e-3,
+        midspan_acc_ms2: 0.5,
+        contact_forces_n: vec![1e5; 4],
+        coupling_residual: 1e-9,
+        front_x_m: n as f64 * 0.03,
+        front_irregularity_m: 1e-4,
+    }
+}
+
+fn write_steps(path: &Path, n: u64, flush_every: u64, finish: bool) {
+    let mut w = LogWriter::create(path, flush_every).unwrap();
+    w.metadata(META_RUN, [("run_id".to_string(), "t".to_string())].into())
+        .unwrap();
+    w.attach("scenario.toml", "application/toml", b"[run]\n")
+        .unwrap();
+    for k in 1..=n {
+        let s = step(k);
+        let t = k * 400_000;
+        w.write(&LogMessage {
+            topic: "to_monitor/step".into(),
+            step: k,
+            log_time_ns: t,
+            publish_time_ns: 7,
+            data: encode(&s),
+        })
+        .unwrap();
+        for p in plot_messages(&s, t, 7) {
+            w.write(&p).unwrap();
+        }
+    }
+    if finish {
+        w.metadata(
+            META_LOGGER,
+            [("complete".to_string(), "true".to_string())].into(),
+        )
+        .unwrap();
+        w.finish().unwrap();
+    } else {
+        w.flush().unwrap();
+        std::mem::forget(w); // as if killed: no summary, no footer
+    }
+}
+
+#[test]
+fn a_log_reads_back_exactly() {
+    let d = std::env::temp_dir().join(format!("railcosim-log-{}", std::process::id()));
+    let p = d.join("a.mcap");
+    write_steps(&p, 50, 10, true);
+    let c = read(&p).unwrap();
+    assert!(c.complete(), "{:?}", c.truncated);
+    let steps: Vec<_> = c.topic("to_monitor/step").collect();
+    assert_eq!(steps.len(), 50);
+    assert_eq!(steps[9].data, encode(&step(10)));
+    assert_eq!(steps[9].log_time_ns, 4_000_000);
+    assert_eq!(steps[9].step, 10);
+    assert_eq!(c.topic("plot/bridge").count(), 50);
+    let j: serde_json::Value =
+        serde_json::from_slice(&c.topic("plot/cars").nth(2).unwrap().data).unwrap();
+    assert_eq!(j["centre_ms2"][0].as_f64(), Some(0.1 * 3.0));
+    assert_eq!(c.metadata[META_RUN]["run_id"], "t");
+    assert_eq!(c.attachments[0].0, "scenario.toml");
+    let _ = std::fs::remove_dir_all(d);
+}
+
+#[test]
+fn a_truncated_log_keeps_every_flushed_step_and_recovers() {
+    let d = std::env::temp_dir().join(format!("railcosim-logt-{}", std::process::id()));
+    let p = d.join("t.mcap");
+    write_steps(&p, 95, 10, false);
+    // Cut the file inside its last chunk as well: a kill mid-write.
+    let mut bytes = std::fs::read(&p).unwrap();
+    let full = read(&p).unwrap();
+    assert!(!full.complete() && !full.finished);
+    let n_full = full.topic("to_monitor/step").count();
+    assert!(n_full >= 90, "flushed every 10 steps: {n_full}");
+    bytes.truncate(bytes.len() - 100);
+    std::fs::write(&p, &bytes).unwrap();
+    let cut = read(&p).unwrap();
+    assert!(cut.truncated.is_some());
+    let n_cut = cut.topic("to_monitor/step").count();
+    // At most one chunk (10 steps) more is lost, and what is there is intact.
+    assert!(n_cut + 10 >= n_full && n_cut >= 80, "{n_cut} of {n_full}");
+    for (k, m) in cut.topic("to_monitor/step").enumerate() {
+        assert_eq!(m.data, encode(&step(k as u64 + 1)));
+    }
+    let q = d.join("r.mcap");
+    rewrite(
+        &cut,
+        &q,
+        [("complete".to_string(), "true".to_string())].into(),
+    )
+    .unwrap();
+    let r = read(&q).unwrap();
+    assert!(r.finished && r.truncated.is_none());
+    assert_eq!(r.topic("to_monitor/step").count(), n_cut);
+    assert_eq!(r.attachments.len(), 1);
+    let _ = std::fs::remove_dir_all(d);
+}

@@ -1,0 +1,291 @@
+//! MCAP logs, end to end: real runs write them, a third-party reader (the
+//! Python `mcap` package) reads them, `replay` re-runs each node against them
+//! bit for bit, `diff` compares runs, a killed logger's file recovers.
+
+mod common;
+use common::{text, tmp};
+
+use std::path::Path;
+use std::process::{Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
+
+fn railcosim(args: &[&str]) -> Output {
+    common::cmd(BIN).args(args).output().unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = railcosim(args);
+    assert!(
+        o.status.success(),
+        "{args:?}: {}{}",
+        text(&o.stdout),
+        text(&o.stderr)
+    );
+    text(&o.stdout)
+}
+
+/// Two cars, ~2550 steps.
+const SHORT: [&str; 9] = [
+    "--cars",
+    "2",
+    "--set",
+    "run.approach_m=5",
+    "--set",
+    "run.settling_m=5",
+    "--track-class",
+    "6",
+    "--quiet",
+];
+
+fn run_log(dir: &Path, name: &str, extra: &[&str]) -> String {
+    let p = dir
+        .join(format!("{name}.mcap"))
+        .to_string_lossy()
+        .into_owned();
+    let mut a = vec!["run", "--out", &p];
+    a.extend(SHORT);
+    a.extend(extra);
+    ok(&a);
+    p
+}
+
+fn python() -> String {
+    std::env::var("RAILCOSIM_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+fn read_with_python(mode: &str, log: &str) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/read_log.py");
+    let o = std::process::Command::new(python())
+        .arg(script)
+        .args([mode, log])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "python mcap reader ({mode}) failed (pip install -r tests/requirements.txt): {}",
+        text(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn inspect(log: &str) -> serde_json::Value {
+    serde_json::from_str(&ok(&["inspect", log, "--json"])).unwrap()
+}
+
+#[test]
+fn logs_replay_bit_for_bit_and_runs_diff_identical() {
+    let dir = tmp("logs");
+    let a = run_log(&dir, "dist-a", &["--run-id", "log-a"]);
+    let b = run_log(&dir, "dist-b", &["--run-id", "log-b"]);
+    let c = run_log(&dir, "inproc", &["--in-process"]);
+    for (x, y) in [(&a, &b), (&a, &c)] {
+        let out = ok(&["diff", x, y]);
+        assert!(out.starts_with("identical"), "{out}");
+    }
+    for node in ["vehicle", "track-bridge"] {
+        for log in [&a, &c] {
+            let out = ok(&["replay", log, "--node", node]);
+            assert!(
+                out.starts_with("identical") && out.contains("bit for bit"),
+                "{out}"
+            );
+        }
+    }
+    // A train split over two vehicle nodes: each replays.
+    let s = run_log(&dir, "split", &["--vehicle-nodes", "2"]);
+    for node in ["vehicle", "track-bridge"] {
+        assert!(ok(&["replay", &s, "--node", node]).starts_with("identical"));
+    }
+    // What the log holds, as inspect and as a third party see it.
+    let i = inspect(&a);
+    assert_eq!(i["complete"], true);
+    assert_eq!(i["last_step"], i["expected_steps"]);
+    let py = read_with_python("complete", &a);
+    assert_eq!(py["complete"], "true");
+    let steps = i["last_step"].as_u64().unwrap();
+    assert_eq!(py["steps"].as_u64(), Some(steps));
+    for ch in i["channels"].as_array().unwrap() {
+        let topic = ch["topic"].as_str().unwrap();
+        assert_eq!(py["channels"][topic], ch["messages"], "{topic}");
+    }
+    for topic in [
+        "plot/cars",
+        "plot/contact_forces",
+        "plot/bridge",
+        "plot/irregularity",
+        "plot/coupling",
+        "to_monitor/step",
+    ] {
+        assert_eq!(py["channels"][topic].as_u64(), Some(steps), "{topic}");
+    }
+    assert!(py["attachments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|x| x == "irregularity.csv"));
+    // Export: the plotted signals as CSV, one row per step.
+    let csv = dir.join("csv");
+    ok(&["export", &a, "--csv", &csv.to_string_lossy()]);
+    let bridge = std::fs::read_to_string(csv.join("bridge.csv")).unwrap();
+    assert!(bridge.starts_with("t_s,"));
+    assert_eq!(bridge.lines().count() as u64, steps + 1);
+}
+
+/// The first step where any exported signal differs (row k = step k).
+fn first_differing_row(a: &Path, b: &Path) -> Option<usize> {
+    [
+        "contact_forces.csv",
+        "bridge.csv",
+        "cars.csv",
+        "coupling.csv",
+    ]
+    .iter()
+    .filter_map(|f| {
+        let (x, y) = (
+            std::fs::read_to_string(a.join(f)).unwrap(),
+            std::fs::read_to_string(b.join(f)).unwrap(),
+        );
+        x.lines()
+            .zip(y.lines())
+            .skip(1)
+            .position(|(p, q)| p != q)
+            .map(|i| i + 1)
+    })
+    .min()
+}
+
+#[test]
+fn diff_reports_the_first_step_that_differs() {
+    let dir = tmp("diff");
+    let a = run_log(&dir, "seed1", &["--in-process", "--seed", "1"]);
+    let b = run_log(&dir, "seed2", &["--in-process", "--seed", "2"]);
+    let o = railcosim(&["diff", &a, &b]);
+    assert_eq!(o.status.code(), Some(1));
+    let out = text(&o.stdout);
+    assert!(
+        out.contains("scenarios differ: track.seed: 1 vs 2"),
+        "{out}"
+    );
+    let step: usize = out
+        .split("differ: step ")
+        .nth(1)
+        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no step in: {out}"));
+    // Independently: the exported contact forces first differ at that step.
+    let (ca, cb) = (dir.join("ca"), dir.join("cb"));
+    ok(&["export", &a, "--csv", &ca.to_string_lossy()]);
+    ok(&["export", &b, "--csv", &cb.to_string_lossy()]);
+    assert_eq!(first_differing_row(&ca, &cb), Some(step), "{out}");
+}
+
+#[test]
+fn replay_names_the_first_difference() {
+    let dir = tmp("tamper");
+    let a = run_log(&dir, "a", &["--in-process"]);
+    // Change one bit of one recorded wheel displacement and write the log back.
+    let mut c = railcosim_log::read(Path::new(&a)).unwrap();
+    let k = c
+        .messages
+        .iter()
+        .position(|m| m.topic.ends_with("/wheels") && m.step == 100)
+        .unwrap();
+    let iteration = railcosim_msgs::peek_header(&c.messages[k].data)
+        .unwrap()
+        .iteration;
+    // Wheels: header (16), count (8), then wheel 0: x_m (8), w_m (8) …
+    c.messages[k].data[16 + 8 + 8] ^= 1;
+    let t = dir.join("tampered.mcap");
+    railcosim_log::rewrite(
+        &c,
+        &t,
+        [("complete".to_string(), "true".to_string())].into(),
+    )
+    .unwrap();
+    let o = railcosim(&["replay", &t.to_string_lossy(), "--node", "vehicle"]);
+    assert_eq!(o.status.code(), Some(1));
+    let out = text(&o.stdout);
+    let expect = format!(
+        "step 100, iteration {iteration}, channel vehicle_to_master/cars-1-2/wheels, field wheels[0].w_m"
+    );
+    assert!(out.contains(&expect), "{out}");
+    // The track-bridge node, fed the changed wheel, answers other forces.
+    let o = railcosim(&["replay", &t.to_string_lossy(), "--node", "track-bridge"]);
+    assert_eq!(o.status.code(), Some(1));
+    let out = text(&o.stdout);
+    assert!(out.contains("step 100"), "{out}");
+}
+
+#[test]
+fn a_killed_logger_leaves_a_log_that_reads_recovers_and_replays() {
+    let dir = tmp("killed");
+    let log = dir.join("killed.mcap").to_string_lossy().into_owned();
+    let id = "killed-logger";
+    // Three cars, ~3500 steps: long enough to be hit mid-run.
+    let cli = common::cmd(BIN)
+        .args([
+            "run", "--quiet", "--run-id", id, "--out", &log, "--cars", "3",
+        ])
+        .args(["--set", "run.approach_m=5", "--set", "run.settling_m=5"])
+        .args(["--track-class", "6"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let needle = format!("mcap-logger --run-id {id}");
+    let t0 = Instant::now();
+    let pid = loop {
+        if let Some(p) = common::pids_with(&needle).first() {
+            break *p;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "no logger");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // Until a few chunks are on disk (flushed every 250 steps).
+    let t0 = Instant::now();
+    while std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0) < 2_000_000 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the log does not grow"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::process::Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .unwrap();
+    let out = cli.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1), "{}", text(&out.stderr));
+    assert!(text(&out.stderr).contains("mcap-logger"));
+    // It opens, and says it is incomplete.
+    let i = inspect(&log);
+    assert_eq!(i["complete"], false);
+    assert!(
+        i["status"].as_str().unwrap().starts_with("INCOMPLETE"),
+        "{i}"
+    );
+    let last = i["last_step"].as_u64().unwrap();
+    assert!(last >= 250, "{i}");
+    // A third party's non-seeking reader reads it up to the cut.
+    let py = read_with_python("truncated", &log);
+    assert!(py["steps"].as_u64().unwrap() >= 250, "{py}");
+    // Recover: a finished file with the same messages, still marked incomplete.
+    let rec = dir.join("rec.mcap").to_string_lossy().into_owned();
+    ok(&["recover", &log, "--out", &rec]);
+    let r = inspect(&rec);
+    assert_eq!(r["finished_file"], true);
+    assert_eq!(r["recovered"], true);
+    assert_eq!(r["last_step"], last);
+    let py = read_with_python("complete", &rec);
+    assert_eq!(py["complete"], "false");
+    // And it replays, up to where it stops.
+    for node in ["vehicle", "track-bridge"] {
+        let out = ok(&["replay", &rec, "--node", node]);
+        assert!(
+            out.starts_with("identical") && out.contains("incomplete"),
+            "{out}"
+        );
+    }
+}
