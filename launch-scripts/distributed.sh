@@ -11,7 +11,8 @@
 #
 # Every node must load the same scenario (same file, same flags): the
 # handshake compares scenario digests and refuses a mismatch. RUN (the run id)
-# must be the same on every host.
+# must be the same on every host. The master waits for the monitor and the
+# logger (WAIT=comfort-monitor to run without a logger).
 #
 # Through a Zenoh router instead of peer endpoints: install zenohd
 # (`cargo install zenohd`, or the eclipse-zenoh packages of your
@@ -29,7 +30,7 @@ shift 2
 case "$role" in
   master)
     if [ "${CONNECT:-0}" = 1 ]; then bus=(--connect "tcp/$where"); else bus=(--listen "tcp/$where"); fi
-    exec $B/track-bridge-node --run-id "$RUN" "${bus[@]}" --wait-for comfort-monitor --summary-json "summary-$RUN.json" --progress "$@" ;;
+    exec $B/track-bridge-node --run-id "$RUN" "${bus[@]}" --wait-for "${WAIT:-comfort-monitor,mcap-logger}" --summary-json "summary-$RUN.json" --progress "$@" ;;
   vehicle)
     # Here --cars names the cars this node owns; the train's size is --train-cars.
     v=(); for a in "$@"; do [ "$a" = --cars ] && a=--train-cars; v+=("$a"); done
