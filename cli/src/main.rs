@@ -27,6 +27,7 @@ mod commands;
 mod distributed;
 mod logcmd;
 mod plot;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 pub use railcosim_cli::{CliError, ScenarioArgs};
@@ -71,6 +72,8 @@ enum Command {
     },
     /// Benchmark: wall time per coupled step and real-time factor, by cars and rail length.
     Bench(bench::BenchArgs),
+    /// Run every combination of --vary axes on all cores; one CSV row per run; resumable.
+    Sweep(sweep::SweepArgs),
     /// What a log holds: channels, counts, time span, summary, complete or not.
     Inspect(logcmd::InspectArgs),
     /// Are two logs the same run, message for message; where do they first differ.
@@ -96,6 +99,7 @@ fn main() -> ExitCode {
         Command::ValidateScenario { file, set } => commands::validate(&file, &set),
         Command::Bench(a) => bench::bench(a),
         Command::BenchEcho(a) => bench::echo(a),
+        Command::Sweep(a) => sweep::sweep(a),
         Command::Inspect(a) => logcmd::inspect(a),
         Command::Diff(a) => logcmd::diff(a),
         Command::Replay(a) => logcmd::replay(a),
