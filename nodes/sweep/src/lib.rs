@@ -85,7 +85,7 @@ fn parse_values(spec: &str, list: &str) -> Result<Vec<String>, SweepError> {
                 .map_err(|_| bad(format!("`{s}` is not a number")))
         };
         let (a, b, step) = (p(parts[0])?, p(parts[1])?, p(parts[2])?);
-        if !(step > 0.0) || b < a || !a.is_finite() || !b.is_finite() {
+        if step.is_nan() || step <= 0.0 || b < a || !a.is_finite() || !b.is_finite() {
             return Err(bad("a range a:b:step needs a <= b and step > 0".into()));
         }
         let n = ((b - a) / step + 1e-9).floor() as usize;
