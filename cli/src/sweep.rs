@@ -166,27 +166,26 @@ pub fn execute(
     let mut handles = Vec::new();
     for _ in 0..jobs {
         let (q, d, tx) = (queue.clone(), done_steps.clone(), tx.clone());
-        handles.push(std::thread::spawn(move || loop {
-            let Some((p, s)) = q.lock().ok().and_then(|mut q| q.pop_front()) else {
-                break;
-            };
-            let clock = crate::commands::wall_clock();
-            let mut last = 0u64;
-            let r = railcosim_run::run_in_process(
-                &s,
-                false,
-                &mut |step, _| {
-                    if step % 256 == 0 {
-                        d.fetch_add(step - last, Ordering::Relaxed);
-                        last = step;
-                    }
-                },
-                &clock,
-            );
-            d.fetch_add(s.run_steps().saturating_sub(last), Ordering::Relaxed);
-            let r = r.map(|o| o.summary).map_err(|e| e.to_string());
-            if tx.send((p, r)).is_err() {
-                break;
+        handles.push(std::thread::spawn(move || {
+            while let Some((p, s)) = q.lock().ok().and_then(|mut q| q.pop_front()) {
+                let clock = crate::commands::wall_clock();
+                let mut last = 0u64;
+                let r = railcosim_run::run_in_process(
+                    &s,
+                    false,
+                    &mut |step, _| {
+                        if step % 256 == 0 {
+                            d.fetch_add(step - last, Ordering::Relaxed);
+                            last = step;
+                        }
+                    },
+                    &clock,
+                );
+                d.fetch_add(s.run_steps().saturating_sub(last), Ordering::Relaxed);
+                let r = r.map(|o| o.summary).map_err(|e| e.to_string());
+                if tx.send((p, r)).is_err() {
+                    break;
+                }
             }
         }));
     }
@@ -265,12 +264,14 @@ pub fn sweep(a: SweepArgs) -> Result<(), CliError> {
     for (p, s) in plan.points {
         match table.rows.get(&p.index) {
             Some(r) if r[1..=naxes] == p.labels[..] && r[status_col] == "ok" => kept += 1,
-            Some(r) if r[1..=naxes] != p.labels[..] => return Err(CliError::BadInput(anyhow!(
+            Some(r) if r[1..=naxes] != p.labels[..] => {
+                return Err(CliError::BadInput(anyhow!(
                 "{out}: run {} has other values ({}) than this sweep's ({}); choose another --out",
                 p.index,
                 r[1..=naxes].join(","),
                 p.labels.join(",")
-            ))),
+            )))
+            }
             _ => todo.push((p, s)),
         }
     }
