@@ -24,9 +24,11 @@ macro_rules! out {
 
 mod bench;
 mod commands;
+mod conclusions;
 mod distributed;
 mod logcmd;
 mod plot;
+mod study;
 mod sweep;
 
 use clap::{Parser, Subcommand};
@@ -74,6 +76,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Run every combination of --vary axes on all cores; one CSV row per run; resumable.
     Sweep(sweep::SweepArgs),
+    /// The paper's figures (fig2 … fig21, dominant, all) as CSV, PNG and SVG, with the checks of its conclusions.
+    Study(study::StudyArgs),
     /// What a log holds: channels, counts, time span, summary, complete or not.
     Inspect(logcmd::InspectArgs),
     /// Are two logs the same run, message for message; where do they first differ.
@@ -100,6 +104,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench::bench(a),
         Command::BenchEcho(a) => bench::echo(a),
         Command::Sweep(a) => sweep::sweep(a),
+        Command::Study(a) => study::study(a),
         Command::Inspect(a) => logcmd::inspect(a),
         Command::Diff(a) => logcmd::diff(a),
         Command::Replay(a) => logcmd::replay(a),

@@ -1,0 +1,436 @@
+//! `railcosim study NAME|all`: the seed's figures (Kargarnovin et al. 2005,
+//! Figs 2-21), each as CSV + PNG + SVG with the paper's axes and limit
+//! lines, and the checks of its conclusions computed from the runs
+//! (DIR/conclusions.json). Parameter studies are sweeps written to
+//! DIR/<study>.csv as they run, so a stopped study resumes where it was.
+
+use crate::plot::{self, Chart, Limit, Series};
+use crate::sweep::SweepRun;
+use crate::{CliError, ScenarioArgs};
+use anyhow::{anyhow, Context};
+use clap::Args;
+use railcosim_scenario::{Scenario, TrackClass};
+use railcosim_sweep::Table;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+#[derive(Args)]
+pub struct StudyArgs {
+    /// fig2, fig3, fig5, fig7 … fig21, dominant, or all (figures sharing runs are made together).
+    pub name: String,
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Where the CSV, PNG, SVG and conclusions.json go.
+    #[arg(long, default_value = "logs/study")]
+    pub out: String,
+    /// Speed resolution of the speed studies (km/h).
+    #[arg(long, default_value_t = 20.0)]
+    pub speed_step_kmh: f64,
+    /// Reduced grids (one car, short runs, few points): for tests and a first look.
+    #[arg(long)]
+    pub quick: bool,
+    /// Runs at once (default: the machine's cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// A parameter study: the sweep, and the figures drawn from it.
+struct Sweep {
+    id: &'static str,
+    /// (figure, y column, y label, title)
+    figures: &'static [(&'static str, &'static str, &'static str, &'static str)],
+    /// The curve axis (first) and the x axis (second) as --vary specs.
+    curves: String,
+    x: String,
+    x_label: &'static str,
+    /// Overrides common to the study.
+    fixed: Vec<String>,
+}
+
+const ACC: &str = "max_acc_ms2";
+const WZ: &str = "sperling_wz";
+
+fn speeds(a: &StudyArgs) -> String {
+    if a.quick {
+        "speed_kmh=100,200,300".into()
+    } else {
+        let st = a.speed_step_kmh;
+        format!("speed_kmh={st}:400:{st}")
+    }
+}
+
+fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
+    let q = a.quick;
+    let pick = |quick: &str, full: &str| if q { quick.to_string() } else { full.to_string() };
+    vec![
+        Sweep {
+            id: "speed-type1",
+            figures: &[
+                ("fig7", ACC, "maximum car-body acceleration (m/s²)", "Fig. 7: maximum acceleration vs speed, suspension type 1"),
+                ("fig8", WZ, "Sperling W_z", "Fig. 8: comfort index vs speed, suspension type 1"),
+            ],
+            curves: pick(
+                "track=smooth/linear,5/linear,5/nonlinear",
+                "track=smooth/linear,4/linear,5/linear,6/linear,smooth/nonlinear,4/nonlinear,5/nonlinear,6/nonlinear",
+            ),
+            x: speeds(a),
+            x_label: "train speed (km/h)",
+            fixed: vec!["train.suspension=1".into()],
+        },
+        Sweep {
+            id: "passing",
+            figures: &[("fig9", WZ, "Sperling W_z", "Fig. 9: bridge-passing (no track) vs sleeper-passing (rigid bridge), smooth")],
+            curves: "case=bridge-passing,sleeper-passing".into(),
+            x: pick("speed_kmh=200,300", "speed_kmh=100,200,300"),
+            x_label: "train speed (km/h)",
+            fixed: vec!["track.irregularity=smooth".into()],
+        },
+        Sweep {
+            id: "type2",
+            figures: &[
+                ("fig10", ACC, "maximum car-body acceleration (m/s²)", "Fig. 10: rubber secondary suspension (type 2) vs equivalent linear (type 1)"),
+                ("fig11", WZ, "Sperling W_z", "Fig. 11: rubber secondary suspension (type 2) vs equivalent linear (type 1)"),
+            ],
+            curves: pick("suspension=1,2", "suspension=1,2"),
+            x: speeds(a),
+            x_label: "train speed (km/h)",
+            fixed: vec![],
+        },
+        Sweep {
+            id: "type3",
+            figures: &[
+                ("fig12", ACC, "maximum car-body acceleration (m/s²)", "Fig. 12: rubber primary suspension (type 3) vs equivalent linear (type 1)"),
+                ("fig13", WZ, "Sperling W_z", "Fig. 13: rubber primary suspension (type 3) vs equivalent linear (type 1)"),
+            ],
+            curves: "suspension=1,3".into(),
+            x: speeds(a),
+            x_label: "train speed (km/h)",
+            fixed: vec![],
+        },
+        Sweep {
+            id: "damping",
+            figures: &[
+                ("fig14", ACC, "maximum car-body acceleration (m/s²)", "Fig. 14: secondary damping ratio β_D"),
+                ("fig15", WZ, "Sperling W_z", "Fig. 15: secondary damping ratio β_D"),
+            ],
+            curves: pick("speed_kmh=200,300", "speed_kmh=100,200,300"),
+            x: pick("beta_d=0.25,1,4", "beta_d=0.25,0.5,0.75,1,1.5,2,3,4"),
+            x_label: "β_D = c₂/c₂(SKS300)",
+            fixed: vec![],
+        },
+        Sweep {
+            id: "stiffness",
+            figures: &[
+                ("fig16", ACC, "maximum car-body acceleration (m/s²)", "Fig. 16: secondary stiffness ratio β_S"),
+                ("fig17", WZ, "Sperling W_z", "Fig. 17: secondary stiffness ratio β_S"),
+            ],
+            curves: pick("track_class=5", "track_class=4,5,6"),
+            x: pick("beta_s=0.5,1,2,4", "beta_s=0.25,0.5,1,2,3,4,6,8"),
+            x_label: "β_S = k₂/k₂(SKS300)",
+            fixed: vec![],
+        },
+        Sweep {
+            id: "ballast",
+            figures: &[
+                ("fig18", ACC, "maximum car-body acceleration (m/s²)", "Fig. 18: ballast stiffness ratio ξ_B (linear track)"),
+                ("fig19", WZ, "Sperling W_z", "Fig. 19: ballast stiffness ratio ξ_B (linear track)"),
+            ],
+            curves: pick("track_class=5", "track_class=4,5,6"),
+            x: pick("xi_b=0.25,1,4,8", "xi_b=0.125,0.25,0.5,1,2,4,8"),
+            x_label: "ξ_B = K_B/K_B(seed)",
+            fixed: vec!["track.model=linear".into()],
+        },
+        Sweep {
+            id: "support",
+            figures: &[
+                ("fig20", ACC, "maximum car-body acceleration (m/s²)", "Fig. 20: support flexibility γ_sup"),
+                ("fig21", WZ, "Sperling W_z", "Fig. 21: support flexibility γ_sup"),
+            ],
+            curves: pick("track_class=5", "track_class=4,5,6"),
+            x: pick("gamma_sup=0,1,2", "gamma_sup=0,0.25,0.5,1,1.5,2,3,4"),
+            x_label: "γ_sup = K_ref/K_E-S",
+            fixed: vec![],
+        },
+    ]
+}
+
+/// The curve axis' special values: `track=CLASS/MODEL`, `case=…`.
+fn expand_curves(spec: &str) -> Result<Vec<(String, Vec<String>)>, CliError> {
+    let (name, list) = spec
+        .split_once('=')
+        .ok_or_else(|| CliError::BadInput(anyhow!("curve spec {spec}")))?;
+    let mut out = Vec::new();
+    for v in list.split(',') {
+        let o: Vec<String> = match name {
+            "track" => {
+                let (c, m) = v.split_once('/').unwrap_or((v, "linear"));
+                vec![format!("track.irregularity={c}"), format!("track.model={m}")]
+            }
+            "case" => match v {
+                "bridge-passing" => vec!["track.present=false".into()],
+                "sleeper-passing" => vec!["bridge.rigid=true".into()],
+                _ => return Err(CliError::BadInput(anyhow!("case {v}"))),
+            },
+            _ => {
+                let f = railcosim_sweep::ALIASES
+                    .iter()
+                    .find(|(a, _, _)| *a == name)
+                    .map(|(_, f, _)| *f)
+                    .unwrap_or(name);
+                vec![format!("{f}={v}")]
+            }
+        };
+        out.push((v.to_string(), o));
+    }
+    Ok(out)
+}
+
+fn base_args(a: &StudyArgs) -> ScenarioArgs {
+    let mut s = a.scenario.clone();
+    if a.quick {
+        s.cars = Some(1);
+        s.set.insert(0, "run.approach_m=5".into());
+        s.set.insert(1, "run.settling_m=5".into());
+    }
+    s
+}
+
+/// Run (or resume) one sweep; returns its table.
+fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, CliError> {
+    let csv = dir.join(format!("{}.csv", sw.id));
+    let mut all = Table::default();
+    for (label, overrides) in expand_curves(&sw.curves)? {
+        let mut sa = base_args(a);
+        sa.set.extend(sw.fixed.iter().cloned());
+        sa.set.extend(overrides);
+        let part = dir.join(format!("{}.{}.csv", sw.id, label.replace('/', "-")));
+        let run = SweepRun {
+            scenario: sa,
+            vary: vec![sw.x.clone()],
+            out: Some(part.to_string_lossy().into_owned()),
+            jobs: a.jobs,
+            shard: None,
+            quiet: a.quiet,
+        };
+        crate::sweep::sweep(crate::sweep::SweepArgs {
+            sub: None,
+            run,
+        })?;
+        let text = std::fs::read_to_string(&part).context("reading a study part")?;
+        let mut t = Table::parse(&part.to_string_lossy(), &text).map_err(|e| CliError::Failed(e.into()))?;
+        // One table for the study: the curve label becomes the first column.
+        t.header.insert(1, "curve".into());
+        let mut rows = BTreeMap::new();
+        let base = all.rows.len();
+        for (i, mut r) in t.rows {
+            r.insert(1, label.clone());
+            r[0] = (base + i).to_string();
+            rows.insert(base + i, r);
+        }
+        if all.header.is_empty() {
+            all.header = t.header;
+        }
+        all.rows.extend(rows);
+    }
+    std::fs::write(&csv, all.to_csv()).with_context(|| format!("writing {}", csv.display()))?;
+    Ok(all)
+}
+
+/// (curve → [(x, y)]) of a column.
+fn curves_of(t: &Table, y: &str) -> BTreeMap<String, Vec<(f64, f64)>> {
+    let col = |n: &str| t.header.iter().position(|h| h == n);
+    let (Some(cy), xcol) = (col(y), 2) else {
+        return BTreeMap::new();
+    };
+    let mut m: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
+    for r in t.rows.values() {
+        if let (Ok(x), Ok(v)) = (r[xcol].parse::<f64>(), r[cy].parse::<f64>()) {
+            m.entry(r[1].clone()).or_default().push((x, v));
+        }
+    }
+    for v in m.values_mut() {
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    }
+    m
+}
+
+fn limits_for(y: &str) -> Vec<Limit> {
+    if y == ACC {
+        vec![
+            Limit { name: "0.05 g (SNCF)".into(), y: 0.05 * 9.81 },
+            Limit { name: "1 m/s² (Eurocode)".into(), y: 1.0 },
+        ]
+    } else {
+        // The Sperling scale of MODEL.md §6.
+        [(1.0, "1 just noticeable"), (2.0, "2 clearly noticeable"), (2.5, "2.5 more pronounced"), (3.0, "3 strong, tolerable"), (3.5, "3.5 extremely irregular"), (4.0, "4 extremely unpleasant")]
+            .iter()
+            .map(|(v, n)| Limit { name: format!("W_z {n}"), y: *v })
+            .collect()
+    }
+}
+
+fn draw_sweep(sw: &Sweep, t: &Table, dir: &Path) -> Result<Vec<String>, CliError> {
+    let mut made = Vec::new();
+    for (fig, y, ylabel, title) in sw.figures {
+        let c = curves_of(t, y);
+        let chart = Chart {
+            title,
+            x_label: sw.x_label,
+            y_label: ylabel,
+            series: c
+                .into_iter()
+                .map(|(name, points)| Series { name, points })
+                .collect(),
+            limits: limits_for(y),
+        };
+        plot::write(&dir.join(fig), &chart).map_err(CliError::Failed)?;
+        // The figure's own CSV: curve, x, y.
+        let mut csv = format!("curve,{},{y}\n", t.header.get(2).cloned().unwrap_or_default());
+        for s in &chart.series {
+            for (x, v) in &s.points {
+                csv.push_str(&format!("{},{x},{v:e}\n", s.name));
+            }
+        }
+        std::fs::write(dir.join(format!("{fig}.csv")), csv).context("figure CSV")?;
+        made.push(fig.to_string());
+    }
+    Ok(made)
+}
+
+/// Fig. 2: S(Ω) of the three classes (seed eq. 22), log-log.
+fn fig2(s: &Scenario, dir: &Path) -> Result<(), CliError> {
+    let p = &s.track.psd;
+    let (lo, hi) = ((2.0 * std::f64::consts::PI / p.max_wavelength_m).log10(), (2.0 * std::f64::consts::PI / p.min_wavelength_m).log10());
+    let mut csv = String::from("omega_rad_per_m,class4_m2_per_rad_per_m,class5,class6\n");
+    let mut series: Vec<Series> = Vec::new();
+    for c in [TrackClass::Class4, TrackClass::Class5, TrackClass::Class6] {
+        series.push(Series { name: format!("class {}", c.label()), points: Vec::new() });
+    }
+    for i in 0..=200 {
+        let lw = lo + (hi - lo) * i as f64 / 200.0;
+        let w = 10f64.powf(lw);
+        let mut row = format!("{w:e}");
+        for (k, c) in [TrackClass::Class4, TrackClass::Class5, TrackClass::Class6].iter().enumerate() {
+            let v = railcosim_track_bridge::irregularity::psd(c.psd_a().expect("class"), p, w);
+            row.push_str(&format!(",{v:e}"));
+            series[k].points.push((lw, v.log10()));
+        }
+        csv.push_str(&row);
+        csv.push('\n');
+    }
+    std::fs::write(dir.join("fig2.csv"), csv).context("fig2.csv")?;
+    plot::write(
+        &dir.join("fig2"),
+        &Chart {
+            title: "Fig. 2: roughness spectrum S(Ω) of the track classes (seed eq. 22)",
+            x_label: "log₁₀ Ω (rad/m)",
+            y_label: "log₁₀ S (m²/(rad/m))",
+            series,
+            limits: vec![],
+        },
+    )
+    .map_err(CliError::Failed)
+}
+
+/// Fig. 3: a generated profile of each class over 100 m (the scenario's seed).
+fn fig3(s: &Scenario, dir: &Path) -> Result<(), CliError> {
+    let p = &s.track.psd;
+    let mut series = Vec::new();
+    let mut csv = String::from("x_m,class4_mm,class5_mm,class6_mm\n");
+    let profs: Vec<_> = [TrackClass::Class4, TrackClass::Class5, TrackClass::Class6]
+        .iter()
+        .map(|c| railcosim_track_bridge::irregularity::Profile::generate(*c, p, s.track.seed, 0.0, 100.0))
+        .collect();
+    for (k, c) in ["4", "5", "6"].iter().enumerate() {
+        series.push(Series { name: format!("class {c}"), points: Vec::new() });
+        let _ = k;
+    }
+    for i in 0..=2000 {
+        let x = i as f64 * 0.05;
+        let mut row = format!("{x}");
+        for (k, pr) in profs.iter().enumerate() {
+            let v = pr.at(x) * 1e3;
+            row.push_str(&format!(",{v:e}"));
+            series[k].points.push((x, v));
+        }
+        csv.push_str(&row);
+        csv.push('\n');
+    }
+    std::fs::write(dir.join("fig3.csv"), csv).context("fig3.csv")?;
+    plot::write(
+        &dir.join("fig3"),
+        &Chart {
+            title: "Fig. 3: generated vertical irregularity, classes 4, 5, 6",
+            x_label: "x (m)",
+            y_label: "irregularity (mm)",
+            series,
+            limits: vec![],
+        },
+    )
+    .map_err(CliError::Failed)
+}
+
+pub fn study(a: StudyArgs) -> Result<(), CliError> {
+    let dir = PathBuf::from(&a.out);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", a.out))?;
+    let s = base_args(&a).load()?;
+    let all = a.name == "all";
+    let mut made: Vec<String> = Vec::new();
+    let mut tables: BTreeMap<&'static str, Table> = BTreeMap::new();
+    let known: Vec<&str> = ["fig2", "fig3", "fig5", "dominant"]
+        .into_iter()
+        .chain(sweeps(&a).iter().flat_map(|sw| sw.figures.iter().map(|f| f.0)))
+        .collect();
+    if !all && !known.contains(&a.name.as_str()) {
+        return Err(CliError::BadInput(anyhow!(
+            "study `{}`: expected one of {} or all",
+            a.name,
+            known.join(", ")
+        )));
+    }
+    if all || a.name == "fig2" {
+        fig2(&s, &dir)?;
+        made.push("fig2".into());
+    }
+    if all || a.name == "fig3" {
+        fig3(&s, &dir)?;
+        made.push("fig3".into());
+    }
+    if all || a.name == "fig5" {
+        crate::commands::rubber(&base_args(&a), &dir.join("fig5").to_string_lossy())?;
+        made.push("fig5 (fig5/)".into());
+    }
+    for sw in sweeps(&a) {
+        let wanted = all
+            || sw.figures.iter().any(|f| f.0 == a.name)
+            || (a.name == "dominant" && sw.id == "speed-type1");
+        if !wanted {
+            continue;
+        }
+        let t = run_sweep(&a, &sw, &dir)?;
+        made.extend(draw_sweep(&sw, &t, &dir)?);
+        tables.insert(sw.id, t);
+    }
+    // Every study's table in DIR counts (studies run one at a time add up).
+    for sw in sweeps(&a) {
+        if tables.contains_key(sw.id) {
+            continue;
+        }
+        let p = dir.join(format!("{}.csv", sw.id));
+        if let Ok(text) = std::fs::read_to_string(&p) {
+            if let Ok(t) = Table::parse(&p.to_string_lossy(), &text) {
+                tables.insert(sw.id, t);
+            }
+        }
+    }
+    let checks = crate::conclusions::evaluate(&s, &tables);
+    let json = serde_json::to_string_pretty(&checks).context("conclusions")?;
+    std::fs::write(dir.join("conclusions.json"), json + "\n").context("conclusions.json")?;
+    outln!("{}: {}", a.out, made.join(", "));
+    for c in &checks {
+        outln!("  {}: {} — {}", c.id, c.verdict, c.evidence);
+    }
+    Ok(())
+}
