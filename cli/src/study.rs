@@ -45,6 +45,8 @@ struct Sweep {
     curves: String,
     x: String,
     x_label: &'static str,
+    /// Legend of a curve, `{}` = its value.
+    legend: &'static str,
     /// Overrides common to the study.
     fixed: Vec<String>,
 }
@@ -67,6 +69,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
     vec![
         Sweep {
             id: "speed-type1",
+            legend: "class {} track",
             figures: &[
                 ("fig7", ACC, "maximum car-body acceleration (m/s²)", "Fig. 7: maximum acceleration vs speed, suspension type 1"),
                 ("fig8", WZ, "Sperling W_z", "Fig. 8: comfort index vs speed, suspension type 1"),
@@ -81,6 +84,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         },
         Sweep {
             id: "passing",
+            legend: "{}",
             figures: &[("fig9", WZ, "Sperling W_z", "Fig. 9: bridge-passing (no track) vs sleeper-passing (rigid bridge), smooth")],
             curves: "case=bridge-passing,sleeper-passing".into(),
             x: pick("speed_kmh=200,300", "speed_kmh=100,200,300"),
@@ -89,6 +93,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         },
         Sweep {
             id: "type2",
+            legend: "suspension type {}",
             figures: &[
                 ("fig10", ACC, "maximum car-body acceleration (m/s²)", "Fig. 10: rubber secondary suspension (type 2) vs equivalent linear (type 1)"),
                 ("fig11", WZ, "Sperling W_z", "Fig. 11: rubber secondary suspension (type 2) vs equivalent linear (type 1)"),
@@ -100,6 +105,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         },
         Sweep {
             id: "type3",
+            legend: "suspension type {}",
             figures: &[
                 ("fig12", ACC, "maximum car-body acceleration (m/s²)", "Fig. 12: rubber primary suspension (type 3) vs equivalent linear (type 1)"),
                 ("fig13", WZ, "Sperling W_z", "Fig. 13: rubber primary suspension (type 3) vs equivalent linear (type 1)"),
@@ -111,6 +117,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         },
         Sweep {
             id: "damping",
+            legend: "{} km/h",
             figures: &[
                 ("fig14", ACC, "maximum car-body acceleration (m/s²)", "Fig. 14: secondary damping ratio β_D"),
                 ("fig15", WZ, "Sperling W_z", "Fig. 15: secondary damping ratio β_D"),
@@ -122,6 +129,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         },
         Sweep {
             id: "stiffness",
+            legend: "class {}",
             figures: &[
                 ("fig16", ACC, "maximum car-body acceleration (m/s²)", "Fig. 16: secondary stiffness ratio β_S"),
                 ("fig17", WZ, "Sperling W_z", "Fig. 17: secondary stiffness ratio β_S"),
@@ -133,6 +141,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         },
         Sweep {
             id: "ballast",
+            legend: "class {}",
             figures: &[
                 ("fig18", ACC, "maximum car-body acceleration (m/s²)", "Fig. 18: ballast stiffness ratio ξ_B (linear track)"),
                 ("fig19", WZ, "Sperling W_z", "Fig. 19: ballast stiffness ratio ξ_B (linear track)"),
@@ -144,6 +153,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         },
         Sweep {
             id: "support",
+            legend: "class {}",
             figures: &[
                 ("fig20", ACC, "maximum car-body acceleration (m/s²)", "Fig. 20: support flexibility γ_sup"),
                 ("fig21", WZ, "Sperling W_z", "Fig. 21: support flexibility γ_sup"),
@@ -281,7 +291,10 @@ fn draw_sweep(sw: &Sweep, t: &Table, dir: &Path) -> Result<Vec<String>, CliError
             y_label: ylabel,
             series: c
                 .into_iter()
-                .map(|(name, points)| Series { name, points })
+                .map(|(name, points)| Series {
+                    name: sw.legend.replace("{}", &name.replace('/', ", ")),
+                    points,
+                })
                 .collect(),
             limits: limits_for(y),
         };
