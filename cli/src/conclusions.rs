@@ -51,7 +51,11 @@ pub fn fit(p: &[(f64, f64)]) -> (f64, f64) {
         return (0.0, 0.0);
     }
     let slope = sxy / sxx;
-    let r2 = if syy == 0.0 { 1.0 } else { sxy * sxy / (sxx * syy) };
+    let r2 = if syy == 0.0 {
+        1.0
+    } else {
+        sxy * sxy / (sxx * syy)
+    };
     (slope, r2)
 }
 
@@ -98,7 +102,10 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
     if let (Some(rough), Some(smooth)) = (wz.get("5/linear"), wz.get("smooth/linear")) {
         let v = rough.iter().map(|p| p.0).fold(0.0, f64::max);
         let (r, sm) = (at(rough, v).unwrap_or(0.0), at(smooth, v).unwrap_or(0.0));
-        let passing = t.get("passing").map(|p| curves(p, "sperling_wz")).unwrap_or_default();
+        let passing = t
+            .get("passing")
+            .map(|p| curves(p, "sperling_wz"))
+            .unwrap_or_default();
         let pmax = passing
             .values()
             .flat_map(|c| c.iter().map(|p| p.1))
@@ -123,7 +130,8 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
         let spread = if hs.is_empty() {
             0.0
         } else {
-            (hs.iter().cloned().fold(f64::MIN, f64::max) - hs.iter().cloned().fold(f64::MAX, f64::min))
+            (hs.iter().cloned().fold(f64::MIN, f64::max)
+                - hs.iter().cloned().fold(f64::MAX, f64::min))
                 / hs.iter().cloned().fold(f64::MIN, f64::max).max(1e-12)
         };
         c.verdict = verdict(d > 0.1 && spread < 0.15, d > 0.1 || spread < 0.15);
@@ -145,7 +153,10 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
             .map(|(i, p)| (i, *p))
             .unwrap_or((0, (0.0, 0.0)));
         let is_interior = interior && i > 0 && i + 1 < curve.len();
-        let step = curve.windows(2).map(|w| w[1].0 - w[0].0).fold(f64::MAX, f64::min);
+        let step = curve
+            .windows(2)
+            .map(|w| w[1].0 - w[0].0)
+            .fold(f64::MAX, f64::min);
         let near = (peak.0 - v_pred).abs() <= step.max(0.15 * v_pred);
         c.verdict = verdict(is_interior && near, is_interior);
         c.evidence = format!(
@@ -187,9 +198,15 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
     // 5. Nonlinear vs equivalent linear track agree (rough track).
     let mut c = pending("5", "a nonlinear and an equivalent linear track give about the same comfort: the linear track is adequate");
     if let (Some(l), Some(n)) = (wz.get("5/linear"), wz.get("5/nonlinear")) {
-        let d = l.iter().filter_map(|p| at(n, p.0).map(|q| rel(q, p.1))).fold(0.0, f64::max);
+        let d = l
+            .iter()
+            .filter_map(|p| at(n, p.0).map(|q| rel(q, p.1)))
+            .fold(0.0, f64::max);
         c.verdict = verdict(d < 0.05, d < 0.15);
-        c.evidence = format!("class 5: largest relative W_z difference nonlinear vs linear track {:.1}%", 100.0 * d);
+        c.evidence = format!(
+            "class 5: largest relative W_z difference nonlinear vs linear track {:.1}%",
+            100.0 * d
+        );
     }
     out.push(c);
 
@@ -201,9 +218,16 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
         if let Some(tb) = t.get(id) {
             let w = curves(tb, "sperling_wz");
             if let (Some(l), Some(r)) = (w.get("1"), w.get(ty)) {
-                let d = l.iter().filter(|p| p.0 >= 250.0).filter_map(|p| at(r, p.0).map(|q| rel(q, p.1))).fold(0.0, f64::max);
+                let d = l
+                    .iter()
+                    .filter(|p| p.0 >= 250.0)
+                    .filter_map(|p| at(r, p.0).map(|q| rel(q, p.1)))
+                    .fold(0.0, f64::max);
                 worst = worst.max(d);
-                ev.push(format!("type {ty} vs type 1 at ≥ 250 km/h: largest W_z difference {:.1}%", 100.0 * d));
+                ev.push(format!(
+                    "type {ty} vs type 1 at ≥ 250 km/h: largest W_z difference {:.1}%",
+                    100.0 * d
+                ));
             }
         }
     }
@@ -228,7 +252,11 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
         let near = opt.iter().all(|o| (0.5..=2.0).contains(&o.1));
         let rising = opt.windows(2).all(|p| p[1].1 >= p[0].1);
         c.verdict = verdict(near && rising, near || rising);
-        c.evidence = opt.iter().map(|(sp, b)| format!("{sp} km/h: W_z least at β_D = {b}")).collect::<Vec<_>>().join("; ");
+        c.evidence = opt
+            .iter()
+            .map(|(sp, b)| format!("{sp} km/h: W_z least at β_D = {b}"))
+            .collect::<Vec<_>>()
+            .join("; ");
     }
     out.push(c);
 
@@ -237,24 +265,37 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
     if let Some(tb) = t.get("stiffness") {
         let w = curves(tb, "sperling_wz");
         let mono = w.values().all(|v| v.windows(2).all(|p| p[1].1 >= p[0].1));
-        let slopes: Vec<f64> = w.values().filter_map(|v| {
-            let n = v.len();
-            (n >= 2).then(|| (v[n - 1].1 - v[n - 2].1) / (v[n - 1].0 - v[n - 2].0))
-        }).collect();
+        let slopes: Vec<f64> = w
+            .values()
+            .filter_map(|v| {
+                let n = v.len();
+                (n >= 2).then(|| (v[n - 1].1 - v[n - 2].1) / (v[n - 1].0 - v[n - 2].0))
+            })
+            .collect();
         let similar = slopes.len() < 2 || {
-            let (a, b) = (slopes.iter().cloned().fold(f64::MAX, f64::min), slopes.iter().cloned().fold(f64::MIN, f64::max));
+            let (a, b) = (
+                slopes.iter().cloned().fold(f64::MAX, f64::min),
+                slopes.iter().cloned().fold(f64::MIN, f64::max),
+            );
             a > 0.0 && b / a < 1.5
         };
         c.verdict = verdict(mono && similar, mono || similar);
         c.evidence = format!(
             "monotonic: {mono}; slope of W_z over the last interval per class: {}",
-            slopes.iter().map(|s| format!("{s:.3}")).collect::<Vec<_>>().join(", ")
+            slopes
+                .iter()
+                .map(|s| format!("{s:.3}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     }
     out.push(c);
 
     // 9. Saturation with ballast stiffness.
-    let mut c = pending("9", "the indicators reach a limit as the ballast stiffness increases");
+    let mut c = pending(
+        "9",
+        "the indicators reach a limit as the ballast stiffness increases",
+    );
     if let Some(tb) = t.get("ballast") {
         let w = curves(tb, "sperling_wz");
         let mut ev = Vec::new();
@@ -269,7 +310,9 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
             let d = |i: usize| (v[i + 1].1 - v[i].1).abs() / (v[i + 1].0 / v[i].0).log2();
             let (first, last) = (d(0), d(n - 2));
             all &= last < 0.5 * first;
-            ev.push(format!("class {k}: |ΔW_z| per doubling {first:.3} at first, {last:.3} at last"));
+            ev.push(format!(
+                "class {k}: |ΔW_z| per doubling {first:.3} at first, {last:.3} at last"
+            ));
         }
         c.verdict = verdict(all && !w.is_empty(), false);
         c.evidence = ev.join("; ");
@@ -280,15 +323,25 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
     let mut c = pending("10", "the indicators grow linearly as the supports soften (with γ_sup), at a rate independent of roughness");
     if let Some(tb) = t.get("support") {
         let w = curves(tb, "sperling_wz");
-        let fits: Vec<(String, f64, f64)> = w.iter().map(|(k, v)| {
-            let (s, r) = fit(v);
-            (k.clone(), s, r)
-        }).collect();
+        let fits: Vec<(String, f64, f64)> = w
+            .iter()
+            .map(|(k, v)| {
+                let (s, r) = fit(v);
+                (k.clone(), s, r)
+            })
+            .collect();
         let linear = fits.iter().all(|f| f.2 > 0.9 && f.1 > 0.0);
-        let (a, b) = (fits.iter().map(|f| f.1).fold(f64::MAX, f64::min), fits.iter().map(|f| f.1).fold(f64::MIN, f64::max));
+        let (a, b) = (
+            fits.iter().map(|f| f.1).fold(f64::MAX, f64::min),
+            fits.iter().map(|f| f.1).fold(f64::MIN, f64::max),
+        );
         let similar = fits.len() < 2 || (a > 0.0 && b / a < 1.5);
         c.verdict = verdict(linear && similar, linear || fits.iter().all(|f| f.1 > 0.0));
-        c.evidence = fits.iter().map(|(k, s, r)| format!("class {k}: slope {s:.3} W_z per unit γ_sup, R² {r:.2}")).collect::<Vec<_>>().join("; ");
+        c.evidence = fits
+            .iter()
+            .map(|(k, s, r)| format!("class {k}: slope {s:.3} W_z per unit γ_sup, R² {r:.2}"))
+            .collect::<Vec<_>>()
+            .join("; ");
     }
     out.push(c);
     out
@@ -300,11 +353,23 @@ mod tests {
 
     fn table(rows: &[(&str, f64, f64)]) -> Table {
         let mut t = Table {
-            header: ["index", "curve", "x", "max_acc_ms2", "sperling_wz"].iter().map(|s| s.to_string()).collect(),
+            header: ["index", "curve", "x", "max_acc_ms2", "sperling_wz"]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             rows: Default::default(),
         };
         for (i, (c, x, y)) in rows.iter().enumerate() {
-            t.rows.insert(i, vec![i.to_string(), c.to_string(), x.to_string(), y.to_string(), y.to_string()]);
+            t.rows.insert(
+                i,
+                vec![
+                    i.to_string(),
+                    c.to_string(),
+                    x.to_string(),
+                    y.to_string(),
+                    y.to_string(),
+                ],
+            );
         }
         t
     }
@@ -313,7 +378,11 @@ mod tests {
         let s = Scenario::load(None, &[]).unwrap();
         let mut m = BTreeMap::new();
         m.insert(name, table(rows));
-        evaluate(&s, &m).into_iter().find(|c| c.id == id).unwrap().verdict
+        evaluate(&s, &m)
+            .into_iter()
+            .find(|c| c.id == id)
+            .unwrap()
+            .verdict
     }
 
     #[test]
@@ -322,8 +391,18 @@ mod tests {
         let not = [("5", 0.5, 1.0), ("5", 1.0, 0.5), ("5", 2.0, 2.0)];
         assert_eq!(verdict_of("8", "stiffness", &mono), "confirmed");
         assert_ne!(verdict_of("8", "stiffness", &not), "confirmed");
-        let sat = [("5", 0.25, 1.0), ("5", 0.5, 2.0), ("5", 1.0, 2.1), ("5", 2.0, 2.12)];
-        let lin = [("5", 0.25, 1.0), ("5", 0.5, 2.0), ("5", 1.0, 3.0), ("5", 2.0, 4.0)];
+        let sat = [
+            ("5", 0.25, 1.0),
+            ("5", 0.5, 2.0),
+            ("5", 1.0, 2.1),
+            ("5", 2.0, 2.12),
+        ];
+        let lin = [
+            ("5", 0.25, 1.0),
+            ("5", 0.5, 2.0),
+            ("5", 1.0, 3.0),
+            ("5", 2.0, 4.0),
+        ];
         assert_eq!(verdict_of("9", "ballast", &sat), "confirmed");
         assert_eq!(verdict_of("9", "ballast", &lin), "not confirmed");
         let line = [("5", 0.0, 1.0), ("5", 1.0, 1.5), ("5", 2.0, 2.0)];
@@ -334,8 +413,16 @@ mod tests {
         let s = Scenario::load(None, &[]).unwrap();
         let f1 = railcosim_vehicle::modes::vehicle_modes(&s)[0].freq_hz;
         let v = bogie_passing_speed_kmh(&s, f1).round();
-        let peak = [("smooth/linear", v - 20.0, 0.1), ("smooth/linear", v, 0.3), ("smooth/linear", v + 20.0, 0.2)];
-        let edge = [("smooth/linear", v - 20.0, 0.3), ("smooth/linear", v, 0.2), ("smooth/linear", v + 20.0, 0.1)];
+        let peak = [
+            ("smooth/linear", v - 20.0, 0.1),
+            ("smooth/linear", v, 0.3),
+            ("smooth/linear", v + 20.0, 0.2),
+        ];
+        let edge = [
+            ("smooth/linear", v - 20.0, 0.3),
+            ("smooth/linear", v, 0.2),
+            ("smooth/linear", v + 20.0, 0.1),
+        ];
         assert_eq!(verdict_of("3", "speed-type1", &peak), "confirmed");
         assert_ne!(verdict_of("3", "speed-type1", &edge), "confirmed");
         assert_eq!(verdict_of("7", "damping", &[]), "not run");

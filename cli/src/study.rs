@@ -29,6 +29,10 @@ pub struct StudyArgs {
     /// Reduced grids (one car, short runs, few points): for tests and a first look.
     #[arg(long)]
     pub quick: bool,
+    /// Only these curves of the study (comma-separated values of its curve
+    /// axis, e.g. smooth/linear,5/linear for fig7/fig8).
+    #[arg(long, value_delimiter = ',')]
+    pub curves: Vec<String>,
     /// Runs at once (default: the machine's cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -65,7 +69,13 @@ fn speeds(a: &StudyArgs) -> String {
 
 fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
     let q = a.quick;
-    let pick = |quick: &str, full: &str| if q { quick.to_string() } else { full.to_string() };
+    let pick = |quick: &str, full: &str| {
+        if q {
+            quick.to_string()
+        } else {
+            full.to_string()
+        }
+    };
     vec![
         Sweep {
             id: "speed-type1",
@@ -176,7 +186,10 @@ fn expand_curves(spec: &str) -> Result<Vec<(String, Vec<String>)>, CliError> {
         let o: Vec<String> = match name {
             "track" => {
                 let (c, m) = v.split_once('/').unwrap_or((v, "linear"));
-                vec![format!("track.irregularity={c}"), format!("track.model={m}")]
+                vec![
+                    format!("track.irregularity={c}"),
+                    format!("track.model={m}"),
+                ]
             }
             "case" => match v {
                 "bridge-passing" => vec!["track.present=false".into()],
@@ -212,6 +225,9 @@ fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, CliError> {
     let csv = dir.join(format!("{}.csv", sw.id));
     let mut all = Table::default();
     for (label, overrides) in expand_curves(&sw.curves)? {
+        if !a.curves.is_empty() && !a.curves.contains(&label) {
+            continue;
+        }
         let mut sa = base_args(a);
         sa.set.extend(sw.fixed.iter().cloned());
         sa.set.extend(overrides);
@@ -224,12 +240,10 @@ fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, CliError> {
             shard: None,
             quiet: a.quiet,
         };
-        crate::sweep::sweep(crate::sweep::SweepArgs {
-            sub: None,
-            run,
-        })?;
+        crate::sweep::sweep(crate::sweep::SweepArgs { sub: None, run })?;
         let text = std::fs::read_to_string(&part).context("reading a study part")?;
-        let mut t = Table::parse(&part.to_string_lossy(), &text).map_err(|e| CliError::Failed(e.into()))?;
+        let mut t =
+            Table::parse(&part.to_string_lossy(), &text).map_err(|e| CliError::Failed(e.into()))?;
         // One table for the study: the curve label becomes the first column.
         t.header.insert(1, "curve".into());
         let mut rows = BTreeMap::new();
@@ -269,15 +283,31 @@ fn curves_of(t: &Table, y: &str) -> BTreeMap<String, Vec<(f64, f64)>> {
 fn limits_for(y: &str) -> Vec<Limit> {
     if y == ACC {
         vec![
-            Limit { name: "0.05 g (SNCF)".into(), y: 0.05 * 9.81 },
-            Limit { name: "1 m/s² (Eurocode)".into(), y: 1.0 },
+            Limit {
+                name: "0.05 g (SNCF)".into(),
+                y: 0.05 * 9.81,
+            },
+            Limit {
+                name: "1 m/s² (Eurocode)".into(),
+                y: 1.0,
+            },
         ]
     } else {
         // The Sperling scale of MODEL.md §6.
-        [(1.0, "1 just noticeable"), (2.0, "2 clearly noticeable"), (2.5, "2.5 more pronounced"), (3.0, "3 strong, tolerable"), (3.5, "3.5 extremely irregular"), (4.0, "4 extremely unpleasant")]
-            .iter()
-            .map(|(v, n)| Limit { name: format!("W_z {n}"), y: *v })
-            .collect()
+        [
+            (1.0, "1 just noticeable"),
+            (2.0, "2 clearly noticeable"),
+            (2.5, "2.5 more pronounced"),
+            (3.0, "3 strong, tolerable"),
+            (3.5, "3.5 extremely irregular"),
+            (4.0, "4 extremely unpleasant"),
+        ]
+        .iter()
+        .map(|(v, n)| Limit {
+            name: format!("W_z {n}"),
+            y: *v,
+        })
+        .collect()
     }
 }
 
@@ -300,7 +330,10 @@ fn draw_sweep(sw: &Sweep, t: &Table, dir: &Path) -> Result<Vec<String>, CliError
         };
         plot::write(&dir.join(fig), &chart).map_err(CliError::Failed)?;
         // The figure's own CSV: curve, x, y.
-        let mut csv = format!("curve,{},{y}\n", t.header.get(2).cloned().unwrap_or_default());
+        let mut csv = format!(
+            "curve,{},{y}\n",
+            t.header.get(2).cloned().unwrap_or_default()
+        );
         for s in &chart.series {
             for (x, v) in &s.points {
                 csv.push_str(&format!("{},{x},{v:e}\n", s.name));
@@ -315,17 +348,26 @@ fn draw_sweep(sw: &Sweep, t: &Table, dir: &Path) -> Result<Vec<String>, CliError
 /// Fig. 2: S(Ω) of the three classes (seed eq. 22), log-log.
 fn fig2(s: &Scenario, dir: &Path) -> Result<(), CliError> {
     let p = &s.track.psd;
-    let (lo, hi) = ((2.0 * std::f64::consts::PI / p.max_wavelength_m).log10(), (2.0 * std::f64::consts::PI / p.min_wavelength_m).log10());
+    let (lo, hi) = (
+        (2.0 * std::f64::consts::PI / p.max_wavelength_m).log10(),
+        (2.0 * std::f64::consts::PI / p.min_wavelength_m).log10(),
+    );
     let mut csv = String::from("omega_rad_per_m,class4_m2_per_rad_per_m,class5,class6\n");
     let mut series: Vec<Series> = Vec::new();
     for c in [TrackClass::Class4, TrackClass::Class5, TrackClass::Class6] {
-        series.push(Series { name: format!("class {}", c.label()), points: Vec::new() });
+        series.push(Series {
+            name: format!("class {}", c.label()),
+            points: Vec::new(),
+        });
     }
     for i in 0..=200 {
         let lw = lo + (hi - lo) * i as f64 / 200.0;
         let w = 10f64.powf(lw);
         let mut row = format!("{w:e}");
-        for (k, c) in [TrackClass::Class4, TrackClass::Class5, TrackClass::Class6].iter().enumerate() {
+        for (k, c) in [TrackClass::Class4, TrackClass::Class5, TrackClass::Class6]
+            .iter()
+            .enumerate()
+        {
             let v = railcosim_track_bridge::irregularity::psd(c.psd_a().expect("class"), p, w);
             row.push_str(&format!(",{v:e}"));
             series[k].points.push((lw, v.log10()));
@@ -354,10 +396,15 @@ fn fig3(s: &Scenario, dir: &Path) -> Result<(), CliError> {
     let mut csv = String::from("x_m,class4_mm,class5_mm,class6_mm\n");
     let profs: Vec<_> = [TrackClass::Class4, TrackClass::Class5, TrackClass::Class6]
         .iter()
-        .map(|c| railcosim_track_bridge::irregularity::Profile::generate(*c, p, s.track.seed, 0.0, 100.0))
+        .map(|c| {
+            railcosim_track_bridge::irregularity::Profile::generate(*c, p, s.track.seed, 0.0, 100.0)
+        })
         .collect();
     for (k, c) in ["4", "5", "6"].iter().enumerate() {
-        series.push(Series { name: format!("class {c}"), points: Vec::new() });
+        series.push(Series {
+            name: format!("class {c}"),
+            points: Vec::new(),
+        });
         let _ = k;
     }
     for i in 0..=2000 {
@@ -394,7 +441,11 @@ pub fn study(a: StudyArgs) -> Result<(), CliError> {
     let mut tables: BTreeMap<&'static str, Table> = BTreeMap::new();
     let known: Vec<&str> = ["fig2", "fig3", "fig5", "dominant"]
         .into_iter()
-        .chain(sweeps(&a).iter().flat_map(|sw| sw.figures.iter().map(|f| f.0)))
+        .chain(
+            sweeps(&a)
+                .iter()
+                .flat_map(|sw| sw.figures.iter().map(|f| f.0)),
+        )
         .collect();
     if !all && !known.contains(&a.name.as_str()) {
         return Err(CliError::BadInput(anyhow!(

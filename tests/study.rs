@@ -1,0 +1,258 @@
+//! Sweeps and studies, end to end on reduced grids (one car, short runs):
+//! shards and resume give the same rows as one sweep, bad axes are refused,
+//! the figures are made, and the conclusions' checks are computed from the
+//! runs (recomputed here independently from the CSV).
+
+mod common;
+use common::{text, tmp};
+
+use std::path::Path;
+use std::process::Output;
+
+const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
+
+fn railcosim(args: &[&str]) -> Output {
+    common::cmd(BIN).args(args).output().unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let o = railcosim(args);
+    assert!(o.status.success(), "{args:?}: {}", text(&o.stderr));
+    text(&o.stdout)
+}
+
+const ONE_CAR: [&str; 6] = [
+    "--cars",
+    "1",
+    "--set",
+    "run.approach_m=5",
+    "--set",
+    "run.settling_m=5",
+];
+
+/// Rows without the wall-clock column (the last).
+fn rows(path: &Path) -> Vec<String> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            l.rsplit_once(',')
+                .map(|(a, _)| a.to_string())
+                .unwrap_or_default()
+        })
+        .collect()
+}
+
+#[test]
+fn shards_and_resume_give_the_rows_of_one_sweep() {
+    let d = tmp("sweep");
+    let p = |n: &str| d.join(n).to_string_lossy().into_owned();
+    let axes = [
+        "--vary",
+        "speed_kmh=250:350:50",
+        "--vary",
+        "track_class=smooth,6",
+        "--quiet",
+    ];
+    let run = |extra: &[&str]| {
+        let mut a = vec!["sweep"];
+        a.extend(ONE_CAR);
+        a.extend(axes);
+        a.extend(extra);
+        ok(&a)
+    };
+    run(&["--out", &p("all.csv")]);
+    let all = rows(&d.join("all.csv"));
+    assert_eq!(all.len(), 1 + 6);
+    assert!(all[0].starts_with("index,speed_kmh,track_class,max_acc_ms2,sperling_wz"));
+    // Shards, then merge.
+    run(&["--out", &p("s1.csv"), "--shard", "1/2"]);
+    run(&["--out", &p("s2.csv"), "--shard", "2/2"]);
+    assert_eq!(rows(&d.join("s1.csv")).len(), 1 + 3);
+    ok(&[
+        "sweep",
+        "merge",
+        &p("s1.csv"),
+        &p("s2.csv"),
+        "--out",
+        &p("m.csv"),
+    ]);
+    assert_eq!(rows(&d.join("m.csv")), all);
+    // Resume: a file with shard 1's rows and a cut-off line runs only the rest.
+    let mut partial = std::fs::read_to_string(d.join("s1.csv")).unwrap();
+    partial.push_str("5,350,6,0.1"); // an interrupted write
+    std::fs::write(d.join("r.csv"), partial).unwrap();
+    let r = p("r.csv");
+    let o = {
+        let mut a = vec!["sweep"];
+        a.extend(ONE_CAR);
+        a.extend(axes);
+        a.extend(["--out", &r]);
+        railcosim(&a)
+    };
+    assert!(o.status.success());
+    assert!(
+        text(&o.stderr).contains("3 runs already in"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert_eq!(rows(&d.join("r.csv")), all);
+    // Each row is the same run as `railcosim run` gives.
+    let j = d.join("one.json");
+    let mut a = vec![
+        "run",
+        "--in-process",
+        "--no-log",
+        "--quiet",
+        "--summary-json",
+    ];
+    let js = j.to_string_lossy().into_owned();
+    a.push(&js);
+    a.extend(ONE_CAR);
+    a.extend(["--speed-kmh", "300", "--track-class", "6"]);
+    ok(&a);
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
+    let row3: Vec<&str> = all[1 + 3].split(',').collect();
+    assert_eq!(row3[1..3], ["300", "6"]);
+    assert_eq!(
+        row3[4].parse::<f64>().unwrap(),
+        s["sperling_wz"].as_f64().unwrap()
+    );
+}
+
+#[test]
+fn bad_sweeps_are_refused_with_the_cause() {
+    for (args, needle) in [
+        (
+            vec!["sweep", "--vary", "speed_kmh=400:10:10", "--out", "x.csv"],
+            "a <= b",
+        ),
+        (
+            vec!["sweep", "--vary", "nosuch=1,2", "--out", "x.csv"],
+            "no scenario field `nosuch`",
+        ),
+        (
+            vec![
+                "sweep",
+                "--vary",
+                "speed_kmh=100",
+                "--out",
+                "x.csv",
+                "--shard",
+                "3/2",
+            ],
+            "--shard `3/2`",
+        ),
+        (
+            vec!["sweep", "--vary", "speed_kmh=-5,100", "--out", "x.csv"],
+            "run.speed_kmh",
+        ),
+        (vec!["study", "fig99"], "expected one of"),
+    ] {
+        let o = railcosim(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o.stderr));
+        let e = text(&o.stderr);
+        assert!(e.contains(needle), "{args:?}: {e}");
+        assert!(!e.contains("panicked"));
+    }
+}
+
+fn csv_xy(path: &Path) -> Vec<(f64, f64)> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[1].parse().unwrap(), c[2].parse().unwrap())
+        })
+        .collect()
+}
+
+fn conclusion(dir: &Path, id: &str) -> serde_json::Value {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("conclusions.json")).unwrap())
+            .unwrap();
+    v.as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["id"] == id)
+        .cloned()
+        .unwrap()
+}
+
+#[test]
+fn figures_and_conclusion_checks_come_from_the_runs() {
+    let d = tmp("study");
+    let out = d.to_string_lossy().into_owned();
+    // Fig. 2 against seed eq. 22 with MODEL.md's constants, computed here.
+    ok(&["study", "fig2", "--out", &out, "--quiet"]);
+    let t = std::fs::read_to_string(d.join("fig2.csv")).unwrap();
+    let (o1, o2) = (2.06e-2, 0.825); // MODEL.md §3
+    for l in t.lines().skip(1).step_by(50) {
+        let c: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        for (a, s) in [(2.39e-5, c[1]), (9.35e-6, c[2]), (1.5e-6, c[3])] {
+            let w = c[0];
+            let expect = a * o2 * o2 / ((w * w + o1 * o1) * (w * w + o2 * o2));
+            assert!((s - expect).abs() <= 1e-12 * expect, "{l}");
+        }
+    }
+    for f in ["fig2.png", "fig2.svg"] {
+        assert!(std::fs::metadata(d.join(f)).unwrap().len() > 1000);
+    }
+    // Secondary stiffness (one car, class 5, 300 km/h): W_z rises
+    // monotonically with β_S, and the check's slope is the CSV's.
+    ok(&["study", "fig17", "--quick", "--out", &out, "--quiet"]);
+    let wz = csv_xy(&d.join("fig17.csv"));
+    assert_eq!(wz.len(), 4);
+    assert!(wz.windows(2).all(|p| p[1].1 > p[0].1), "{wz:?}");
+    let c8 = conclusion(&d, "8");
+    assert_eq!(c8["verdict"], "confirmed");
+    let n = wz.len();
+    let slope = (wz[n - 1].1 - wz[n - 2].1) / (wz[n - 1].0 - wz[n - 2].0);
+    assert!(
+        c8["evidence"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("{slope:.3}")),
+        "{c8}"
+    );
+    // Support flexibility: the bridge deflects more as the supports soften
+    // (a rigid-body settlement adds to the bending), nearly linearly; the
+    // check's least-squares slope of W_z is recomputed here.
+    ok(&["study", "fig21", "--quick", "--out", &out, "--quiet"]);
+    let t = std::fs::read_to_string(d.join("support.csv")).unwrap();
+    let head: Vec<&str> = t.lines().next().unwrap().split(',').collect();
+    let col = head
+        .iter()
+        .position(|h| *h == "bridge_midspan_max_deflection_m")
+        .unwrap();
+    let defl: Vec<(f64, f64)> = t
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[2].parse().unwrap(), c[col].parse().unwrap())
+        })
+        .collect();
+    assert!(defl.windows(2).all(|p| p[1].1 > p[0].1), "{defl:?}");
+    let wz = csv_xy(&d.join("fig21.csv"));
+    let m = wz.len() as f64;
+    let (mx, my) = (
+        wz.iter().map(|p| p.0).sum::<f64>() / m,
+        wz.iter().map(|p| p.1).sum::<f64>() / m,
+    );
+    let sl = wz.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>()
+        / wz.iter().map(|p| (p.0 - mx).powi(2)).sum::<f64>();
+    let c10 = conclusion(&d, "10");
+    assert!(
+        c10["evidence"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("slope {sl:.3}")),
+        "{c10}"
+    );
+    // The earlier study's check is still there: conclusions accumulate.
+    assert_eq!(conclusion(&d, "8")["verdict"], "confirmed");
+    assert_eq!(conclusion(&d, "7")["verdict"], "not run");
+}
