@@ -31,6 +31,11 @@ pub struct BenchArgs {
     /// Skip the distributed comparison (full crossings in-process and over Zenoh).
     #[arg(long)]
     pub no_distributed: bool,
+    /// Benchmark the fig7/fig8 speed sweep instead: this list of speeds
+    /// (a --vary list, e.g. 100:400:100) on 1 core and on all, then the
+    /// predicted wall time of a full 0-400 km/h curve at 10 km/h.
+    #[arg(long, value_name = "SPEEDS")]
+    pub sweep: Option<String>,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -193,6 +198,9 @@ fn time_case(label: &str, s: &Scenario, steps: u64) -> anyhow::Result<Case> {
 }
 
 pub fn bench(a: BenchArgs) -> Result<(), CliError> {
+    if let Some(sp) = &a.sweep {
+        return sweep_bench(&a, sp);
+    }
     let base = a.scenario.load()?;
     let with = |extra: &[String]| -> Result<Scenario, CliError> {
         let mut o = a.scenario.overrides();
@@ -496,4 +504,80 @@ pub fn raw_round_trip(
     let _ = child.wait();
     times.sort_by(f64::total_cmp);
     Ok((times[n / 2], times[n * 9 / 10]))
+}
+
+/// The speed sweep of one track condition: wall time on 1 and on all cores,
+/// the time per run against speed (a run's steps grow as 1/v), and the
+/// prediction for a full 0-400 km/h curve at 10 km/h resolution.
+fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let run = crate::sweep::SweepRun {
+        scenario: a.scenario.clone(),
+        vary: vec![format!("speed_kmh={speeds}")],
+        out: None,
+        jobs: None,
+        shard: None,
+        quiet: true,
+    };
+    let mut by_jobs = Vec::new();
+    let mut per_run: Vec<(f64, f64)> = Vec::new();
+    for jobs in [1, cores] {
+        let plan = crate::sweep::plan(&run)?;
+        let t0 = Instant::now();
+        let mut runs = Vec::new();
+        crate::sweep::execute(plan.points, jobs, true, |p, r| {
+            let s = r.map_err(|e| anyhow::anyhow!("run {}: {e}", p.index))?;
+            runs.push((s.speed_kmh, s.wall_time_s));
+            Ok(())
+        })
+        .map_err(CliError::Failed)?;
+        let wall = t0.elapsed().as_secs_f64();
+        if jobs == 1 {
+            per_run = runs;
+        }
+        by_jobs.push((jobs, wall));
+        if cores == 1 {
+            break;
+        }
+    }
+    per_run.sort_by(|x, y| x.0.total_cmp(&y.0));
+    // T(v) = c0 + c1/v by least squares (the steps of a run are (L/v)/dt).
+    let n = per_run.len() as f64;
+    let (sx, sy) = (
+        per_run.iter().map(|p| 1.0 / p.0).sum::<f64>() / n,
+        per_run.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxx: f64 = per_run.iter().map(|p| (1.0 / p.0 - sx).powi(2)).sum();
+    let sxy: f64 = per_run.iter().map(|p| (1.0 / p.0 - sx) * (p.1 - sy)).sum();
+    let c1 = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    let c0 = sy - c1 * sx;
+    let serial_full: f64 = (1..=40).map(|k| c0 + c1 / (10.0 * k as f64)).sum();
+    let speedup = by_jobs[0].1 / by_jobs.last().map(|b| b.1).unwrap_or(by_jobs[0].1);
+    outln!("railcosim bench --sweep {speeds}: speed sweep of the base scenario's track condition");
+    for (v, w) in &per_run {
+        outln!("  {v:>6.0} km/h: {w:8.1} s per run (1 job)");
+    }
+    for (j, w) in &by_jobs {
+        outln!("  {j} job(s): {w:8.1} s for the {} runs", per_run.len());
+    }
+    outln!("  speed-up on {cores} cores: {speedup:.2}×; fit T(v) = {c0:.1} s + {:.0} s·(km/h)/v", c1);
+    outln!(
+        "  predicted full curve 10-400 km/h at 10 km/h (40 runs): {:.0} s on 1 core, {:.0} s on {cores} (target 300 s)",
+        serial_full,
+        serial_full / speedup
+    );
+    if let Some(p) = &a.json {
+        crate::commands::write_json(
+            p,
+            &serde_json::json!({
+                "per_run": per_run, "by_jobs": by_jobs, "speedup": speedup,
+                "fit_c0_s": c0, "fit_c1_s_kmh": c1,
+                "predicted_full_curve_serial_s": serial_full,
+                "predicted_full_curve_parallel_s": serial_full / speedup,
+            }),
+        )?;
+    }
+    Ok(())
 }

@@ -493,7 +493,14 @@ pub fn study(a: StudyArgs) -> Result<(), CliError> {
     let json = serde_json::to_string_pretty(&checks).context("conclusions")?;
     std::fs::write(dir.join("conclusions.json"), json + "\n").context("conclusions.json")?;
     outln!("{}: {}", a.out, made.join(", "));
-    for c in &checks {
+    let run: Vec<_> = checks.iter().filter(|c| c.verdict != "not run").collect();
+    outln!(
+        "  conclusions.json: {} of the paper's {} conclusions checked against the runs in {}",
+        run.len(),
+        checks.len(),
+        a.out
+    );
+    for c in run {
         outln!("  {}: {} — {}", c.id, c.verdict, c.evidence);
     }
     Ok(())
