@@ -562,7 +562,10 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
     for (j, w) in &by_jobs {
         outln!("  {j} job(s): {w:8.1} s for the {} runs", per_run.len());
     }
-    outln!("  speed-up on {cores} cores: {speedup:.2}×; fit T(v) = {c0:.1} s + {:.0} s·(km/h)/v", c1);
+    outln!(
+        "  speed-up on {cores} cores: {speedup:.2}×; fit T(v) = {c0:.1} s + {:.0} s·(km/h)/v",
+        c1
+    );
     outln!(
         "  predicted full curve 10-400 km/h at 10 km/h (40 runs): {:.0} s on 1 core, {:.0} s on {cores} (target 300 s)",
         serial_full,

@@ -48,9 +48,15 @@ fn wall_ns() -> u64 {
         .unwrap_or(0)
 }
 
+/// Steps between the running comfort indicators on `plot/comfort`.
+pub const COMFORT_EVERY_STEPS: u64 = 1000;
+
 pub struct RunLog {
     w: LogWriter,
     dt_ns: u64,
+    /// Running comfort indicators from the steps (W_z so far per car).
+    comfort: Option<railcosim_comfort::Monitor>,
+    dt_s: f64,
     /// Last payload of each handshake topic: repeats are not written.
     last_handshake: BTreeMap<String, Vec<u8>>,
     pub steps: u64,
@@ -115,6 +121,8 @@ impl RunLog {
         Ok(RunLog {
             w,
             dt_ns: (s.run.dt_s * 1e9).round() as u64,
+            comfort: None,
+            dt_s: s.run.dt_s,
             last_handshake: BTreeMap::new(),
             steps: 0,
         })
@@ -171,15 +179,49 @@ impl RunLog {
                 self.w.write(&m)?;
             }
             self.steps = self.steps.max(step);
+            let dt = self.dt_s;
+            let mon = self
+                .comfort
+                .get_or_insert_with(|| railcosim_comfort::Monitor::new(s.cars.len(), dt));
+            let acc: Vec<(f64, f64, f64)> = s
+                .cars
+                .iter()
+                .map(|c| (c.centre_ms2, c.front_ms2, c.rear_ms2))
+                .collect();
+            mon.push(&acc);
+            if step % COMFORT_EVERY_STEPS == 0 {
+                let ind = mon.summarize();
+                let v = serde_json::json!({
+                    "t_s": s.t_s,
+                    "running": true,
+                    "sperling_wz": ind.iter().map(|c| c.worst().sperling_wz).collect::<Vec<_>>(),
+                    "max_acc_ms2": ind.iter().map(|c| c.worst().max_acc_ms2).collect::<Vec<_>>(),
+                });
+                self.w.write(&LogMessage {
+                    topic: "plot/comfort".into(),
+                    step,
+                    log_time_ns: t,
+                    publish_time_ns: p,
+                    data: v.to_string().into_bytes(),
+                })?;
+            }
         }
         if let Some(e) = &end {
             if e.ok {
                 let v: serde_json::Value =
                     serde_json::from_str(&e.summary_json).context("the summary")?;
                 let comfort = serde_json::json!({
+                    "t_s": step as f64 * self.dt_s,
+                    "running": false,
                     "cars": v["cars"],
-                    "sperling_wz": v["sperling_wz"],
-                    "max_acc_ms2": v["max_acc_ms2"],
+                    "sperling_wz": v["cars"].as_array().map(|c| c.iter().map(|x| {
+                        ["centre", "front", "rear"].iter().filter_map(|p| x[p]["sperling_wz"].as_f64()).fold(0.0, f64::max)
+                    }).collect::<Vec<_>>()),
+                    "max_acc_ms2": v["cars"].as_array().map(|c| c.iter().map(|x| {
+                        ["centre", "front", "rear"].iter().filter_map(|p| x[p]["max_acc_ms2"].as_f64()).fold(0.0, f64::max)
+                    }).collect::<Vec<_>>()),
+                    "train_sperling_wz": v["sperling_wz"],
+                    "train_max_acc_ms2": v["max_acc_ms2"],
                 });
                 self.w.write(&LogMessage {
                     topic: "plot/comfort".into(),

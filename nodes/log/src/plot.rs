@@ -29,7 +29,7 @@ pub const PLOT_TOPICS: &[(&str, &str)] = &[
     ),
     (
         "plot/comfort",
-        r#"{"title":"Ride comfort per car at the end of the run: Sperling W_z, max |acceleration| (m/s²), dominant frequency (Hz), at the body centre, front and rear","type":"object","properties":{"cars":{"type":"array","items":{"type":"object"}},"sperling_wz":{"type":"number"},"max_acc_ms2":{"type":"number"}},"required":["cars"]}"#,
+        r#"{"title":"Ride comfort per car (index = car - 1): Sperling W_z and max |acceleration| (m/s²), worst of centre, front and rear; running every 1000 steps, and final (running = false, with every indicator in cars)","type":"object","properties":{"t_s":{"type":"number"},"running":{"type":"boolean"},"sperling_wz":{"type":"array","items":{"type":"number"}},"max_acc_ms2":{"type":"array","items":{"type":"number"}},"cars":{"type":"array","items":{"type":"object"}}},"required":["t_s","running","sperling_wz","max_acc_ms2"]}"#,
     ),
 ];
 
