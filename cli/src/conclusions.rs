@@ -59,6 +59,19 @@ pub fn fit(p: &[(f64, f64)]) -> (f64, f64) {
     (slope, r2)
 }
 
+/// Largest (max − min)/mean of a curve's values, over the curves.
+fn max_spread(w: &Curves) -> f64 {
+    w.values()
+        .map(|v| {
+            let (lo, hi) = v
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
+            let mean = v.iter().map(|p| p.1).sum::<f64>() / v.len().max(1) as f64;
+            (hi - lo) / mean.abs().max(1e-12)
+        })
+        .fold(0.0, f64::max)
+}
+
 fn at(c: &[(f64, f64)], x: f64) -> Option<f64> {
     c.iter().find(|p| (p.0 - x).abs() < 1e-9).map(|p| p.1)
 }
@@ -239,8 +252,11 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
 
     // 7. Optimum secondary damping near β_D = 1, rising with speed.
     let mut c = pending("7", "there is an optimum secondary damping near the SKS300's (β_D = 1), and it rises with speed");
-    if let Some(tb) = t.get("damping") {
-        let w = curves(tb, "sperling_wz");
+    if let Some(w) = t
+        .get("damping")
+        .map(|tb| curves(tb, "sperling_wz"))
+        .filter(|w| !w.is_empty())
+    {
         let opt: Vec<(f64, f64)> = w
             .iter()
             .filter_map(|(k, v)| {
@@ -262,8 +278,11 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
 
     // 8. Monotonic in β_S, slope at high β_S independent of class.
     let mut c = pending("8", "the indicators rise monotonically with secondary stiffness; at high stiffness the slope does not depend on the track class");
-    if let Some(tb) = t.get("stiffness") {
-        let w = curves(tb, "sperling_wz");
+    if let Some(w) = t
+        .get("stiffness")
+        .map(|tb| curves(tb, "sperling_wz"))
+        .filter(|w| !w.is_empty())
+    {
         let mono = w.values().all(|v| v.windows(2).all(|p| p[1].1 >= p[0].1));
         let slopes: Vec<f64> = w
             .values()
@@ -296,8 +315,11 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
         "9",
         "the indicators reach a limit as the ballast stiffness increases",
     );
-    if let Some(tb) = t.get("ballast") {
-        let w = curves(tb, "sperling_wz");
+    if let Some(w) = t
+        .get("ballast")
+        .map(|tb| curves(tb, "sperling_wz"))
+        .filter(|w| !w.is_empty())
+    {
         let mut ev = Vec::new();
         let mut all = true;
         for (k, v) in &w {
@@ -314,15 +336,31 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
                 "class {k}: |ΔW_z| per doubling {first:.3} at first, {last:.3} at last"
             ));
         }
-        c.verdict = verdict(all && !w.is_empty(), false);
-        c.evidence = ev.join("; ");
+        let spread = max_spread(&w);
+        c.verdict = if all && !w.is_empty() {
+            "confirmed".into()
+        } else if spread < 0.02 {
+            // No measurable dependence at all: the limit, if any, is reached
+            // below the smallest stiffness studied.
+            "partly".into()
+        } else {
+            "not confirmed".into()
+        };
+        c.evidence = format!(
+            "{}; largest relative spread of W_z over the range {:.2}%",
+            ev.join("; "),
+            100.0 * spread
+        );
     }
     out.push(c);
 
     // 10. Linear in γ_sup, rising as supports soften, slope independent of roughness.
     let mut c = pending("10", "the indicators grow linearly as the supports soften (with γ_sup), at a rate independent of roughness");
-    if let Some(tb) = t.get("support") {
-        let w = curves(tb, "sperling_wz");
+    if let Some(w) = t
+        .get("support")
+        .map(|tb| curves(tb, "sperling_wz"))
+        .filter(|w| !w.is_empty())
+    {
         let fits: Vec<(String, f64, f64)> = w
             .iter()
             .map(|(k, v)| {
@@ -336,8 +374,15 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
             fits.iter().map(|f| f.1).fold(f64::MIN, f64::max),
         );
         let similar = fits.len() < 2 || (a > 0.0 && b / a < 1.5);
+        let spread = max_spread(&w);
         c.verdict = verdict(linear && similar, linear || fits.iter().all(|f| f.1 > 0.0));
-        c.evidence = fits
+        if spread < 0.02 && !(linear && similar) {
+            c.verdict = "not confirmed".into();
+        }
+        c.evidence = format!(
+            "largest relative spread of W_z over the range {:.2}%; ",
+            100.0 * spread
+        ) + &fits
             .iter()
             .map(|(k, s, r)| format!("class {k}: slope {s:.3} W_z per unit γ_sup, R² {r:.2}"))
             .collect::<Vec<_>>()
