@@ -172,8 +172,26 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
             .fold(f64::MAX, f64::min);
         let near = (peak.0 - v_pred).abs() <= step.max(0.15 * v_pred);
         c.verdict = verdict(is_interior && near, is_interior);
+        // The paper's frequency analysis at the peak: the dominant frequency
+        // there, beside the bogie-passing frequency and our body modes.
+        let curve_name = if acc.contains_key("smooth/linear") {
+            "smooth/linear".to_string()
+        } else {
+            acc.keys().next().cloned().unwrap_or_default()
+        };
+        let fdom = speed
+            .and_then(|tb| {
+                let cf = tb.header.iter().position(|h| h == "dominant_freq_hz")?;
+                tb.rows
+                    .values()
+                    .find(|r| r[1] == curve_name && r[2].parse::<f64>().ok() == Some(peak.0))
+                    .and_then(|r| r[cf].parse::<f64>().ok())
+            })
+            .unwrap_or(f64::NAN);
+        let passing = peak.0 / 3.6 / (2.0 * s.train.car.half_bogie_distance_m);
+        let f2 = modes.get(1).map(|m| m.freq_hz).unwrap_or(f64::NAN);
         c.evidence = format!(
-            "peak {:.3} m/s² at {} km/h ({}); our first mode {f1:.3} Hz gives bogie passing 2·L_c·f = {v_pred:.1} km/h (the paper: 0.847 Hz, 54 km/h)",
+            "{curve_name}: peak {:.3} m/s² at {} km/h ({}), dominant frequency there {fdom:.3} Hz against a bogie-passing frequency v/(2·L_c) = {passing:.3} Hz; our body modes {f1:.3} Hz (bounce), {f2:.3} Hz (pitch) give bogie-passing resonance at {v_pred:.1} km/h (the paper: 0.863 Hz at 54 km/h)",
             peak.1,
             peak.0,
             if is_interior { "an interior maximum" } else { "at the end of the range: no interior peak" }
