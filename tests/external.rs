@@ -197,12 +197,18 @@ fn a_train_can_mix_builtin_and_external_cars() {
 /// model: the same bits as the built-in one.
 #[test]
 fn the_rust_template_equals_the_builtin_moving_force() {
+    // `cargo test` builds other packages' binaries only as test harnesses:
+    // build the workspace's binaries (the same features as the test build, so
+    // only the template links).
+    let built = std::process::Command::new(env!("CARGO"))
+        .args(["build", "--release", "--workspace", "--bins"])
+        .arg("--manifest-path")
+        .arg(repo().join("Cargo.toml"))
+        .status()
+        .unwrap();
+    assert!(built.success(), "building examples/rust-vehicle failed");
     let exe = PathBuf::from(BIN).parent().unwrap().join("rust-vehicle");
-    assert!(
-        exe.exists(),
-        "{} not built: cargo build --release --workspace",
-        exe.display()
-    );
+    assert!(exe.exists(), "{} not built", exe.display());
     let dir = tmp("template");
     let s = flags(
         "--vehicle moving-force --cars 2 --set run.approach_m=5 --set run.settling_m=5 \
