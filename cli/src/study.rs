@@ -79,7 +79,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
     vec![
         Sweep {
             id: "speed-type1",
-            legend: "class {} track",
+            legend: "{} track",
             figures: &[
                 ("fig7", ACC, "maximum car-body acceleration (m/s²)", "Fig. 7: maximum acceleration vs speed, suspension type 1"),
                 ("fig8", WZ, "Sperling W_z", "Fig. 8: comfort index vs speed, suspension type 1"),
@@ -321,9 +321,16 @@ fn draw_sweep(sw: &Sweep, t: &Table, dir: &Path) -> Result<Vec<String>, CliError
             y_label: ylabel,
             series: c
                 .into_iter()
-                .map(|(name, points)| Series {
-                    name: sw.legend.replace("{}", &name.replace('/', ", ")),
-                    points,
+                .map(|(name, points)| {
+                    // `5/linear` → `class 5, linear`; `smooth/linear` stays.
+                    let mut n = name.replace('/', ", ");
+                    if sw.id == "speed-type1" && n.starts_with(|c: char| c.is_ascii_digit()) {
+                        n = format!("class {n}");
+                    }
+                    Series {
+                        name: sw.legend.replace("{}", &n),
+                        points,
+                    }
                 })
                 .collect(),
             limits: limits_for(y),
