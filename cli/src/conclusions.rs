@@ -18,7 +18,8 @@ pub struct Check {
 
 type Curves = BTreeMap<String, Vec<(f64, f64)>>;
 
-fn curves(t: &Table, y: &str) -> Curves {
+/// A study table's column `y` per curve (column 1) against x (column 2), sorted by x.
+pub fn curves(t: &Table, y: &str) -> Curves {
     let Some(cy) = t.header.iter().position(|h| h == y) else {
         return Curves::new();
     };

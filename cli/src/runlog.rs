@@ -133,40 +133,47 @@ impl RunLog {
     pub fn push(&mut self, topic: &str, data: Vec<u8>) -> anyhow::Result<Option<End>> {
         let ty = railcosim_log::message_type(topic);
         // Only well-formed messages go in the log (a third party's garbage
-        // on the bus does not).
-        let valid = match ty {
-            "Hello" => decode::<Hello>(&data).map(|_| ()),
-            "Welcome" => decode::<Welcome>(&data).map(|_| ()),
-            "Advance" => decode::<Advance>(&data).map(|_| ()),
-            "Wheels" => decode::<Wheels>(&data).map(|_| ()),
-            "Commit" => decode::<Commit>(&data).map(|_| ()),
-            "Step" => decode::<Step>(&data).map(|_| ()),
-            "End" => decode::<End>(&data).map(|_| ()),
-            _ => Ok(()),
+        // on the bus does not); each is decoded once, the step and the end
+        // kept for what follows.
+        let malformed = |e: railcosim_msgs::WireError| {
+            anyhow!("refused a malformed {}: {e}", ty.to_lowercase())
         };
-        valid.map_err(|e| anyhow!("refused a malformed {}: {e}", ty.to_lowercase()))?;
+        let mut step_msg: Option<Step> = None;
+        let mut end: Option<End> = None;
+        match ty {
+            "Hello" => {
+                decode::<Hello>(&data).map_err(malformed)?;
+            }
+            "Welcome" => {
+                decode::<Welcome>(&data).map_err(malformed)?;
+            }
+            "Advance" => {
+                decode::<Advance>(&data).map_err(malformed)?;
+            }
+            "Wheels" => {
+                decode::<Wheels>(&data).map_err(malformed)?;
+            }
+            "Commit" => {
+                decode::<Commit>(&data).map_err(malformed)?;
+            }
+            "Step" => step_msg = Some(decode(&data).map_err(malformed)?),
+            "End" => end = Some(decode(&data).map_err(malformed)?),
+            _ => {}
+        }
         if matches!(ty, "Hello" | "Welcome") {
             if self.last_handshake.get(topic) == Some(&data) {
                 return Ok(None);
             }
             self.last_handshake.insert(topic.to_string(), data.clone());
         }
-        let (step, end) = match ty {
-            "Advance" | "Wheels" | "Commit" | "Step" => {
-                (peek_header(&data).map(|h| h.step).unwrap_or(0), None)
+        let step = match (ty, &end) {
+            (_, Some(e)) => e.steps,
+            ("Advance" | "Wheels" | "Commit" | "Step", _) => {
+                peek_header(&data).map(|h| h.step).unwrap_or(0)
             }
-            "End" => {
-                let e: End = decode(&data).context("the end message")?;
-                (e.steps, Some(e))
-            }
-            _ => (0, None),
+            _ => 0,
         };
         let (t, p) = (step * self.dt_ns, wall_ns());
-        let step_msg: Option<Step> = if ty == "Step" {
-            Some(decode(&data).context("a step message")?)
-        } else {
-            None
-        };
         self.w.write(&LogMessage {
             topic: topic.to_string(),
             step,

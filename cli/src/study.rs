@@ -262,24 +262,6 @@ fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, CliError> {
     Ok(all)
 }
 
-/// (curve → [(x, y)]) of a column.
-fn curves_of(t: &Table, y: &str) -> BTreeMap<String, Vec<(f64, f64)>> {
-    let col = |n: &str| t.header.iter().position(|h| h == n);
-    let (Some(cy), xcol) = (col(y), 2) else {
-        return BTreeMap::new();
-    };
-    let mut m: BTreeMap<String, Vec<(f64, f64)>> = BTreeMap::new();
-    for r in t.rows.values() {
-        if let (Ok(x), Ok(v)) = (r[xcol].parse::<f64>(), r[cy].parse::<f64>()) {
-            m.entry(r[1].clone()).or_default().push((x, v));
-        }
-    }
-    for v in m.values_mut() {
-        v.sort_by(|a, b| a.0.total_cmp(&b.0));
-    }
-    m
-}
-
 fn limits_for(y: &str) -> Vec<Limit> {
     if y == ACC {
         vec![
@@ -314,7 +296,7 @@ fn limits_for(y: &str) -> Vec<Limit> {
 fn draw_sweep(sw: &Sweep, t: &Table, dir: &Path) -> Result<Vec<String>, CliError> {
     let mut made = Vec::new();
     for (fig, y, ylabel, title) in sw.figures {
-        let c = curves_of(t, y);
+        let c = crate::conclusions::curves(t, y);
         let chart = Chart {
             title,
             x_label: sw.x_label,
@@ -407,12 +389,11 @@ fn fig3(s: &Scenario, dir: &Path) -> Result<(), CliError> {
             railcosim_track_bridge::irregularity::Profile::generate(*c, p, s.track.seed, 0.0, 100.0)
         })
         .collect();
-    for (k, c) in ["4", "5", "6"].iter().enumerate() {
+    for c in ["4", "5", "6"] {
         series.push(Series {
             name: format!("class {c}"),
             points: Vec::new(),
         });
-        let _ = k;
     }
     for i in 0..=2000 {
         let x = i as f64 * 0.05;

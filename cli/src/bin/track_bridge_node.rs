@@ -178,16 +178,6 @@ fn run(a: Args) -> Result<(), CliError> {
     }
 }
 
-/// A vehicle that joined: who it is and which cars it owns.
-fn describe(vid: &str, h: &Hello) -> String {
-    format!(
-        "vehicle {vid} ({}, cars {}-{})",
-        h.model,
-        h.first_car,
-        h.first_car + h.cars.max(1) - 1
-    )
-}
-
 /// Wait for hellos until the vehicles' cars cover the train exactly once;
 /// welcome each that fits, refuse (and stop) on the first that does not.
 /// Returns the vehicles in train order.
@@ -259,7 +249,7 @@ fn handshake(
                 ))
             }
         };
-        let who = describe(&vid, &hello);
+        let who = bus::describe_vehicle(&vid, &hello);
         if hello.scenario_digest != s.digest() {
             return Err(refuse(who, format!(
                 "scenario digest {} differs from the track-bridge node's {} (the two were given different scenarios)",
@@ -288,7 +278,7 @@ fn handshake(
                 who,
                 format!(
                     "its cars overlap those of {} (each car must be owned once)",
-                    describe(o.id(), o.hello())
+                    bus::describe_vehicle(o.id(), o.hello())
                 ),
             ));
         }

@@ -47,7 +47,7 @@ mod serve;
 /// The interface a vehicle model implements, re-exported so that a vehicle
 /// node needs only this crate and `railcosim-msgs`.
 pub use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
-pub use remote::RemoteVehicle;
+pub use remote::{describe_vehicle, RemoteVehicle};
 pub use scenario_query::{fetch_scenario, serve_scenario, ScenarioQueryable};
 pub use serve::{hello_of, serve_vehicle, wheels_of, VehicleIdentity};
 

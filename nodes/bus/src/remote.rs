@@ -12,6 +12,16 @@ use std::time::{Duration, Instant};
 use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
+/// How messages name a vehicle participant: its id, model and cars.
+pub fn describe_vehicle(vid: &str, h: &Hello) -> String {
+    format!(
+        "vehicle {vid} ({}, cars {}-{})",
+        h.model,
+        h.first_car,
+        h.first_car + h.cars.max(1) - 1
+    )
+}
+
 pub struct RemoteVehicle {
     /// The participant's key chunk (`cars-1-5`).
     vid: String,
@@ -88,14 +98,7 @@ impl RemoteVehicle {
 
     /// How errors name this participant: its id, model and cars.
     fn who(&self) -> String {
-        let first = self.hello.first_car;
-        format!(
-            "vehicle {} ({}, cars {}-{})",
-            self.vid,
-            self.hello.model,
-            first,
-            first + self.hello.cars - 1
-        )
+        describe_vehicle(&self.vid, &self.hello)
     }
 
     fn fail(&self, m: impl Into<String>) -> ParticipantError {
