@@ -20,6 +20,10 @@ pub struct BandedSpd {
     factored: bool,
     /// 1/L(i,i) after factorisation: substitutions multiply instead of divide.
     inv_diag: Vec<f64>,
+    /// Rows `lo..hi` are active: `factor` and the solves work on that
+    /// principal submatrix, and a solve returns zero outside it.
+    lo: usize,
+    hi: usize,
 }
 
 impl BandedSpd {
@@ -30,7 +34,27 @@ impl BandedSpd {
             data: vec![0.0; n * (half_bandwidth + 1)],
             factored: false,
             inv_diag: Vec::new(),
+            lo: 0,
+            hi: n,
         }
+    }
+
+    /// Restrict `factor` and the solves to rows `lo..hi` (all rows by
+    /// default): the rest are held fixed by the caller.
+    pub fn set_active(&mut self, lo: usize, hi: usize) {
+        assert!(
+            lo <= hi && hi <= self.n,
+            "active rows {lo}..{hi} outside 0..{}",
+            self.n
+        );
+        self.lo = lo;
+        self.hi = hi;
+        self.factored = false;
+    }
+
+    /// The active rows.
+    pub fn active(&self) -> std::ops::Range<usize> {
+        self.lo..self.hi
     }
 
     pub fn n(&self) -> usize {
@@ -70,9 +94,17 @@ impl BandedSpd {
 
     /// y += A x (before factorisation).
     pub fn mul_add(&self, x: &[f64], y: &mut [f64]) {
+        self.mul_add_rows(x, y, 0..self.n);
+    }
+
+    /// y += A x on the rows `rows` (before factorisation); y outside them is
+    /// left partly summed, for the caller to ignore.
+    pub fn mul_add_rows(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
         let bw = self.bw;
         let w = bw + 1;
-        for i in 0..self.n {
+        // Row r's upper part is stored in rows r+1..=r+bw.
+        let end = (rows.end + bw).min(self.n);
+        for i in rows.start..end {
             let j0 = i.saturating_sub(bw);
             let row = &self.data[i * w + (j0 + bw - i)..i * w + bw];
             let xi = x[i];
@@ -87,10 +119,11 @@ impl BandedSpd {
 
     /// In-place Cholesky A = L Lᵀ.
     pub fn factor(&mut self) -> Result<(), DynamicsError> {
-        let (n, bw) = (self.n, self.bw);
+        let (n, bw, lo, hi) = (self.n, self.bw, self.lo, self.hi);
         let w = bw + 1;
-        for i in 0..n {
-            let j0 = i.saturating_sub(bw);
+        self.inv_diag.resize(n, 0.0);
+        for i in lo..hi {
+            let j0 = i.saturating_sub(bw).max(lo);
             for j in j0..=i {
                 // L(i,j) = (A(i,j) - Σ_k L(i,k) L(j,k)) / L(j,j), k from max(i,j)-bw.. j-1
                 let k0 = j0.max(j.saturating_sub(bw));
@@ -103,28 +136,33 @@ impl BandedSpd {
                         return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: s });
                     }
                     self.data[i * w + bw] = s.sqrt();
+                    self.inv_diag[i] = 1.0 / s.sqrt();
                 } else {
-                    self.data[i * w + (j + bw - i)] = s / self.data[j * w + bw];
+                    self.data[i * w + (j + bw - i)] = s * self.inv_diag[j];
                 }
             }
         }
-        self.inv_diag = (0..n).map(|i| 1.0 / self.data[i * w + bw]).collect();
         self.factored = true;
         Ok(())
     }
 
-    /// Solve A x = b in place (after `factor`).
+    /// Solve A x = b in place (after `factor`) on the active rows; x is
+    /// zero outside them.
     pub fn solve_in_place(&self, b: &mut [f64]) {
-        self.forward_in_place(b, 0);
+        b[..self.lo].iter_mut().for_each(|x| *x = 0.0);
+        b[self.hi..].iter_mut().for_each(|x| *x = 0.0);
+        self.forward_in_place(b, self.lo);
         self.backward_in_place(b);
     }
 
-    /// L y = b in place, for a b whose entries before `start` are zero.
+    /// L y = b in place on the active rows, for a b whose entries before
+    /// `start` are zero.
     pub fn forward_in_place(&self, b: &mut [f64], start: usize) {
         assert!(self.factored, "BandedSpd::solve before factor");
         let bw = self.bw;
         let w = bw + 1;
-        for i in start..self.n {
+        let start = start.max(self.lo);
+        for i in start..self.hi {
             let k0 = i.saturating_sub(bw).max(start);
             let row = &self.data[i * w + (k0 + bw - i)..i * w + bw];
             let s: f64 = row.iter().zip(&b[k0..i]).map(|(l, x)| l * x).sum();
@@ -132,15 +170,16 @@ impl BandedSpd {
         }
     }
 
-    /// Lᵀ x = y in place (column sweep: row i of L is contiguous).
+    /// Lᵀ x = y in place on the active rows (column sweep: row i of L is
+    /// contiguous).
     pub fn backward_in_place(&self, b: &mut [f64]) {
         assert!(self.factored, "BandedSpd::solve before factor");
         let bw = self.bw;
         let w = bw + 1;
-        for i in (0..self.n).rev() {
+        for i in (self.lo..self.hi).rev() {
             let xi = b[i] * self.inv_diag[i];
             b[i] = xi;
-            let k0 = i.saturating_sub(bw);
+            let k0 = i.saturating_sub(bw).max(self.lo);
             let row = &self.data[i * w + (k0 + bw - i)..i * w + bw];
             for (bk, l) in b[k0..i].iter_mut().zip(row) {
                 *bk -= l * xi;
@@ -154,9 +193,12 @@ impl BandedSpd {
 }
 
 /// [B E; Eᵀ D] with B banded (n×n), E dense (n×m) but non-zero only in the
-/// rows `border_start..`, D dense (m×m). With B = L Lᵀ and Y = L⁻¹E (zero
-/// above `border_start`, so a forward substitution from there), the Schur
-/// complement is S = D − YᵀY: no backward solves for the border.
+/// rows `border_start..border_end`, D dense (m×m). With B = L Lᵀ and
+/// Y = L⁻¹E (zero above `border_start`, so a forward substitution from there),
+/// the Schur complement is S = D − YᵀY: no backward solves for the border.
+///
+/// With active rows `lo..hi` in B (`band.set_active`), `factor` and
+/// `solve_in_place` work on [B_aa E_a; E_aᵀ D]: the other rows are held fixed.
 #[derive(Debug, Clone)]
 pub struct BorderedSpd {
     pub band: BandedSpd,
@@ -164,7 +206,11 @@ pub struct BorderedSpd {
     pub corner: DMatrix<f64>,
     /// First row where `border` may be non-zero.
     pub border_start: usize,
+    /// One past the last row where `border` may be non-zero.
+    pub border_end: usize,
     y: DMatrix<f64>,
+    /// One past the last non-zero row of Y (set by `factor`).
+    fill_end: usize,
     schur: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
 }
 
@@ -175,7 +221,9 @@ impl BorderedSpd {
             border: DMatrix::zeros(n, m),
             corner: DMatrix::zeros(m, m),
             border_start: 0,
+            border_end: n,
             y: DMatrix::zeros(n, m),
+            fill_end: n,
             schur: None,
         }
     }
@@ -188,29 +236,98 @@ impl BorderedSpd {
         self.corner.nrows()
     }
 
+    /// Make this (unfactored) `src` on the rows `rows` and on the border
+    /// rows, with `rows` active: a step's matrix is refreshed without copying
+    /// the rows it holds fixed. Other rows keep stale values, never read.
+    pub fn copy_active_from(&mut self, src: &BorderedSpd, rows: std::ops::Range<usize>) {
+        assert_eq!(
+            (self.n(), self.m()),
+            (src.n(), src.m()),
+            "copy between different shapes"
+        );
+        let (n, w) = (self.n(), self.band.bw + 1);
+        let (b0, b1) = (
+            src.border_start.min(n),
+            src.border_end.clamp(src.border_start.min(n), n),
+        );
+        for r in [rows.clone(), b0..b1] {
+            self.band.data[r.start * w..r.end * w]
+                .copy_from_slice(&src.band.data[r.start * w..r.end * w]);
+            for c in 0..self.m() {
+                let (d, s) = (self.border.as_mut_slice(), src.border.as_slice());
+                d[c * n + r.start..c * n + r.end]
+                    .copy_from_slice(&s[c * n + r.start..c * n + r.end]);
+            }
+        }
+        self.corner.copy_from(&src.corner);
+        self.border_start = src.border_start;
+        self.border_end = src.border_end;
+        self.band.set_active(rows.start, rows.end);
+        self.schur = None;
+    }
+
+    /// Rows where Y = L⁻¹E may be non-zero: from the border's first active
+    /// row to the end of the active rows (the fill of the substitution).
+    fn fill_bound(&self) -> std::ops::Range<usize> {
+        let a = self.band.active();
+        let r0 = self.border_start.max(a.start);
+        if r0 >= self.border_end.min(a.end) {
+            return a.end..a.end;
+        }
+        r0..a.end
+    }
+
     /// Factor B, then form and factor the Schur complement.
     pub fn factor(&mut self) -> Result<(), DynamicsError> {
         self.band.factor()?;
-        let (n, m, r0) = (self.n(), self.m(), self.border_start.min(self.n()));
-        let mut col = vec![0.0; n];
+        let (n, m) = (self.n(), self.m());
+        let bound = self.fill_bound();
+        let r1 = self.border_end.min(bound.end);
+        let (bw, w) = (self.band.bw, self.band.bw + 1);
+        let mut fill_end = bound.start;
         for c in 0..m {
-            col.iter_mut().for_each(|x| *x = 0.0);
-            for r in r0..n {
-                col[r] = self.border[(r, c)];
+            // Forward substitution from the border's first row. Past the
+            // border Y decays geometrically (a diagonally dominant band), so
+            // once bw rows in a row are below 1e-30 of the column's largest
+            // entry they are set to zero and every later row is exactly zero:
+            // a change far below round-off that keeps the fill short and
+            // free of denormals.
+            let (l, inv) = (&self.band.data, &self.band.inv_diag);
+            let col = &mut self.y.as_mut_slice()[c * n..(c + 1) * n];
+            col[bound.clone()].iter_mut().for_each(|x| *x = 0.0);
+            let (mut peak, mut small) = (0.0f64, 0usize);
+            let mut end = bound.end;
+            for i in bound.clone() {
+                let k0 = i.saturating_sub(bw).max(bound.start);
+                let row = &l[i * w + (k0 + bw - i)..i * w + bw];
+                let s: f64 = row.iter().zip(&col[k0..i]).map(|(a, b)| a * b).sum();
+                let b = if i < r1 { self.border[(i, c)] } else { 0.0 };
+                let yi = (b - s) * inv[i];
+                col[i] = yi;
+                peak = peak.max(yi.abs());
+                if i >= r1 && yi.abs() <= 1e-30 * peak {
+                    small += 1;
+                    if small == bw.max(1) {
+                        col[i + 1 - small..=i].iter_mut().for_each(|x| *x = 0.0);
+                        end = i + 1 - small;
+                        break;
+                    }
+                } else {
+                    small = 0;
+                }
             }
-            self.band.forward_in_place(&mut col, r0);
-            for r in r0..n {
-                self.y[(r, c)] = col[r];
-            }
+            fill_end = fill_end.max(end);
         }
+        self.fill_end = fill_end;
+        let fill = bound.start..fill_end;
         if m > 0 {
             let mut s = self.corner.clone();
+            let ys = self.y.as_slice();
             for i in 0..m {
+                let yi = &ys[i * n + fill.start..i * n + fill.end];
                 for j in 0..=i {
-                    let mut acc = 0.0;
-                    for r in r0..n {
-                        acc += self.y[(r, i)] * self.y[(r, j)];
-                    }
+                    let yj = &ys[j * n + fill.start..j * n + fill.end];
+                    let acc: f64 = yi.iter().zip(yj).map(|(a, b)| a * b).sum();
                     s[(i, j)] -= acc;
                     if i != j {
                         s[(j, i)] -= acc;
@@ -225,22 +342,31 @@ impl BorderedSpd {
         Ok(())
     }
 
-    /// Solve in place: `top` has n entries, `bottom` m.
+    /// Solve in place: `top` has n entries, `bottom` m. `top` is zero
+    /// outside the active rows.
     pub fn solve_in_place(&self, top: &mut [f64], bottom: &mut [f64]) {
-        let (n, m, r0) = (self.n(), self.m(), self.border_start.min(self.n()));
-        self.band.forward_in_place(top, 0);
+        let (n, m) = (self.n(), self.m());
+        let a = self.band.active();
+        top[..a.start].iter_mut().for_each(|x| *x = 0.0);
+        top[a.end..].iter_mut().for_each(|x| *x = 0.0);
+        self.band.forward_in_place(top, a.start);
         if let Some(s) = &self.schur {
+            let fill = self.fill_bound().start..self.fill_end;
             let mut g = DVector::from_column_slice(bottom);
             let ys = self.y.as_slice();
             for c in 0..m {
-                let col = &ys[c * n + r0..(c + 1) * n];
-                g[c] -= col.iter().zip(&top[r0..]).map(|(a, b)| a * b).sum::<f64>();
+                let col = &ys[c * n + fill.start..c * n + fill.end];
+                g[c] -= col
+                    .iter()
+                    .zip(&top[fill.clone()])
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>();
             }
             let z = s.solve(&g);
             for c in 0..m {
-                let col = &ys[c * n + r0..(c + 1) * n];
+                let col = &ys[c * n + fill.start..c * n + fill.end];
                 let zc = z[c];
-                for (t, a) in top[r0..].iter_mut().zip(col) {
+                for (t, a) in top[fill.clone()].iter_mut().zip(col) {
                     *t -= a * zc;
                 }
             }
@@ -257,14 +383,29 @@ impl BorderedSpd {
         y_top: &mut [f64],
         y_bottom: &mut [f64],
     ) {
-        self.band.mul_add(x_top, y_top);
-        let (n, m, r0) = (self.n(), self.m(), self.border_start.min(self.n()));
+        self.mul_add_rows(x_top, x_bottom, y_top, y_bottom, 0..self.n());
+    }
+
+    /// y += A x, exact on the banded rows `rows` and on every border row
+    /// (`y_top` elsewhere is left partly summed, for the caller to ignore).
+    pub fn mul_add_rows(
+        &self,
+        x_top: &[f64],
+        x_bottom: &[f64],
+        y_top: &mut [f64],
+        y_bottom: &mut [f64],
+        rows: std::ops::Range<usize>,
+    ) {
+        self.band.mul_add_rows(x_top, y_top, rows);
+        let (n, m) = (self.n(), self.m());
+        let r0 = self.border_start.min(n);
+        let r1 = self.border_end.clamp(r0, n);
         let es = self.border.as_slice();
         for c in 0..m {
-            let col = &es[c * n + r0..(c + 1) * n];
+            let col = &es[c * n + r0..c * n + r1];
             let mut acc = 0.0;
             let xb = x_bottom[c];
-            for ((yt, xt), e) in y_top[r0..].iter_mut().zip(&x_top[r0..]).zip(col) {
+            for ((yt, xt), e) in y_top[r0..r1].iter_mut().zip(&x_top[r0..r1]).zip(col) {
                 *yt += e * xb;
                 acc += e * xt;
             }

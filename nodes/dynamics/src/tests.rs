@@ -268,9 +268,11 @@ fn banded_cholesky_matches_dense() {
     full.view_mut((n, n), (m, m)).copy_from(&bs.corner);
     let rhs: Vec<f64> = (0..n + m).map(|i| (0.3 * i as f64).cos()).collect();
     let expected = full
+        .clone()
         .cholesky()
         .unwrap()
         .solve(&DVector::from_vec(rhs.clone()));
+    let mut unfactored = bs.clone();
     bs.factor().unwrap();
     let mut top = rhs[..n].to_vec();
     let mut bottom = rhs[n..].to_vec();
@@ -280,6 +282,42 @@ fn banded_cholesky_matches_dense() {
     }
     for j in 0..m {
         assert!((bottom[j] - expected[n + j]).abs() < 1e-12);
+    }
+
+    // Active rows lo..hi: the same as the dense solve of the principal
+    // submatrix (those rows and the border), zero elsewhere; the window
+    // before, across, after and around the border rows 10..20.
+    unfactored.border_end = 20;
+    for (lo, hi) in [(0, 12), (5, 30), (15, 35), (25, 40), (0, 40)] {
+        let keep: Vec<usize> = (lo..hi).chain(n..n + m).collect();
+        let sub = DMatrix::from_fn(keep.len(), keep.len(), |i, j| full[(keep[i], keep[j])]);
+        let sub_rhs = DVector::from_iterator(keep.len(), keep.iter().map(|&i| rhs[i]));
+        let want = sub.cholesky().unwrap().solve(&sub_rhs);
+        let mut w = unfactored.clone();
+        w.band.set_active(lo, hi);
+        w.factor().unwrap();
+        let mut top = rhs[..n].to_vec();
+        let mut bottom = rhs[n..].to_vec();
+        w.solve_in_place(&mut top, &mut bottom);
+        for (k, &i) in keep.iter().enumerate() {
+            let got = if i < n { top[i] } else { bottom[i - n] };
+            assert!(
+                (got - want[k]).abs() < 1e-12,
+                "window {lo}..{hi}, row {i}: {got} vs {}",
+                want[k]
+            );
+        }
+        assert!(top[..lo].iter().chain(&top[hi..]).all(|&x| x == 0.0));
+        // The product on the active rows and the border rows is exact.
+        let (mut yt, mut yb) = (vec![0.0; n], vec![0.0; m]);
+        unfactored.mul_add_rows(&rhs[..n], &rhs[n..], &mut yt, &mut yb, lo..hi);
+        let dense_y = &full * DVector::from_vec(rhs.clone());
+        for i in lo..hi {
+            assert!((yt[i] - dense_y[i]).abs() < 1e-12, "product row {i}");
+        }
+        for j in 0..m {
+            assert!((yb[j] - dense_y[n + j]).abs() < 1e-12, "product border {j}");
+        }
     }
 }
 

@@ -88,6 +88,55 @@ fn explicit_and_implicit_agree_at_small_dt() {
 }
 
 #[test]
+fn the_moving_window_does_not_change_the_ride() {
+    // Solving only the rail within run.rail_margin_m (30 m) of the axles and
+    // holding the rest at rest is the same physics as the rail ends above:
+    // the rail's response has decayed long before 30 m. A settling run of
+    // 40 m takes the wheels 40 m past the bridge while it still vibrates (the
+    // window keeps the bridge's rail: held, it changed the bridge's maximum
+    // acceleration by 3%), and the nonlinear elastically supported case
+    // checks the cubic springs on the bridge. Measured on the 10-car default
+    // crossing at 400 km/h: ≤ 1.5e-12 in all four.
+    for extra in [
+        &["run.settling_m=40"][..],
+        &[
+            "train.cars=2",
+            "track.model=\"nonlinear\"",
+            "bridge.support=\"elastic\"",
+            "bridge.support_ratio=1.0",
+        ][..],
+    ] {
+        let on = run(&short(extra));
+        let off_args: Vec<&str> = extra
+            .iter()
+            .copied()
+            .chain(["run.moving_window=false"])
+            .collect();
+        let off = run(&short(&off_args));
+        for (name, a, b) in [
+            ("W_z", on.sperling_wz, off.sperling_wz),
+            ("max acc", on.max_acc_ms2, off.max_acc_ms2),
+            (
+                "deflection",
+                on.bridge_midspan_max_deflection_m,
+                off.bridge_midspan_max_deflection_m,
+            ),
+            (
+                "bridge acc",
+                on.bridge_midspan_max_acc_ms2,
+                off.bridge_midspan_max_acc_ms2,
+            ),
+        ] {
+            assert!(
+                rel(a, b) < 1e-6,
+                "{extra:?} {name}: window {a} vs whole rail {b}"
+            );
+        }
+        assert_eq!(on.contact_losses, off.contact_losses);
+    }
+}
+
+#[test]
 fn rail_ends_do_not_disturb_the_result() {
     // Doubling the rail beyond the outermost wheelsets (30 m → 60 m each end)
     // must not change the ride: the rail's response decays within metres.

@@ -345,6 +345,15 @@ pub struct RunSettings {
     pub settling_m: f64,
     /// Rail beyond the outermost axles at start and end (m), so that the rail ends do not matter.
     pub rail_margin_m: f64,
+    /// Solve, each step, only the rail within `rail_margin_m` of the
+    /// outermost axles and hold the rest at rest (docs/model.md); false
+    /// solves the whole modelled rail every step.
+    #[serde(default = "default_true")]
+    pub moving_window: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 impl RunSettings {

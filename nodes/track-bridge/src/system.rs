@@ -18,6 +18,7 @@ use crate::TrackError;
 use railcosim_coupling::{TrackReport, WheelState};
 use railcosim_dynamics::{BorderedSpd, Newmark, NewmarkCoeffs};
 use railcosim_scenario::{Scenario, TrackModel};
+use std::ops::Range;
 
 /// Modified-Newton iterations before the matrix is refreshed at the iterate.
 const NEWTON_REFRESH: usize = 8;
@@ -68,6 +69,16 @@ impl Location {
 struct Cubic {
     loc: Location,
     k3: f64,
+    /// Its first banded row: it is solved when that row is active.
+    row: usize,
+}
+
+impl Cubic {
+    /// Acts on the solved unknowns: its rows are active, or it stands on the
+    /// bridge (whose modes are always solved).
+    fn active(&self, rows: &Range<usize>) -> bool {
+        rows.contains(&self.row) || !self.loc.bottom.is_empty()
+    }
 }
 
 /// Committed state.
@@ -108,10 +119,14 @@ pub struct TrackBridge {
     newton_tol: f64,
     /// Use the wheels' reported step compliance (coupling.wheel_compliance).
     use_compliance: bool,
+    /// Moving window: rail within this distance of the outermost wheels is
+    /// solved, the rest held at rest (run.moving_window); None: all of it.
+    window_margin_m: Option<f64>,
     midspan: Vec<f64>,
     pub committed: TrackState,
     pending: Option<TrackState>,
-    /// (step, factorised iteration matrix, rhs of the committed state)
+    /// (step, factorised iteration matrix, rhs of the committed state); the
+    /// matrix's active rows are the step's window.
     cache: Option<(u64, BorderedSpd, Vec<f64>, Vec<f64>)>,
     in_contact: Vec<bool>,
     pub contact_loss_events: u64,
@@ -194,9 +209,16 @@ impl TrackBridge {
             .find(|(_, _, x)| on_bridge(*x))
             .map(|(k, _, _)| dof_w[*k])
             .unwrap_or(n);
+        let border_end = sleeper_dofs
+            .iter()
+            .rev()
+            .find(|(_, _, x)| on_bridge(*x))
+            .map(|(_, ds, _)| ds + 1)
+            .unwrap_or(n);
         let new_mat = || {
             let mut a = BorderedSpd::zeros(n, hw, m);
             a.border_start = border_start;
+            a.border_end = border_end;
             a
         };
         let (mut mass, mut damp, mut stiff) = (new_mat(), new_mat(), new_mat());
@@ -247,10 +269,12 @@ impl TrackBridge {
                     cubic.push(Cubic {
                         loc: pad,
                         k3: rs * sup.pad_cubic_stiffness_n_per_m3,
+                        row: dof_w[k],
                     });
                     cubic.push(Cubic {
                         loc: ballast,
                         k3: rs * sup.ballast_cubic_stiffness_n_per_m3,
+                        row: ds,
                     });
                 }
             }
@@ -290,6 +314,7 @@ impl TrackBridge {
             y0: vec![0.0; nw],
             newton_max: s.integration.newton_max_iterations,
             use_compliance: s.coupling.wheel_compliance,
+            window_margin_m: s.run.moving_window.then_some(s.run.rail_margin_m),
             newton_tol: s.integration.newton_tolerance,
             midspan,
             committed: TrackState {
@@ -427,7 +452,7 @@ impl TrackBridge {
             let mut neg = (vec![0.0; n], vec![0.0; m]);
             self.k_lin.mul_add(&u[..n], &u[n..], &mut neg.0, &mut neg.1);
             let mut tan = self.k_lin.clone();
-            self.add_cubic(&u, &mut neg.0, &mut neg.1, Some(&mut tan));
+            self.add_cubic(&u, &mut neg.0, &mut neg.1, Some(&mut tan), &(0..n));
             for i in 0..n {
                 rt[i] -= neg.0[i];
             }
@@ -467,11 +492,49 @@ impl TrackBridge {
         Ok(())
     }
 
-    /// Cubic spring forces (added to `ft`, `fb`) and tangents.
-    fn add_cubic(&self, u: &[f64], ft: &mut [f64], fb: &mut [f64], tan: Option<&mut BorderedSpd>) {
+    /// Banded rows solved in a step with these wheels: the rail nodes within
+    /// the window margin of the outermost wheels and of a flexible bridge
+    /// (whose rail moves with it whether a wheel is near or not), with their
+    /// sleepers.
+    fn window(&self, wheels: &[WheelState]) -> Range<usize> {
+        let (Some(margin), Some(el)) = (self.window_margin_m, &self.element) else {
+            return 0..self.n;
+        };
+        let bridge = self.bridge.as_ref().map(|b| (0.0, b.length_m));
+        let (lo_x, hi_x) = wheels
+            .iter()
+            .map(|w| (w.x_m, w.x_m))
+            .chain(bridge)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (l, h)| {
+                (a.min(l), b.max(h))
+            });
+        if !lo_x.is_finite() || !hi_x.is_finite() {
+            return 0..self.n;
+        }
+        let (x0, last) = (self.node_x[0], self.node_x.len() - 1);
+        let k0 = (((lo_x - margin - x0) / el.l).ceil().max(0.0) as usize).min(last);
+        let k1 = (((hi_x + margin - x0) / el.l).floor().max(0.0) as usize).min(last);
+        let hi = if k1 < last {
+            self.dof_w[k1 + 1]
+        } else {
+            self.n
+        };
+        self.dof_w[k0.min(k1)]..hi
+    }
+
+    /// Cubic spring forces (added to `ft`, `fb`) and tangents, of the springs
+    /// acting on the solved rows `rows`.
+    fn add_cubic(
+        &self,
+        u: &[f64],
+        ft: &mut [f64],
+        fb: &mut [f64],
+        tan: Option<&mut BorderedSpd>,
+        rows: &Range<usize>,
+    ) {
         let (t, b) = u.split_at(self.n);
         let mut tan = tan;
-        for c in &self.cubic {
+        for c in self.cubic.iter().filter(|c| c.active(rows)) {
             let d = c.loc.value(t, b);
             c.loc.add(c.k3 * d * d * d, ft, fb);
             if let Some(a) = tan.as_deref_mut() {
@@ -481,8 +544,8 @@ impl TrackBridge {
     }
 
     /// Newmark right-hand side of the committed state:
-    /// M(a0 u + a2 v + a3 a) + C(a1 u + a4 v + a5 a).
-    fn committed_rhs(&self) -> (Vec<f64>, Vec<f64>) {
+    /// M(a0 u + a2 v + a3 a) + C(a1 u + a4 v + a5 a), exact on `rows`.
+    fn committed_rhs(&self, rows: &Range<usize>) -> (Vec<f64>, Vec<f64>) {
         let (n, m) = (self.n, self.m);
         let c = &self.coeffs;
         let st = &self.committed;
@@ -493,8 +556,10 @@ impl TrackBridge {
             .map(|i| c.a1 * st.u[i] + c.a4 * st.v[i] + c.a5 * st.a[i])
             .collect();
         let (mut rt, mut rb) = (vec![0.0; n], vec![0.0; m]);
-        self.mass.mul_add(&xm[..n], &xm[n..], &mut rt, &mut rb);
-        self.damp.mul_add(&xc[..n], &xc[n..], &mut rt, &mut rb);
+        self.mass
+            .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone());
+        self.damp
+            .mul_add_rows(&xc[..n], &xc[n..], &mut rt, &mut rb, rows.clone());
         (rt, rb)
     }
 
@@ -504,28 +569,33 @@ impl TrackBridge {
     /// the requested wheel).
     fn iteration_matrix(
         &self,
+        a: &mut BorderedSpd,
         locs: &[Location],
         wheels: &[WheelState],
         rough: &[f64],
-    ) -> Result<BorderedSpd, TrackError> {
-        self.tangent_at(&self.committed.u, locs, wheels, rough, true)
+        rows: &Range<usize>,
+    ) -> Result<(), TrackError> {
+        self.tangent_at(a, &self.committed.u, locs, wheels, rough, true, rows)
     }
 
     /// The tangent at iterate `u`: cubic springs and contacts at their
     /// deformation there. With `floor`, a wheel out of contact still gets a
     /// tenth of its static contact stiffness, so that a returning contact
     /// converges (the residual is always the exact one).
+    #[allow(clippy::too_many_arguments)]
     fn tangent_at(
         &self,
+        a: &mut BorderedSpd,
         u: &[f64],
         locs: &[Location],
         wheels: &[WheelState],
         rough: &[f64],
         floor: bool,
-    ) -> Result<BorderedSpd, TrackError> {
-        let mut a = self.j_lin.clone();
+        rows: &Range<usize>,
+    ) -> Result<(), TrackError> {
+        a.copy_active_from(&self.j_lin, rows.clone());
         let (mut dt, mut db) = (vec![0.0; self.n], vec![0.0; self.m]);
-        self.add_cubic(u, &mut dt, &mut db, Some(&mut a));
+        self.add_cubic(u, &mut dt, &mut db, Some(&mut *a), rows);
         let (t, b) = u.split_at(self.n);
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
             if w.prescribed_force_n.is_some() {
@@ -537,10 +607,9 @@ impl TrackBridge {
             } else {
                 0.0
             };
-            l.add_outer(k.max(k_min), &mut a);
+            l.add_outer(k.max(k_min), a);
         }
-        a.factor().map_err(TrackError::Solver)?;
-        Ok(a)
+        a.factor().map_err(TrackError::Solver)
     }
 
     /// Solve step n+1 for these wheel states; returns the contact forces (N).
@@ -570,11 +639,20 @@ impl TrackBridge {
         let rough: Vec<f64> = wheels.iter().map(|w| self.profile.at(w.x_m)).collect();
         let need = !matches!(&self.cache, Some((s, ..)) if *s == step);
         if need {
-            let a = self.iteration_matrix(&locs, wheels, &rough)?;
-            let (rt, rb) = self.committed_rhs();
+            // The step's first request fixes its window (a later one's
+            // wheels are at the same x, give or take the vehicle's answer).
+            let rows = self.window(wheels);
+            // Reuse the last step's matrix storage: only the window is copied.
+            let mut a = match self.cache.take() {
+                Some((_, a, ..)) => a,
+                None => self.j_lin.clone(),
+            };
+            self.iteration_matrix(&mut a, &locs, wheels, &rough, &rows)?;
+            let (rt, rb) = self.committed_rhs(&rows);
             self.cache = Some((step, a, rt, rb));
         }
         let (_, cached, rhs_t, rhs_b) = self.cache.as_ref().expect("just set");
+        let rows = cached.band.active();
         // Modified Newton with the step's matrix; if it stalls (a contact
         // opening or closing), refactor at the current iterate: full Newton.
         let mut refreshed: Option<BorderedSpd> = None;
@@ -583,10 +661,14 @@ impl TrackBridge {
         // changes the wheels little), else from the constant-acceleration
         // predictor.
         let dt = self.coeffs.dt;
+        // Rows outside the window keep their committed displacement.
         let mut u: Vec<f64> = match &self.pending {
             Some(p) if p.step == step => p.u.clone(),
             _ => (0..n + m)
-                .map(|i| c[i] + dt * self.committed.v[i] + 0.5 * dt * dt * self.committed.a[i])
+                .map(|i| match i < n && !rows.contains(&i) {
+                    true => c[i],
+                    false => c[i] + dt * self.committed.v[i] + 0.5 * dt * dt * self.committed.a[i],
+                })
                 .collect(),
         };
         let mut forces = vec![0.0; wheels.len()];
@@ -604,9 +686,11 @@ impl TrackBridge {
                 l.add(f, &mut rt, &mut rb);
             }
             let (mut jt, mut jb) = (vec![0.0; n], vec![0.0; m]);
-            self.j_lin.mul_add(t, b, &mut jt, &mut jb);
-            self.add_cubic(&u, &mut jt, &mut jb, None);
-            for i in 0..n {
+            self.j_lin
+                .mul_add_rows(t, b, &mut jt, &mut jb, rows.clone());
+            self.add_cubic(&u, &mut jt, &mut jb, None, &rows);
+            // Only the window's rows are solved (the rest of rt is ignored).
+            for i in rows.clone() {
                 rt[i] -= jt[i];
             }
             for j in 0..m {
@@ -616,7 +700,7 @@ impl TrackBridge {
             a.solve_in_place(&mut rt, &mut rb);
             let mut inc: f64 = 0.0;
             let mut umax: f64 = 0.0;
-            for i in 0..n {
+            for i in rows.clone() {
                 u[i] += rt[i];
                 inc = inc.max(rt[i].abs());
                 umax = umax.max(u[i].abs());
@@ -636,7 +720,9 @@ impl TrackBridge {
                 return Err(TrackError::NotConverged { step, iterations });
             }
             if iterations % NEWTON_REFRESH == 0 {
-                refreshed = Some(self.tangent_at(&u, &locs, wheels, &rough, false)?);
+                let mut a = self.j_lin.clone();
+                self.tangent_at(&mut a, &u, &locs, wheels, &rough, false, &rows)?;
+                refreshed = Some(a);
             }
         }
         // Forces at the converged displacement.
@@ -654,7 +740,8 @@ impl TrackBridge {
         let st = &self.committed;
         let mut a_new = vec![0.0; n + m];
         let mut v_new = vec![0.0; n + m];
-        for i in 0..n + m {
+        // Outside the window the rail is held at rest (v = a = 0).
+        for i in (0..n + m).filter(|&i| i >= n || rows.contains(&i)) {
             let (v, acc) = cf.update(st.u[i], st.v[i], st.a[i], u[i]);
             v_new[i] = v;
             a_new[i] = acc;
