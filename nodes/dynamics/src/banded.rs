@@ -10,6 +10,10 @@
 use crate::DynamicsError;
 use nalgebra::{DMatrix, DVector};
 
+/// Half-bandwidth of the track's matrices (a rail element's (w, ψ) of two
+/// nodes with a sleeper between): its kernels have a fixed-size version.
+const TRACK_BW: usize = 4;
+
 /// Symmetric positive-definite matrix in lower band storage:
 /// entry (i, j) with i − bw ≤ j ≤ i at `data[i * (bw + 1) + (j + bw − i)]`.
 #[derive(Debug, Clone, PartialEq)]
@@ -100,11 +104,18 @@ impl BandedSpd {
     /// y += A x on the rows `rows` (before factorisation); y outside them is
     /// left partly summed, for the caller to ignore.
     pub fn mul_add_rows(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
+        // Row r's upper part is stored in rows r+1..=r+bw.
+        let end = (rows.end + self.bw).min(self.n);
+        if self.bw == TRACK_BW {
+            return self.mul_add_fixed::<TRACK_BW>(x, y, rows.start..end);
+        }
+        self.mul_add_generic(x, y, rows.start..end);
+    }
+
+    fn mul_add_generic(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
         let bw = self.bw;
         let w = bw + 1;
-        // Row r's upper part is stored in rows r+1..=r+bw.
-        let end = (rows.end + bw).min(self.n);
-        for i in rows.start..end {
+        for i in rows {
             let j0 = i.saturating_sub(bw);
             let row = &self.data[i * w + (j0 + bw - i)..i * w + bw];
             let xi = x[i];
@@ -117,12 +128,92 @@ impl BandedSpd {
         }
     }
 
+    /// The same for half-bandwidth 4: the four entries of y still being
+    /// summed ride in named registers (an array here is spilled to the stack
+    /// and shifted through memory); same operations, same order.
+    fn mul_add_fixed<const B: usize>(
+        &self,
+        x: &[f64],
+        y: &mut [f64],
+        rows: std::ops::Range<usize>,
+    ) {
+        const { assert!(B == 4) };
+        let split = rows.start.max(4).min(rows.end);
+        self.mul_add_generic(x, y, rows.start..split);
+        if split == rows.end {
+            return;
+        }
+        let (mut y0, mut y1, mut y2, mut y3) =
+            (y[split - 4], y[split - 3], y[split - 2], y[split - 1]);
+        for i in split..rows.end {
+            let a = &self.data[i * 5..i * 5 + 5];
+            let xs = &x[i - 4..=i];
+            let xi = xs[4];
+            let mut s = a[4] * xi;
+            s += a[0] * xs[0];
+            y0 += a[0] * xi;
+            s += a[1] * xs[1];
+            y1 += a[1] * xi;
+            s += a[2] * xs[2];
+            y2 += a[2] * xi;
+            s += a[3] * xs[3];
+            y3 += a[3] * xi;
+            y[i - 4] = y0;
+            (y0, y1, y2, y3) = (y1, y2, y3, y[i] + s);
+        }
+        y[rows.end - 4..rows.end].copy_from_slice(&[y0, y1, y2, y3]);
+    }
+
     /// In-place Cholesky A = L Lᵀ.
     pub fn factor(&mut self) -> Result<(), DynamicsError> {
-        let (n, bw, lo, hi) = (self.n, self.bw, self.lo, self.hi);
+        self.inv_diag.resize(self.n, 0.0);
+        let (lo, hi) = (self.lo, self.hi);
+        if self.bw == TRACK_BW {
+            let split = (lo + TRACK_BW).min(hi);
+            self.factor_rows(lo..split)?;
+            self.factor_fixed::<TRACK_BW>(split..hi)?;
+        } else {
+            self.factor_rows(lo..hi)?;
+        }
+        self.factored = true;
+        Ok(())
+    }
+
+    /// The same for half-bandwidth B known at compile time, on rows at
+    /// least B past the first active row (same operations, same order).
+    fn factor_fixed<const B: usize>(
+        &mut self,
+        rows: std::ops::Range<usize>,
+    ) -> Result<(), DynamicsError> {
+        let w = B + 1;
+        for i in rows {
+            let mut r: [f64; B] = self.data[i * w..i * w + B].try_into().expect("B entries");
+            let mut d = self.data[i * w + B];
+            for jj in 0..B {
+                let j = i - B + jj;
+                // L(j, k) for k = i-B+kk sits at index kk - jj + B of row j.
+                let lj = &self.data[j * w..j * w + B];
+                let mut sum = r[jj];
+                for kk in 0..jj {
+                    sum -= r[kk] * lj[kk + B - jj];
+                }
+                r[jj] = sum * self.inv_diag[j];
+                d -= r[jj] * r[jj];
+            }
+            if d <= 0.0 || !d.is_finite() {
+                return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: d });
+            }
+            self.data[i * w..i * w + B].copy_from_slice(&r);
+            self.data[i * w + B] = d.sqrt();
+            self.inv_diag[i] = 1.0 / d.sqrt();
+        }
+        Ok(())
+    }
+
+    fn factor_rows(&mut self, rows: std::ops::Range<usize>) -> Result<(), DynamicsError> {
+        let (bw, lo) = (self.bw, self.lo);
         let w = bw + 1;
-        self.inv_diag.resize(n, 0.0);
-        for i in lo..hi {
+        for i in rows {
             let j0 = i.saturating_sub(bw).max(lo);
             for j in j0..=i {
                 // L(i,j) = (A(i,j) - Σ_k L(i,k) L(j,k)) / L(j,j), k from max(i,j)-bw.. j-1
@@ -142,7 +233,6 @@ impl BandedSpd {
                 }
             }
         }
-        self.factored = true;
         Ok(())
     }
 
@@ -159,10 +249,18 @@ impl BandedSpd {
     /// `start` are zero.
     pub fn forward_in_place(&self, b: &mut [f64], start: usize) {
         assert!(self.factored, "BandedSpd::solve before factor");
+        let start = start.max(self.lo);
+        if self.bw == TRACK_BW {
+            return self.forward_fixed::<TRACK_BW>(b, start);
+        }
+        self.forward_rows(b, start, start..self.hi);
+    }
+
+    /// Forward substitution of the rows `rows` (from `start`).
+    fn forward_rows(&self, b: &mut [f64], start: usize, rows: std::ops::Range<usize>) {
         let bw = self.bw;
         let w = bw + 1;
-        let start = start.max(self.lo);
-        for i in start..self.hi {
+        for i in rows {
             let k0 = i.saturating_sub(bw).max(start);
             let row = &self.data[i * w + (k0 + bw - i)..i * w + bw];
             let s: f64 = row.iter().zip(&b[k0..i]).map(|(l, x)| l * x).sum();
@@ -170,13 +268,70 @@ impl BandedSpd {
         }
     }
 
+    /// The same for half-bandwidth 4: the last four results ride in named
+    /// registers, which takes the store-to-load round trip out of the
+    /// row-to-row dependency chain (same operations, same order).
+    fn forward_fixed<const B: usize>(&self, b: &mut [f64], start: usize) {
+        const { assert!(B == 4) };
+        let split = (start + 4).min(self.hi);
+        self.forward_rows(b, start, start..split);
+        if split == self.hi {
+            return;
+        }
+        let (mut q0, mut q1, mut q2, mut q3) =
+            (b[split - 4], b[split - 3], b[split - 2], b[split - 1]);
+        for i in split..self.hi {
+            let l = &self.data[i * 5..i * 5 + 4];
+            let s = 0.0 + l[0] * q0 + l[1] * q1 + l[2] * q2 + l[3] * q3;
+            let y = (b[i] - s) * self.inv_diag[i];
+            b[i] = y;
+            (q0, q1, q2, q3) = (q1, q2, q3, y);
+        }
+    }
+
     /// Lᵀ x = y in place on the active rows (column sweep: row i of L is
     /// contiguous).
     pub fn backward_in_place(&self, b: &mut [f64]) {
         assert!(self.factored, "BandedSpd::solve before factor");
+        if self.bw == TRACK_BW {
+            return self.backward_fixed::<TRACK_BW>(b);
+        }
+        self.backward_rows(b, self.lo..self.hi);
+    }
+
+    /// The same for half-bandwidth B known at compile time: the B entries
+    /// still being updated ride in registers (same operations, same order).
+    fn backward_fixed<const B: usize>(&self, b: &mut [f64]) {
+        let (lo, hi) = (self.lo, self.hi);
+        let split = (lo + B).min(hi);
+        if hi > split {
+            let w = B + 1;
+            // p[k] holds b[i - k].
+            let mut p = [0.0f64; B];
+            for (k, pk) in p.iter_mut().enumerate() {
+                *pk = b[hi - 1 - k];
+            }
+            for i in (split..hi).rev() {
+                let x = p[0] * self.inv_diag[i];
+                b[i] = x;
+                let row: &[f64; B] = self.data[i * w..i * w + B].try_into().expect("B entries");
+                for k in 0..B - 1 {
+                    p[k] = p[k + 1] - row[B - 1 - k] * x;
+                }
+                p[B - 1] = b[i - B] - row[0] * x;
+            }
+            for (k, pk) in p.iter().enumerate() {
+                b[split - 1 - k] = *pk;
+            }
+        }
+        self.backward_rows(b, lo..split);
+    }
+
+    /// Backward substitution of the rows `rows` (the rows after them done).
+    fn backward_rows(&self, b: &mut [f64], rows: std::ops::Range<usize>) {
         let bw = self.bw;
         let w = bw + 1;
-        for i in (self.lo..self.hi).rev() {
+        for i in rows.rev() {
             let xi = b[i] * self.inv_diag[i];
             b[i] = xi;
             let k0 = i.saturating_sub(bw).max(self.lo);

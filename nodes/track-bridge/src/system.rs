@@ -20,8 +20,12 @@ use railcosim_dynamics::{BorderedSpd, Newmark, NewmarkCoeffs};
 use railcosim_scenario::{Scenario, TrackModel};
 use std::ops::Range;
 
-/// Modified-Newton iterations before the matrix is refreshed at the iterate.
-const NEWTON_REFRESH: usize = 8;
+/// Modified-Newton iterations before the matrix is refreshed at the iterate
+/// (then full Newton). The contact forces swing from step to step on a rough
+/// rail, so the step's first tangent contracts the error by only ~0.03-0.1 per
+/// iteration; one refresh after 3 cuts a step's first solve from 9.3 to ~6
+/// iterations on the default crossing (docs/performance.md).
+const NEWTON_REFRESH: usize = 3;
 
 /// Where a wheel acts: weights on the banded DOFs and on the modes.
 #[derive(Debug, Clone, PartialEq)]
@@ -128,6 +132,8 @@ pub struct TrackBridge {
     /// (step, factorised iteration matrix, rhs of the committed state); the
     /// matrix's active rows are the step's window.
     cache: Option<(u64, BorderedSpd, Vec<f64>, Vec<f64>)>,
+    /// Storage for a refreshed tangent (its contents never outlive a solve).
+    refresh_storage: Option<BorderedSpd>,
     in_contact: Vec<bool>,
     pub contact_loss_events: u64,
     pub newton_iterations_max: usize,
@@ -327,6 +333,7 @@ impl TrackBridge {
             },
             pending: None,
             cache: None,
+            refresh_storage: None,
             in_contact: vec![true; nw],
             contact_loss_events: 0,
             newton_iterations_max: 0,
@@ -656,6 +663,7 @@ impl TrackBridge {
         // Modified Newton with the step's matrix; if it stalls (a contact
         // opening or closing), refactor at the current iterate: full Newton.
         let mut refreshed: Option<BorderedSpd> = None;
+        let mut storage = self.refresh_storage.take();
         let c = self.committed.u.clone();
         // Start from the last solve of this step (a coupling iteration
         // changes the wheels little), else from the constant-acceleration
@@ -720,11 +728,15 @@ impl TrackBridge {
                 return Err(TrackError::NotConverged { step, iterations });
             }
             if iterations % NEWTON_REFRESH == 0 {
-                let mut a = self.j_lin.clone();
+                let mut a = refreshed
+                    .take()
+                    .or_else(|| storage.take())
+                    .unwrap_or_else(|| self.j_lin.clone());
                 self.tangent_at(&mut a, &u, &locs, wheels, &rough, false, &rows)?;
                 refreshed = Some(a);
             }
         }
+        self.refresh_storage = refreshed.or(storage);
         // Forces at the converged displacement.
         let (t, b) = u.split_at(n);
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
