@@ -36,6 +36,11 @@ pub struct BenchArgs {
     /// predicted wall time of a full 0-400 km/h curve at 10 km/h.
     #[arg(long, value_name = "SPEEDS")]
     pub sweep: Option<String>,
+    /// With --sweep: the job counts to time it with (default: 1 and all
+    /// cores); e.g. `--sweep 10:400:10 --sweep-jobs 2` times the full curve
+    /// itself on 2 cores.
+    #[arg(long, value_name = "N,N", value_delimiter = ',', requires = "sweep")]
+    pub sweep_jobs: Vec<usize>,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -523,7 +528,19 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
     };
     let mut by_jobs = Vec::new();
     let mut per_run: Vec<(f64, f64)> = Vec::new();
-    for jobs in [1, cores] {
+    let mut job_counts = match a.sweep_jobs.is_empty() {
+        true if cores > 1 => vec![1, cores],
+        true => vec![1],
+        false => a.sweep_jobs.clone(),
+    };
+    if let Some(j) = job_counts.iter().find(|&&j| j == 0) {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--sweep-jobs {j}: a job count is at least 1"
+        )));
+    }
+    job_counts.dedup();
+    let first_jobs = job_counts[0];
+    for jobs in job_counts {
         let plan = crate::sweep::plan(&run)?;
         let t0 = Instant::now();
         let mut runs = Vec::new();
@@ -534,13 +551,10 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
         })
         .map_err(CliError::Failed)?;
         let wall = t0.elapsed().as_secs_f64();
-        if jobs == 1 {
+        if jobs == first_jobs {
             per_run = runs;
         }
         by_jobs.push((jobs, wall));
-        if cores == 1 {
-            break;
-        }
     }
     per_run.sort_by(|x, y| x.0.total_cmp(&y.0));
     // T(v) = c0 + c1/v by least squares (the steps of a run are (L/v)/dt).
@@ -557,7 +571,7 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
     let speedup = by_jobs[0].1 / by_jobs.last().map(|b| b.1).unwrap_or(by_jobs[0].1);
     outln!("railcosim bench --sweep {speeds}: speed sweep of the base scenario's track condition");
     for (v, w) in &per_run {
-        outln!("  {v:>6.0} km/h: {w:8.1} s per run (1 job)");
+        outln!("  {v:>6.0} km/h: {w:8.1} s per run ({first_jobs} job(s))");
     }
     for (j, w) in &by_jobs {
         outln!("  {j} job(s): {w:8.1} s for the {} runs", per_run.len());

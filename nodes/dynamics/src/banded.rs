@@ -439,39 +439,60 @@ impl BorderedSpd {
         let bound = self.fill_bound();
         let r1 = self.border_end.min(bound.end);
         let (bw, w) = (self.band.bw, self.band.bw + 1);
-        let mut fill_end = bound.start;
-        for c in 0..m {
-            // Forward substitution from the border's first row. Past the
-            // border Y decays geometrically (a diagonally dominant band), so
-            // once bw rows in a row are below 1e-30 of the column's largest
-            // entry they are set to zero and every later row is exactly zero:
-            // a change far below round-off that keeps the fill short and
-            // free of denormals.
-            let (l, inv) = (&self.band.data, &self.band.inv_diag);
-            let col = &mut self.y.as_mut_slice()[c * n..(c + 1) * n];
-            col[bound.clone()].iter_mut().for_each(|x| *x = 0.0);
-            let (mut peak, mut small) = (0.0f64, 0usize);
-            let mut end = bound.end;
-            for i in bound.clone() {
-                let k0 = i.saturating_sub(bw).max(bound.start);
-                let row = &l[i * w + (k0 + bw - i)..i * w + bw];
+        // Forward substitution of every column from the border's first row,
+        // the columns side by side (independent dependency chains). Past the
+        // border Y decays geometrically (a diagonally dominant band), so once
+        // bw rows in a row of a column are below 1e-30 of its largest entry
+        // they are set to zero and every later row is exactly zero: a change
+        // far below round-off that keeps the fill short and free of
+        // denormals.
+        let (l, inv) = (&self.band.data, &self.band.inv_diag);
+        let ys = self.y.as_mut_slice();
+        let mut peak = vec![0.0f64; m];
+        let mut small = vec![0usize; m];
+        let mut end = vec![bound.end; m];
+        let mut done = vec![false; m];
+        let mut live = m;
+        for i in bound.clone() {
+            if live == 0 {
+                break;
+            }
+            let k0 = i.saturating_sub(bw).max(bound.start);
+            let row = &l[i * w + (k0 + bw - i)..i * w + bw];
+            for c in 0..m {
+                if done[c] {
+                    continue;
+                }
+                let col = &mut ys[c * n..(c + 1) * n];
                 let s: f64 = row.iter().zip(&col[k0..i]).map(|(a, b)| a * b).sum();
                 let b = if i < r1 { self.border[(i, c)] } else { 0.0 };
                 let yi = (b - s) * inv[i];
                 col[i] = yi;
-                peak = peak.max(yi.abs());
-                if i >= r1 && yi.abs() <= 1e-30 * peak {
-                    small += 1;
-                    if small == bw.max(1) {
-                        col[i + 1 - small..=i].iter_mut().for_each(|x| *x = 0.0);
-                        end = i + 1 - small;
-                        break;
+                peak[c] = peak[c].max(yi.abs());
+                if i >= r1 && yi.abs() <= 1e-30 * peak[c] {
+                    small[c] += 1;
+                    if small[c] == bw.max(1) {
+                        end[c] = i + 1 - small[c];
+                        done[c] = true;
+                        live -= 1;
                     }
                 } else {
-                    small = 0;
+                    small[c] = 0;
                 }
             }
-            fill_end = fill_end.max(end);
+        }
+        let fill_end = end
+            .iter()
+            .copied()
+            .max()
+            .unwrap_or(bound.start)
+            .max(bound.start);
+        // Zero each column from its cut to the common end (stale values
+        // from an earlier factorisation may sit there).
+        for (c, &e) in end.iter().enumerate() {
+            ys[c * n + e..c * n + fill_end]
+                .iter_mut()
+                .for_each(|x| *x = 0.0);
         }
         self.fill_end = fill_end;
         let fill = bound.start..fill_end;

@@ -556,12 +556,16 @@ impl TrackBridge {
         let (n, m) = (self.n, self.m);
         let c = &self.coeffs;
         let st = &self.committed;
-        let xm: Vec<f64> = (0..n + m)
-            .map(|i| c.a0 * st.u[i] + c.a2 * st.v[i] + c.a3 * st.a[i])
-            .collect();
-        let xc: Vec<f64> = (0..n + m)
-            .map(|i| c.a1 * st.u[i] + c.a4 * st.v[i] + c.a5 * st.a[i])
-            .collect();
+        // The products read the rows within a half-bandwidth of the window,
+        // the border rows and the modes.
+        let hw = self.j_lin.band.half_bandwidth();
+        let near = rows.start.saturating_sub(hw)..(rows.end + hw).min(n);
+        let border = self.j_lin.border_start.min(n)..self.j_lin.border_end.min(n);
+        let (mut xm, mut xc) = (vec![0.0; n + m], vec![0.0; n + m]);
+        for i in near.chain(border).chain(n..n + m) {
+            xm[i] = c.a0 * st.u[i] + c.a2 * st.v[i] + c.a3 * st.a[i];
+            xc[i] = c.a1 * st.u[i] + c.a4 * st.v[i] + c.a5 * st.a[i];
+        }
         let (mut rt, mut rb) = (vec![0.0; n], vec![0.0; m]);
         self.mass
             .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone());
@@ -664,7 +668,6 @@ impl TrackBridge {
         // opening or closing), refactor at the current iterate: full Newton.
         let mut refreshed: Option<BorderedSpd> = None;
         let mut storage = self.refresh_storage.take();
-        let c = self.committed.u.clone();
         // Start from the last solve of this step (a coupling iteration
         // changes the wheels little), else from the constant-acceleration
         // predictor.
@@ -672,12 +675,14 @@ impl TrackBridge {
         // Rows outside the window keep their committed displacement.
         let mut u: Vec<f64> = match &self.pending {
             Some(p) if p.step == step => p.u.clone(),
-            _ => (0..n + m)
-                .map(|i| match i < n && !rows.contains(&i) {
-                    true => c[i],
-                    false => c[i] + dt * self.committed.v[i] + 0.5 * dt * dt * self.committed.a[i],
-                })
-                .collect(),
+            _ => {
+                let st = &self.committed;
+                let mut u = st.u.clone();
+                for i in rows.clone().chain(n..n + m) {
+                    u[i] = st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i];
+                }
+                u
+            }
         };
         let mut forces = vec![0.0; wheels.len()];
         let mut iterations = 0;
@@ -753,7 +758,7 @@ impl TrackBridge {
         let mut a_new = vec![0.0; n + m];
         let mut v_new = vec![0.0; n + m];
         // Outside the window the rail is held at rest (v = a = 0).
-        for i in (0..n + m).filter(|&i| i >= n || rows.contains(&i)) {
+        for i in rows.clone().chain(n..n + m) {
             let (v, acc) = cf.update(st.u[i], st.v[i], st.a[i], u[i]);
             v_new[i] = v;
             a_new[i] = acc;
