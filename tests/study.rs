@@ -256,3 +256,99 @@ fn figures_and_conclusion_checks_come_from_the_runs() {
     assert_eq!(conclusion(&d, "8")["verdict"], "confirmed");
     assert_eq!(conclusion(&d, "7")["verdict"], "not run");
 }
+
+/// (curve label, x, y) of a figure's CSV (the label may hold commas).
+fn csv_curves(path: &Path) -> Vec<(String, f64, f64)> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let mut c = l.rsplitn(3, ',');
+            let y = c.next().unwrap().parse().unwrap();
+            let x = c.next().unwrap().parse().unwrap();
+            (c.next().unwrap().to_string(), x, y)
+        })
+        .collect()
+}
+
+/// The first number after `after` in `text`.
+fn number_after(text: &str, after: &str) -> f64 {
+    let rest = &text[text
+        .find(after)
+        .unwrap_or_else(|| panic!("{after:?} in {text}"))
+        + after.len()..];
+    let end = rest
+        .find(|ch: char| !(ch.is_ascii_digit() || ch == '.' || ch == '-' || ch == 'e'))
+        .unwrap_or(rest.len());
+    rest[..end].parse().unwrap()
+}
+
+#[test]
+fn resonance_and_ballast_checks_come_from_the_runs() {
+    let d = tmp("study-3-9");
+    let out = d.to_string_lossy().into_owned();
+    // Conclusion 3 (one car, 100/200/300 km/h): the check's peak is the
+    // maximum of the smooth-track curve in fig7.csv, and its bogie-passing
+    // resonance speed is 2·L_c·f₁ with f₁ the body bounce. Estimated here
+    // from the SKS300 data (scenarios/default.toml) as the body on the
+    // secondary and primary springs of its two bogies in series; the bogie
+    // masses (2 × 3040 kg against 41 750 kg) move little in that mode, so
+    // the estimate is within 2%.
+    ok(&["study", "fig7", "--quick", "--out", &out, "--quiet"]);
+    let smooth: Vec<(f64, f64)> = csv_curves(&d.join("fig7.csv"))
+        .into_iter()
+        .filter(|(c, ..)| {
+            c.starts_with("smooth") && c.contains("linear") && !c.contains("nonlinear")
+        })
+        .map(|(_, x, y)| (x, y))
+        .collect();
+    assert_eq!(smooth.len(), 3, "{smooth:?}");
+    let peak = smooth
+        .iter()
+        .copied()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    let c3 = conclusion(&d, "3");
+    let ev = c3["evidence"].as_str().unwrap();
+    assert!(
+        ev.contains(&format!("peak {:.3} m/s² at {} km/h", peak.1, peak.0)),
+        "{ev}"
+    );
+    let (k2, k1, body): (f64, f64, f64) = (5.30e5, 1.18e6, 41750.0);
+    let per_bogie = 1.0 / (1.0 / k2 + 1.0 / (2.0 * k1));
+    let f1 = (2.0 * per_bogie / body).sqrt() / (2.0 * std::f64::consts::PI);
+    let v_estimate = 2.0 * 8.75 * f1 * 3.6;
+    let v_check = number_after(ev, "give bogie-passing resonance at ");
+    assert!(
+        (v_check - v_estimate).abs() <= 0.02 * v_estimate,
+        "check {v_check} km/h, estimate {v_estimate} km/h"
+    );
+    // The grid's only interior point (200 km/h) is far from that speed, so
+    // the check cannot confirm a resonance peak here.
+    assert_ne!(c3["verdict"], "confirmed", "{c3}");
+
+    // Conclusion 9 (one car, class 5, ξ_B = 0.25, 1, 4, 8): the change of
+    // W_z per doubling of ξ_B at the first and last interval, recomputed.
+    ok(&["study", "fig19", "--quick", "--out", &out, "--quiet"]);
+    let wz = csv_xy(&d.join("fig19.csv"));
+    assert_eq!(wz.len(), 4);
+    let per_doubling = |i: usize| (wz[i + 1].1 - wz[i].1).abs() / (wz[i + 1].0 / wz[i].0).log2();
+    let (first, last) = (per_doubling(0), per_doubling(wz.len() - 2));
+    let c9 = conclusion(&d, "9");
+    let ev = c9["evidence"].as_str().unwrap();
+    assert!(
+        ev.contains(&format!("{first:.3} at first, {last:.3} at last")),
+        "{ev}"
+    );
+    let (lo, hi) = wz
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
+    let saturated = last < 0.5 * first;
+    assert_eq!(
+        c9["verdict"] == "confirmed",
+        saturated,
+        "{c9}; spread {}",
+        (hi - lo) / lo
+    );
+}

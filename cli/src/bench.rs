@@ -213,6 +213,13 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         Scenario::load(a.scenario.scenario.as_deref(), &o).map_err(|e| CliError::BadInput(e.into()))
     };
     let mut cases = vec![("base".to_string(), base.clone())];
+    // The moving window's gain, side by side.
+    if base.run.moving_window {
+        cases.push((
+            "whole rail solved".to_string(),
+            with(&["run.moving_window=false".to_string()])?,
+        ));
+    }
     if !a.quick {
         let other = if base.track.model == railcosim_scenario::TrackModel::Linear {
             "nonlinear"
@@ -567,24 +574,38 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
     let sxy: f64 = per_run.iter().map(|p| (1.0 / p.0 - sx) * (p.1 - sy)).sum();
     let c1 = if sxx > 0.0 { sxy / sxx } else { 0.0 };
     let c0 = sy - c1 * sx;
-    let serial_full: f64 = (1..=40).map(|k| c0 + c1 / (10.0 * k as f64)).sum();
-    let speedup = by_jobs[0].1 / by_jobs.last().map(|b| b.1).unwrap_or(by_jobs[0].1);
+    // The fit is of the runs' times under `first_jobs` concurrent jobs.
+    let fit_full: f64 = (1..=40).map(|k| c0 + c1 / (10.0 * k as f64)).sum();
+    let speedup = by_jobs
+        .iter()
+        .find(|b| b.0 == 1)
+        .zip(by_jobs.iter().find(|b| b.0 == cores))
+        .filter(|(one, all)| one.0 != all.0)
+        .map(|(one, all)| one.1 / all.1);
     outln!("railcosim bench --sweep {speeds}: speed sweep of the base scenario's track condition");
     for (v, w) in &per_run {
-        outln!("  {v:>6.0} km/h: {w:8.1} s per run ({first_jobs} job(s))");
+        outln!("  {v:>6.0} km/h: {w:8.1} s per run ({first_jobs} job(s) at once)");
     }
     for (j, w) in &by_jobs {
-        outln!("  {j} job(s): {w:8.1} s for the {} runs", per_run.len());
+        outln!(
+            "  {j} job(s): {w:8.1} s wall for the {} runs",
+            per_run.len()
+        );
     }
-    outln!(
-        "  speed-up on {cores} cores: {speedup:.2}×; fit T(v) = {c0:.1} s + {:.0} s·(km/h)/v",
-        c1
-    );
-    outln!(
-        "  predicted full curve 10-400 km/h at 10 km/h (40 runs): {:.0} s on 1 core, {:.0} s on {cores} (target 300 s)",
-        serial_full,
-        serial_full / speedup
-    );
+    outln!("  fit of the time per run: T(v) = {c0:.1} s + {c1:.0} s·(km/h)/v");
+    if let Some(sp) = speedup {
+        outln!(
+            "  speed-up from 1 to {cores} cores: {sp:.2}×; predicted full curve 10-400 km/h at 10 km/h (40 runs): {:.0} s on 1 core, {:.0} s on {cores} (target 300 s)",
+            fit_full,
+            fit_full / sp
+        );
+    } else {
+        outln!(
+            "  the fit summed over a full curve 10-400 km/h at 10 km/h: {fit_full:.0} s of run time at {first_jobs} job(s) at once"
+        );
+    }
+    let speedup = speedup.unwrap_or(f64::NAN);
+    let serial_full = fit_full;
     if let Some(p) = &a.json {
         crate::commands::write_json(
             p,
