@@ -195,15 +195,15 @@ fn replay_names_the_first_difference() {
     let iteration = railcosim_msgs::peek_header(&c.messages[k].data)
         .unwrap()
         .iteration;
+    let write = |c: &railcosim_log::LogContents, name: &str| {
+        let t = dir.join(name);
+        let meta = [("complete".to_string(), "true".to_string())].into();
+        railcosim_log::rewrite(c, &t, meta).unwrap();
+        t
+    };
     // Wheels: header (16), count (8), then wheel 0: x_m (8), w_m (8) …
     c.messages[k].data[16 + 8 + 8] ^= 1;
-    let t = dir.join("tampered.mcap");
-    railcosim_log::rewrite(
-        &c,
-        &t,
-        [("complete".to_string(), "true".to_string())].into(),
-    )
-    .unwrap();
+    let t = write(&c, "tampered.mcap");
     let o = railcosim(&["replay", &t.to_string_lossy(), "--node", "vehicle"]);
     assert_eq!(o.status.code(), Some(1));
     let out = text(&o.stdout);
@@ -211,7 +211,13 @@ fn replay_names_the_first_difference() {
         "step 100, iteration {iteration}, channel vehicle_to_master/cars-1-2/wheels, field wheels[0].w_m"
     );
     assert!(out.contains(&expect), "{out}");
-    // The track-bridge node, fed the changed wheel, answers other forces.
+    // The track-bridge node, fed a changed wheel, answers other forces at that
+    // step. One ulp of w (~2e-19 m) moves a contact force by ~1 ulp, which the
+    // coupling's relaxation may round away within the step, so this change is
+    // 2^24 ulps (~4e-12 m): still far below any physical scale.
+    c.messages[k].data[16 + 8 + 8] ^= 1;
+    c.messages[k].data[16 + 8 + 8 + 3] ^= 1;
+    let t = write(&c, "tampered-more.mcap");
     let o = railcosim(&["replay", &t.to_string_lossy(), "--node", "track-bridge"]);
     assert_eq!(o.status.code(), Some(1));
     let out = text(&o.stdout);
