@@ -39,11 +39,16 @@ fn short() -> Vec<String> {
     .collect()
 }
 
-/// A longer one (3 cars, ~3500 steps) for the fault tests: long enough to be hit mid-run.
+/// A longer one (3 cars at 100 km/h, ~9 200 steps, ~5-10 s distributed here)
+/// for the fault tests: long enough to be hit mid-run. (At 300 km/h, ~3 000
+/// steps, a run ended within the 2 s a test waits once the track solve got
+/// 5× faster.)
 fn long() -> Vec<String> {
     [
         "--cars",
         "3",
+        "--speed-kmh",
+        "100",
         "--set",
         "run.approach_m=5",
         "--set",
