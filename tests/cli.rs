@@ -22,17 +22,6 @@ fn assert_refused(out: &Output, needle: &str) {
     assert!(!err.contains("panicked"), "{err}");
 }
 
-const SHORT: [&str; 8] = [
-    "--cars",
-    "1",
-    "--set",
-    "run.approach_m=5",
-    "--set",
-    "run.settling_m=5",
-    "--track-class",
-    "6",
-];
-
 #[test]
 fn validate_scenario_accepts_the_default_and_refuses_bad_values() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/default.toml");
@@ -135,7 +124,7 @@ fn run_writes_summary_json_and_histories_deterministically() {
             "--csv",
             csv.to_str().unwrap(),
         ];
-        args.extend(SHORT);
+        args.extend(common::one_car_class6());
         let out = railcosim(&args);
         assert!(out.status.success(), "{}", text(&out.stderr));
         assert!(text(&out.stdout).contains("train worst"));

@@ -24,19 +24,10 @@ fn free_port() -> u16 {
 
 /// A one-car crossing of ~1800 steps: a few seconds.
 fn short() -> Vec<String> {
-    [
-        "--cars",
-        "1",
-        "--set",
-        "run.approach_m=5",
-        "--set",
-        "run.settling_m=5",
-        "--track-class",
-        "6",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect()
+    common::one_car_class6()
+        .into_iter()
+        .map(String::from)
+        .collect()
 }
 
 /// A longer one (3 cars at 100 km/h, ~9 200 steps, ~5-10 s distributed here)

@@ -4,7 +4,7 @@
 //! runs (recomputed here independently from the CSV).
 
 mod common;
-use common::{text, tmp};
+use common::{text, tmp, ONE_CAR};
 
 use std::path::Path;
 use std::process::Output;
@@ -20,15 +20,6 @@ fn ok(args: &[&str]) -> String {
     assert!(o.status.success(), "{args:?}: {}", text(&o.stderr));
     text(&o.stdout)
 }
-
-const ONE_CAR: [&str; 6] = [
-    "--cars",
-    "1",
-    "--set",
-    "run.approach_m=5",
-    "--set",
-    "run.settling_m=5",
-];
 
 /// Rows without the wall-clock column (the last).
 fn rows(path: &Path) -> Vec<String> {

@@ -77,6 +77,16 @@ fn at(c: &[(f64, f64)], x: f64) -> Option<f64> {
     c.iter().find(|p| (p.0 - x).abs() < 1e-9).map(|p| p.1)
 }
 
+/// The largest relative difference of `other` from the points `of`, at the
+/// x values both have.
+fn largest_rel_difference<'a>(
+    of: impl Iterator<Item = &'a (f64, f64)>,
+    other: &[(f64, f64)],
+) -> f64 {
+    of.filter_map(|p| at(other, p.0).map(|q| rel(q, p.1)))
+        .fold(0.0, f64::max)
+}
+
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-12)
 }
@@ -136,10 +146,7 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
     // 2. Smooth track: linear vs nonlinear differ; indicators independent of speed at 150-400.
     let mut c = pending("2", "on smooth track linear and nonlinear track models differ significantly, and the indicators do not depend on speed in the moderate-high range");
     if let (Some(l), Some(n)) = (wz.get("smooth/linear"), wz.get("smooth/nonlinear")) {
-        let d = l
-            .iter()
-            .filter_map(|p| at(n, p.0).map(|q| rel(q, p.1)))
-            .fold(0.0, f64::max);
+        let d = largest_rel_difference(l.iter(), n);
         let hs: Vec<f64> = l.iter().filter(|p| p.0 >= 150.0).map(|p| p.1).collect();
         let spread = if hs.is_empty() {
             0.0
@@ -230,10 +237,7 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
     // 5. Nonlinear vs equivalent linear track agree (rough track).
     let mut c = pending("5", "a nonlinear and an equivalent linear track give about the same comfort: the linear track is adequate");
     if let (Some(l), Some(n)) = (wz.get("5/linear"), wz.get("5/nonlinear")) {
-        let d = l
-            .iter()
-            .filter_map(|p| at(n, p.0).map(|q| rel(q, p.1)))
-            .fold(0.0, f64::max);
+        let d = largest_rel_difference(l.iter(), n);
         c.verdict = verdict(d < 0.05, d < 0.15);
         c.evidence = format!(
             "class 5: largest relative W_z difference nonlinear vs linear track {:.1}%",
@@ -250,11 +254,7 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
         if let Some(tb) = t.get(id) {
             let w = curves(tb, "sperling_wz");
             if let (Some(l), Some(r)) = (w.get("1"), w.get(ty)) {
-                let d = l
-                    .iter()
-                    .filter(|p| p.0 >= 250.0)
-                    .filter_map(|p| at(r, p.0).map(|q| rel(q, p.1)))
-                    .fold(0.0, f64::max);
+                let d = largest_rel_difference(l.iter().filter(|p| p.0 >= 250.0), r);
                 worst = worst.max(d);
                 ev.push(format!(
                     "type {ty} vs type 1 at ≥ 250 km/h: largest W_z difference {:.1}%",

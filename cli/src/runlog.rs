@@ -174,6 +174,13 @@ impl RunLog {
             _ => 0,
         };
         let (t, p) = (step * self.dt_ns, wall_ns());
+        let comfort = |v: serde_json::Value| LogMessage {
+            topic: "plot/comfort".into(),
+            step,
+            log_time_ns: t,
+            publish_time_ns: p,
+            data: v.to_string().into_bytes(),
+        };
         self.w.write(&LogMessage {
             topic: topic.to_string(),
             step,
@@ -190,11 +197,7 @@ impl RunLog {
             let mon = self
                 .comfort
                 .get_or_insert_with(|| railcosim_comfort::Monitor::new(s.cars.len(), dt));
-            let acc: Vec<(f64, f64, f64)> = s
-                .cars
-                .iter()
-                .map(|c| (c.centre_ms2, c.front_ms2, c.rear_ms2))
-                .collect();
+            let acc: Vec<_> = s.cars.iter().map(|c| c.triple()).collect();
             mon.push(&acc);
             if step % COMFORT_EVERY_STEPS == 0 {
                 let ind = mon.summarize();
@@ -204,39 +207,35 @@ impl RunLog {
                     "sperling_wz": ind.iter().map(|c| c.worst().sperling_wz).collect::<Vec<_>>(),
                     "max_acc_ms2": ind.iter().map(|c| c.worst().max_acc_ms2).collect::<Vec<_>>(),
                 });
-                self.w.write(&LogMessage {
-                    topic: "plot/comfort".into(),
-                    step,
-                    log_time_ns: t,
-                    publish_time_ns: p,
-                    data: v.to_string().into_bytes(),
-                })?;
+                self.w.write(&comfort(v))?;
             }
         }
         if let Some(e) = &end {
             if e.ok {
                 let v: serde_json::Value =
                     serde_json::from_str(&e.summary_json).context("the summary")?;
-                let comfort = serde_json::json!({
+                // Per car, the worst of its three positions.
+                let worst = |field: &str| {
+                    v["cars"].as_array().map(|c| {
+                        c.iter()
+                            .map(|x| {
+                                ["centre", "front", "rear"]
+                                    .iter()
+                                    .filter_map(|p| x[p][field].as_f64())
+                                    .fold(0.0, f64::max)
+                            })
+                            .collect::<Vec<_>>()
+                    })
+                };
+                self.w.write(&comfort(serde_json::json!({
                     "t_s": step as f64 * self.dt_s,
                     "running": false,
                     "cars": v["cars"],
-                    "sperling_wz": v["cars"].as_array().map(|c| c.iter().map(|x| {
-                        ["centre", "front", "rear"].iter().filter_map(|p| x[p]["sperling_wz"].as_f64()).fold(0.0, f64::max)
-                    }).collect::<Vec<_>>()),
-                    "max_acc_ms2": v["cars"].as_array().map(|c| c.iter().map(|x| {
-                        ["centre", "front", "rear"].iter().filter_map(|p| x[p]["max_acc_ms2"].as_f64()).fold(0.0, f64::max)
-                    }).collect::<Vec<_>>()),
+                    "sperling_wz": worst("sperling_wz"),
+                    "max_acc_ms2": worst("max_acc_ms2"),
                     "train_sperling_wz": v["sperling_wz"],
                     "train_max_acc_ms2": v["max_acc_ms2"],
-                });
-                self.w.write(&LogMessage {
-                    topic: "plot/comfort".into(),
-                    step,
-                    log_time_ns: t,
-                    publish_time_ns: p,
-                    data: comfort.to_string().into_bytes(),
-                })?;
+                })))?;
                 self.w.metadata(
                     META_SUMMARY,
                     [("summary_json".to_string(), e.summary_json.clone())].into(),

@@ -124,6 +124,13 @@ pub struct CarAcc {
     pub rear_ms2: f64,
 }
 
+impl CarAcc {
+    /// (centre, front, rear), the order the comfort monitor takes.
+    pub fn triple(&self) -> (f64, f64, f64) {
+        (self.centre_ms2, self.front_ms2, self.rear_ms2)
+    }
+}
+
 pub(crate) fn check_cars(what: &'static str, cars: &[CarAcc]) -> Result<(), WireError> {
     for (i, c) in cars.iter().enumerate() {
         for (name, v) in [

@@ -3,6 +3,22 @@
 
 use std::path::PathBuf;
 
+/// One car on a short crossing: the front axle 5 m before the bridge, the
+/// last 5 m past it (~1800 steps at 300 km/h).
+pub const ONE_CAR: [&str; 6] = [
+    "--cars",
+    "1",
+    "--set",
+    "run.approach_m=5",
+    "--set",
+    "run.settling_m=5",
+];
+
+/// The same on class-6 track: quick, and the ride is felt.
+pub fn one_car_class6() -> Vec<&'static str> {
+    ONE_CAR.into_iter().chain(["--track-class", "6"]).collect()
+}
+
 /// A fresh scratch directory for one test (this test process's pid keeps
 /// parallel test binaries apart).
 pub fn tmp(name: &str) -> PathBuf {

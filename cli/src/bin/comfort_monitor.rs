@@ -123,11 +123,7 @@ fn take(sample: &bus::ZSample, monitor: &mut Option<Monitor>, last: &mut u64, dt
         return;
     }
     let mon = monitor.get_or_insert_with(|| Monitor::new(m.cars.len(), dt));
-    let acc: Vec<(f64, f64, f64)> = m
-        .cars
-        .iter()
-        .map(|c| (c.centre_ms2, c.front_ms2, c.rear_ms2))
-        .collect();
+    let acc: Vec<_> = m.cars.iter().map(|c| c.triple()).collect();
     mon.push(&acc);
     *last = m.header.step;
     if out.every > 0 && m.header.step.is_multiple_of(out.every) {

@@ -61,6 +61,12 @@ impl BandedSpd {
         self.lo..self.hi
     }
 
+    /// Zero `b` outside the active rows (where a solve's answer is zero).
+    pub fn zero_inactive(&self, b: &mut [f64]) {
+        b[..self.lo].iter_mut().for_each(|x| *x = 0.0);
+        b[self.hi..].iter_mut().for_each(|x| *x = 0.0);
+    }
+
     pub fn n(&self) -> usize {
         self.n
     }
@@ -107,7 +113,7 @@ impl BandedSpd {
         // Row r's upper part is stored in rows r+1..=r+bw.
         let end = (rows.end + self.bw).min(self.n);
         if self.bw == TRACK_BW {
-            return self.mul_add_fixed::<TRACK_BW>(x, y, rows.start..end);
+            return self.mul_add_bw4(x, y, rows.start..end);
         }
         self.mul_add_generic(x, y, rows.start..end);
     }
@@ -131,13 +137,7 @@ impl BandedSpd {
     /// The same for half-bandwidth 4: the four entries of y still being
     /// summed ride in named registers (an array here is spilled to the stack
     /// and shifted through memory); same operations, same order.
-    fn mul_add_fixed<const B: usize>(
-        &self,
-        x: &[f64],
-        y: &mut [f64],
-        rows: std::ops::Range<usize>,
-    ) {
-        const { assert!(B == 4) };
+    fn mul_add_bw4(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
         let split = rows.start.max(4).min(rows.end);
         self.mul_add_generic(x, y, rows.start..split);
         if split == rows.end {
@@ -239,8 +239,7 @@ impl BandedSpd {
     /// Solve A x = b in place (after `factor`) on the active rows; x is
     /// zero outside them.
     pub fn solve_in_place(&self, b: &mut [f64]) {
-        b[..self.lo].iter_mut().for_each(|x| *x = 0.0);
-        b[self.hi..].iter_mut().for_each(|x| *x = 0.0);
+        self.zero_inactive(b);
         self.forward_in_place(b, self.lo);
         self.backward_in_place(b);
     }
@@ -251,7 +250,7 @@ impl BandedSpd {
         assert!(self.factored, "BandedSpd::solve before factor");
         let start = start.max(self.lo);
         if self.bw == TRACK_BW {
-            return self.forward_fixed::<TRACK_BW>(b, start);
+            return self.forward_bw4(b, start);
         }
         self.forward_rows(b, start, start..self.hi);
     }
@@ -271,8 +270,7 @@ impl BandedSpd {
     /// The same for half-bandwidth 4: the last four results ride in named
     /// registers, which takes the store-to-load round trip out of the
     /// row-to-row dependency chain (same operations, same order).
-    fn forward_fixed<const B: usize>(&self, b: &mut [f64], start: usize) {
-        const { assert!(B == 4) };
+    fn forward_bw4(&self, b: &mut [f64], start: usize) {
         let split = (start + 4).min(self.hi);
         self.forward_rows(b, start, start..split);
         if split == self.hi {
@@ -364,8 +362,8 @@ pub struct BorderedSpd {
     /// One past the last row where `border` may be non-zero.
     pub border_end: usize,
     y: DMatrix<f64>,
-    /// One past the last non-zero row of Y (set by `factor`).
-    fill_end: usize,
+    /// The rows where Y is non-zero (set by `factor`).
+    fill: std::ops::Range<usize>,
     schur: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
 }
 
@@ -378,7 +376,7 @@ impl BorderedSpd {
             border_start: 0,
             border_end: n,
             y: DMatrix::zeros(n, m),
-            fill_end: n,
+            fill: 0..n,
             schur: None,
         }
     }
@@ -401,11 +399,7 @@ impl BorderedSpd {
             "copy between different shapes"
         );
         let (n, w) = (self.n(), self.band.bw + 1);
-        let (b0, b1) = (
-            src.border_start.min(n),
-            src.border_end.clamp(src.border_start.min(n), n),
-        );
-        for r in [rows.clone(), b0..b1] {
+        for r in [rows.clone(), src.border_rows()] {
             self.band.data[r.start * w..r.end * w]
                 .copy_from_slice(&src.band.data[r.start * w..r.end * w]);
             for c in 0..self.m() {
@@ -419,6 +413,13 @@ impl BorderedSpd {
         self.border_end = src.border_end;
         self.band.set_active(rows.start, rows.end);
         self.schur = None;
+    }
+
+    /// The rows where `border` may be non-zero.
+    pub fn border_rows(&self) -> std::ops::Range<usize> {
+        let n = self.n();
+        let r0 = self.border_start.min(n);
+        r0..self.border_end.clamp(r0, n)
     }
 
     /// Rows where Y = L⁻¹E may be non-zero: from the border's first active
@@ -494,8 +495,8 @@ impl BorderedSpd {
                 .iter_mut()
                 .for_each(|x| *x = 0.0);
         }
-        self.fill_end = fill_end;
         let fill = bound.start..fill_end;
+        self.fill = fill.clone();
         if m > 0 {
             let mut s = self.corner.clone();
             let ys = self.y.as_slice();
@@ -522,12 +523,10 @@ impl BorderedSpd {
     /// outside the active rows.
     pub fn solve_in_place(&self, top: &mut [f64], bottom: &mut [f64]) {
         let (n, m) = (self.n(), self.m());
-        let a = self.band.active();
-        top[..a.start].iter_mut().for_each(|x| *x = 0.0);
-        top[a.end..].iter_mut().for_each(|x| *x = 0.0);
-        self.band.forward_in_place(top, a.start);
+        self.band.zero_inactive(top);
+        self.band.forward_in_place(top, self.band.active().start);
         if let Some(s) = &self.schur {
-            let fill = self.fill_bound().start..self.fill_end;
+            let fill = self.fill.clone();
             let mut g = DVector::from_column_slice(bottom);
             let ys = self.y.as_slice();
             for c in 0..m {
@@ -574,8 +573,7 @@ impl BorderedSpd {
     ) {
         self.band.mul_add_rows(x_top, y_top, rows);
         let (n, m) = (self.n(), self.m());
-        let r0 = self.border_start.min(n);
-        let r1 = self.border_end.clamp(r0, n);
+        let (r0, r1) = (self.border_rows().start, self.border_rows().end);
         let es = self.border.as_slice();
         for c in 0..m {
             let col = &es[c * n + r0..c * n + r1];

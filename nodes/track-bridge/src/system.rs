@@ -529,6 +529,12 @@ impl TrackBridge {
         self.dof_w[k0.min(k1)]..hi
     }
 
+    /// The unknowns a step with the window `rows` solves: those rows and the
+    /// bridge's modes.
+    fn solved(&self, rows: &Range<usize>) -> impl Iterator<Item = usize> {
+        rows.clone().chain(self.n..self.n + self.m)
+    }
+
     /// Cubic spring forces (added to `ft`, `fb`) and tangents, of the springs
     /// acting on the solved rows `rows`.
     fn add_cubic(
@@ -560,9 +566,8 @@ impl TrackBridge {
         // the border rows and the modes.
         let hw = self.j_lin.band.half_bandwidth();
         let near = rows.start.saturating_sub(hw)..(rows.end + hw).min(n);
-        let border = self.j_lin.border_start.min(n)..self.j_lin.border_end.min(n);
         let (mut xm, mut xc) = (vec![0.0; n + m], vec![0.0; n + m]);
-        for i in near.chain(border).chain(n..n + m) {
+        for i in near.chain(self.j_lin.border_rows()).chain(n..n + m) {
             xm[i] = c.a0 * st.u[i] + c.a2 * st.v[i] + c.a3 * st.a[i];
             xc[i] = c.a1 * st.u[i] + c.a4 * st.v[i] + c.a5 * st.a[i];
         }
@@ -666,8 +671,8 @@ impl TrackBridge {
         let rows = cached.band.active();
         // Modified Newton with the step's matrix; if it stalls (a contact
         // opening or closing), refactor at the current iterate: full Newton.
-        let mut refreshed: Option<BorderedSpd> = None;
-        let mut storage = self.refresh_storage.take();
+        let mut refreshed = false;
+        let mut spare = self.refresh_storage.take();
         // Start from the last solve of this step (a coupling iteration
         // changes the wheels little), else from the constant-acceleration
         // predictor.
@@ -678,7 +683,7 @@ impl TrackBridge {
             _ => {
                 let st = &self.committed;
                 let mut u = st.u.clone();
-                for i in rows.clone().chain(n..n + m) {
+                for i in self.solved(&rows) {
                     u[i] = st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i];
                 }
                 u
@@ -709,7 +714,10 @@ impl TrackBridge {
             for j in 0..m {
                 rb[j] -= jb[j];
             }
-            let a = refreshed.as_ref().unwrap_or(cached);
+            let a = match (&spare, refreshed) {
+                (Some(r), true) => r,
+                _ => cached,
+            };
             a.solve_in_place(&mut rt, &mut rb);
             let mut inc: f64 = 0.0;
             let mut umax: f64 = 0.0;
@@ -733,15 +741,12 @@ impl TrackBridge {
                 return Err(TrackError::NotConverged { step, iterations });
             }
             if iterations % NEWTON_REFRESH == 0 {
-                let mut a = refreshed
-                    .take()
-                    .or_else(|| storage.take())
-                    .unwrap_or_else(|| self.j_lin.clone());
-                self.tangent_at(&mut a, &u, &locs, wheels, &rough, false, &rows)?;
-                refreshed = Some(a);
+                let a = spare.get_or_insert_with(|| self.j_lin.clone());
+                self.tangent_at(a, &u, &locs, wheels, &rough, false, &rows)?;
+                refreshed = true;
             }
         }
-        self.refresh_storage = refreshed.or(storage);
+        self.refresh_storage = spare;
         // Forces at the converged displacement.
         let (t, b) = u.split_at(n);
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
@@ -758,7 +763,7 @@ impl TrackBridge {
         let mut a_new = vec![0.0; n + m];
         let mut v_new = vec![0.0; n + m];
         // Outside the window the rail is held at rest (v = a = 0).
-        for i in rows.clone().chain(n..n + m) {
+        for i in self.solved(&rows) {
             let (v, acc) = cf.update(st.u[i], st.v[i], st.a[i], u[i]);
             v_new[i] = v;
             a_new[i] = acc;
