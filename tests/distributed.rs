@@ -1,11 +1,13 @@
 //! Process-level tests of the distributed co-simulation: real nodes, real
-//! Zenoh sessions on loopback (ports picked free per test), real faults.
+//! Zenoh sessions on loopback (each listener on port 0, its port read back
+//! from the node), real faults, injected once the run has reached a step.
 
 mod common;
-use common::{pids_with, text, tmp};
+use common::{pids_with, text, tmp, Proc};
+use railcosim_protocol::Transport;
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
@@ -14,13 +16,8 @@ fn bin(name: &str) -> PathBuf {
     PathBuf::from(BIN).parent().unwrap().join(name)
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
+/// Listen on a port the kernel picks; the node prints it.
+const ANY_PORT: &str = "tcp/127.0.0.1:0";
 
 /// A one-car crossing of ~1800 steps: a few seconds.
 fn short() -> Vec<String> {
@@ -127,14 +124,10 @@ fn distributed_run_equals_in_process_bit_for_bit_and_runs_do_not_interfere() {
     assert_ne!(a, b);
 }
 
-fn spawn(name: &str, args: &[String]) -> Child {
-    Command::new(bin(name))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+fn spawn(name: &str, args: &[String]) -> Proc {
+    let mut c = Command::new(bin(name));
+    c.args(args);
+    Proc::spawn(c)
 }
 
 fn node_args(run_id: &str, bus: &str, endpoint: &str) -> Vec<String> {
@@ -146,28 +139,34 @@ fn node_args(run_id: &str, bus: &str, endpoint: &str) -> Vec<String> {
     ]
 }
 
+/// Report progress every this many steps (the event a fault test waits for).
+const REPORT: &str = "500";
+
+/// The stderr line of a step the fault tests wait for before they strike.
+fn reached(l: &str) -> bool {
+    l.contains(": step 1000 of")
+}
+
 #[test]
 fn nodes_started_in_any_order_give_the_same_result() {
     let dir = tmp("order");
     let inproc = run_summary(&dir, "inproc", &[], true);
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
     let id = "order";
     let json = dir.join("master.json");
-    // The vehicle and the monitor first; the master last.
-    let mut v = node_args(id, "--connect", &ep);
+    // The vehicle and the monitor first, listening; the master last, connecting to them.
+    let mut v = node_args(id, "--listen", ANY_PORT);
     v.extend(for_vehicle(short()));
-    let mut vehicle = spawn("vehicle-node", &v);
-    let mut m = node_args(id, "--connect", &ep);
+    let vehicle = spawn("vehicle-node", &v);
+    let mut m = node_args(id, "--listen", ANY_PORT);
     m.extend([
         "--dt".into(),
         "4e-4".into(),
         "--out".into(),
         dir.join("mon.json").to_string_lossy().into(),
     ]);
-    let mut monitor = spawn("comfort-monitor", &m);
-    std::thread::sleep(Duration::from_millis(500));
-    let mut t = node_args(id, "--listen", &ep);
+    let monitor = spawn("comfort-monitor", &m);
+    let mut t = node_args(id, "--connect", &vehicle.endpoint());
+    t.extend(["--connect".into(), monitor.endpoint()]);
     t.extend(short());
     t.extend([
         "--summary-json".into(),
@@ -175,10 +174,10 @@ fn nodes_started_in_any_order_give_the_same_result() {
         "--wait-for".into(),
         "comfort-monitor".into(),
     ]);
-    let master = spawn("track-bridge-node", &t).wait_with_output().unwrap();
-    assert!(master.status.success(), "{}", text(&master.stderr));
-    assert!(vehicle.wait().unwrap().success());
-    assert!(monitor.wait().unwrap().success());
+    let (st, err) = spawn("track-bridge-node", &t).finish();
+    assert!(st.success(), "{err}");
+    assert!(vehicle.finish().0.success());
+    assert!(monitor.finish().0.success());
     assert_eq!(summary(&json), inproc);
     // The monitor's per-car W_z equals the master's.
     let mon: serde_json::Value =
@@ -189,46 +188,36 @@ fn nodes_started_in_any_order_give_the_same_result() {
     );
 }
 
-/// Kill (or stop) one node of a `railcosim run` mid-run: the CLI must exit
-/// non-zero within 5 s naming the node, and leave no process behind.
+/// Kill (or stop) one node of a `railcosim run` once the run has reached
+/// step 1000: the CLI must exit non-zero within 5 s naming the node, and
+/// leave no process behind.
 fn fault(node: &str, sig: &str, run_id: &str) {
     let mut args = vec![
         "run".to_string(),
         "--quiet".into(),
+        "--report-every".into(),
+        REPORT.into(),
         "--run-id".into(),
         run_id.into(),
     ];
     args.extend(long());
-    let cli = common::cmd(BIN)
-        .args(&args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Wait until the run is under way (all four nodes up, stepping).
+    let mut c = common::cmd(BIN);
+    c.args(&args);
+    let cli = Proc::spawn(c);
+    cli.wait_line("step 1000", Duration::from_secs(60), reached);
     let needle = format!("{node} --run-id {run_id}");
-    let t0 = Instant::now();
-    let pid = loop {
-        if let Some(p) = pids_with(&needle).first() {
-            break *p;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "{node} never started"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    std::thread::sleep(Duration::from_millis(1500));
+    let pid = *pids_with(&needle)
+        .first()
+        .unwrap_or_else(|| panic!("{node} is not running at step 1000"));
     let killed = Instant::now();
     signal(pid, sig);
-    let out = cli.wait_with_output().unwrap();
+    let (status, err) = cli.finish();
     let took = killed.elapsed();
-    let err = text(&out.stderr);
     assert!(
-        !out.status.success(),
+        !status.success(),
         "{node}: the CLI succeeded after the fault: {err}"
     );
-    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(status.code(), Some(1), "{err}");
     assert!(took < Duration::from_secs(5), "{node} {sig}: took {took:?}");
     let named = match node {
         "vehicle-node" => err.contains("vehicle"),
@@ -237,7 +226,7 @@ fn fault(node: &str, sig: &str, run_id: &str) {
     };
     assert!(named, "{node}: the message does not name it: {err}");
     assert!(!err.contains("panicked"), "{err}");
-    std::thread::sleep(Duration::from_millis(300));
+    // The CLI has reaped every node it started before it exits.
     let left: Vec<u32> = pids_with(&format!("--run-id {run_id}"));
     for p in &left {
         signal(*p, "-9");
@@ -261,42 +250,37 @@ fn a_hung_vehicle_is_detected() {
 
 #[test]
 fn a_lost_master_stops_a_standalone_vehicle() {
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
     let id = "lost-master";
-    let mut t = node_args(id, "--listen", &ep);
+    let mut t = node_args(id, "--listen", ANY_PORT);
     t.extend(long());
+    t.extend(["--report-every".into(), REPORT.into()]);
     let mut master = spawn("track-bridge-node", &t);
-    let mut v = node_args(id, "--connect", &ep);
+    let mut v = node_args(id, "--connect", &master.endpoint());
     v.extend(for_vehicle(long()));
     let vehicle = spawn("vehicle-node", &v);
-    std::thread::sleep(Duration::from_millis(2000));
-    master.kill().unwrap();
-    master.wait().unwrap();
+    master.wait_line("step 1000", Duration::from_secs(60), reached);
+    master.child.kill().unwrap();
+    master.child.wait().unwrap();
     let t0 = Instant::now();
-    let out = vehicle.wait_with_output().unwrap();
+    let (st, err) = vehicle.finish();
     assert!(t0.elapsed() < Duration::from_secs(5));
-    assert_eq!(out.status.code(), Some(1));
-    let err = text(&out.stderr);
+    assert_eq!(st.code(), Some(1));
     assert!(err.contains("track-bridge node lost"), "{err}");
 }
 
 fn handshake_refused(vehicle_extra: &[&str], expect: &str) {
-    let port = free_port();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let id = format!("hs-{port}");
-    let mut t = node_args(&id, "--listen", &ep);
+    let id = format!("hs-{}", vehicle_extra.join("").replace(['.', '=', '-'], ""));
+    let mut t = node_args(&id, "--listen", ANY_PORT);
     t.extend(short());
     let master = spawn("track-bridge-node", &t);
-    let mut v = node_args(&id, "--connect", &ep);
+    let mut v = node_args(&id, "--connect", &master.endpoint());
     v.extend(for_vehicle(short()));
     v.extend(vehicle_extra.iter().map(|s| s.to_string()));
     let vehicle = spawn("vehicle-node", &v);
-    let m = master.wait_with_output().unwrap();
-    let vo = vehicle.wait_with_output().unwrap();
-    let (me, ve) = (text(&m.stderr), text(&vo.stderr));
-    assert_eq!(m.status.code(), Some(1), "{me}");
-    assert_eq!(vo.status.code(), Some(1), "{ve}");
+    let (ms, me) = master.finish();
+    let (vs, ve) = vehicle.finish();
+    assert_eq!(ms.code(), Some(1), "{me}");
+    assert_eq!(vs.code(), Some(1), "{ve}");
     assert!(me.contains(expect), "master: {me}");
     assert!(
         ve.contains("refused by the track-bridge node") && ve.contains(expect),
@@ -313,12 +297,9 @@ fn handshake_refuses_other_scenario_and_protocol() {
 #[test]
 fn malformed_payloads_are_refused_without_a_crash() {
     let dir = tmp("malformed");
-    let (pm, pv, pmo, plo) = (free_port(), free_port(), free_port(), free_port());
-    let ep = |p: u16| format!("tcp/127.0.0.1:{p}");
-    let (em, ev, emo, elo) = (ep(pm), ep(pv), ep(pmo), ep(plo));
     let id = "malformed";
     let json = dir.join("master.json");
-    let mut t = node_args(id, "--listen", &em);
+    let mut t = node_args(id, "--listen", ANY_PORT);
     t.extend(long());
     t.extend([
         "--summary-json".into(),
@@ -327,30 +308,34 @@ fn malformed_payloads_are_refused_without_a_crash() {
         "comfort-monitor,mcap-logger".into(),
     ]);
     let master = spawn("track-bridge-node", &t);
+    let em = master.endpoint();
     let mut v = node_args(id, "--connect", &em);
-    v.extend(["--listen".into(), ev.clone()]);
+    v.extend(["--listen".into(), ANY_PORT.into()]);
     v.extend(for_vehicle(long()));
     let vehicle = spawn("vehicle-node", &v);
+    let ev = vehicle.endpoint();
     let mut mo = node_args(id, "--connect", &em);
     mo.extend([
         "--listen".into(),
-        emo.clone(),
+        ANY_PORT.into(),
         "--dt".into(),
         "4e-4".into(),
         "--out".into(),
         dir.join("mon.json").to_string_lossy().into(),
     ]);
     let monitor = spawn("comfort-monitor", &mo);
+    let emo = monitor.endpoint();
     let mut lo = node_args(id, "--connect", &em);
     lo.extend([
         "--listen".into(),
-        elo.clone(),
+        ANY_PORT.into(),
         "--out".into(),
         dir.join("log.json").to_string_lossy().into(),
     ]);
     let logger = spawn("mcap-logger", &lo);
+    let elo = logger.endpoint();
     // A third party on the bus, sending garbage to all of them.
-    let session = railcosim_bus::open(&railcosim_bus::BusOptions {
+    let bus = railcosim_bus::open(&railcosim_bus::BusOptions {
         run_id: id.into(),
         listen: vec![],
         connect: vec![em.clone(), ev.clone(), emo.clone(), elo.clone()],
@@ -360,7 +345,7 @@ fn malformed_payloads_are_refused_without_a_crash() {
     .unwrap();
     // Every node's subscriptions are known here once its token is (each
     // declares its token after its subscriptions).
-    let mut live = railcosim_bus::Liveliness::new(&session, id).unwrap();
+    let mut live = railcosim_protocol::Presence::new(&bus, id).unwrap();
     for n in [
         "track-bridge",
         "vehicle-cars-1-3",
@@ -370,7 +355,7 @@ fn malformed_payloads_are_refused_without_a_crash() {
         live.wait_for(n, Duration::from_secs(20)).unwrap();
     }
     // Wait until the run is under way (the first committed step is out).
-    let steps = railcosim_bus::subscribe(&session, railcosim_msgs::keys::step(id)).unwrap();
+    let steps = bus.subscribe(&railcosim_msgs::keys::step(id)).unwrap();
     assert!(
         steps
             .recv_timeout(Duration::from_secs(20))
@@ -378,7 +363,6 @@ fn malformed_payloads_are_refused_without_a_crash() {
             .is_some(),
         "the run never started"
     );
-    // Undeclare it: an undrained subscriber's full queue would block our own puts.
     drop(steps);
     let keys = railcosim_msgs::keys::root(id);
     let advance = railcosim_msgs::encode(&railcosim_msgs::master_to_vehicle::Advance {
@@ -416,22 +400,17 @@ fn malformed_payloads_are_refused_without_a_crash() {
         (format!("{keys}/control/end"), vec![9, 9, 9]),
     ];
     for (k, p) in &payloads {
-        let publ = railcosim_bus::publisher(&session, k.clone()).unwrap();
-        railcosim_bus::wait_matching(&publ, Duration::from_secs(10)).unwrap();
-        railcosim_bus::put_raw(&publ, p.clone()).unwrap();
+        bus.wait_subscriber(k, Duration::from_secs(10)).unwrap();
+        bus.publisher(k).unwrap().put(p.clone()).unwrap();
     }
-    let m = master.wait_with_output().unwrap();
-    let vo = vehicle.wait_with_output().unwrap();
-    let (mon, log) = (
-        monitor.wait_with_output().unwrap(),
-        logger.wait_with_output().unwrap(),
-    );
-    let (me, ve) = (text(&m.stderr), text(&vo.stderr));
-    let (mne, lge) = (text(&mon.stderr), text(&log.stderr));
-    assert!(m.status.success(), "master: {me}");
-    assert!(vo.status.success(), "vehicle: {ve}");
-    assert!(mon.status.success(), "monitor: {mne}");
-    assert!(log.status.success(), "logger: {lge}");
+    let (ms, me) = master.finish();
+    let (vs, ve) = vehicle.finish();
+    let (mons, mne) = monitor.finish();
+    let (logs, lge) = logger.finish();
+    assert!(ms.success(), "master: {me}");
+    assert!(vs.success(), "vehicle: {ve}");
+    assert!(mons.success(), "monitor: {mne}");
+    assert!(logs.success(), "logger: {lge}");
     assert!(
         mne.contains("refused a malformed step") && mne.contains("refused a malformed end"),
         "monitor: {mne}"

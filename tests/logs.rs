@@ -133,27 +133,96 @@ fn logs_replay_bit_for_bit_and_runs_diff_identical() {
     assert_eq!(bridge.lines().count() as u64, steps + 1);
 }
 
+/// Every row of a CSV file read strictly (as many fields as the header);
+/// returns the header and the number of rows.
+pub fn strict_csv(path: &Path) -> (Vec<String>, usize) {
+    let mut r = csv::ReaderBuilder::new()
+        .flexible(false)
+        .from_path(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let mut n = 0;
+    for rec in r.records() {
+        rec.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        n += 1;
+    }
+    (header, n)
+}
+
+#[test]
+fn export_writes_the_files_of_run_csv() {
+    let dir = tmp("export");
+    let log = dir.join("run.mcap").to_string_lossy().into_owned();
+    let direct = dir.join("direct");
+    let mut args = vec!["run", "--in-process", "--out", &log];
+    let d = direct.to_string_lossy().into_owned();
+    args.extend(["--csv", &d]);
+    args.extend(SHORT);
+    ok(&args);
+    let exported = dir.join("exported");
+    ok(&["export", &log, "--csv", &exported.to_string_lossy()]);
+    let cars = 2;
+    for (f, first) in [
+        (
+            "bridge.csv",
+            vec!["t_s", "midspan_deflection_m", "midspan_acc_ms2"],
+        ),
+        (
+            "cars.csv",
+            vec!["t_s", "car1_centre_acc_ms2", "car1_front_acc_ms2"],
+        ),
+        ("contacts.csv", vec!["t_s", "wheel1_force_n"]),
+        (
+            "irregularity.csv",
+            vec!["t_s", "front_wheel_x_m", "front_wheel_irregularity_m"],
+        ),
+    ] {
+        // The same bytes from the run and from its log.
+        let (a, b) = (
+            std::fs::read(direct.join(f)).unwrap(),
+            std::fs::read(exported.join(f)).unwrap(),
+        );
+        assert!(a == b, "{f}: run --csv and export differ");
+        let (header, rows) = strict_csv(&direct.join(f));
+        assert_eq!(header[..first.len()], first[..], "{f}");
+        assert!(rows > 100, "{f}: {rows} rows");
+    }
+    let (h, _) = strict_csv(&direct.join("cars.csv"));
+    assert_eq!(h.len(), 1 + 3 * cars);
+    let (h, _) = strict_csv(&direct.join("contacts.csv"));
+    assert_eq!(h.len(), 1 + 4 * cars);
+    // The comfort channel: the running indicators and the final ones per car.
+    let (h, rows) = strict_csv(&exported.join("comfort.csv"));
+    assert_eq!(
+        h,
+        [
+            "t_s",
+            "running",
+            "car1_sperling_wz",
+            "car1_max_acc_ms2",
+            "car2_sperling_wz",
+            "car2_max_acc_ms2"
+        ]
+    );
+    assert!(rows >= 1);
+}
+
 /// The first step where any exported signal differs (row k = step k).
 fn first_differing_row(a: &Path, b: &Path) -> Option<usize> {
-    [
-        "contact_forces.csv",
-        "bridge.csv",
-        "cars.csv",
-        "coupling.csv",
-    ]
-    .iter()
-    .filter_map(|f| {
-        let (x, y) = (
-            std::fs::read_to_string(a.join(f)).unwrap(),
-            std::fs::read_to_string(b.join(f)).unwrap(),
-        );
-        x.lines()
-            .zip(y.lines())
-            .skip(1)
-            .position(|(p, q)| p != q)
-            .map(|i| i + 1)
-    })
-    .min()
+    ["contacts.csv", "bridge.csv", "cars.csv", "irregularity.csv"]
+        .iter()
+        .filter_map(|f| {
+            let (x, y) = (
+                std::fs::read_to_string(a.join(f)).unwrap(),
+                std::fs::read_to_string(b.join(f)).unwrap(),
+            );
+            x.lines()
+                .zip(y.lines())
+                .skip(1)
+                .position(|(p, q)| p != q)
+                .map(|i| i + 1)
+        })
+        .min()
 }
 
 #[test]

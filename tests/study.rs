@@ -148,15 +148,41 @@ fn bad_sweeps_are_refused_with_the_cause() {
     }
 }
 
+/// The rows of a CSV file, read strictly (every row as many fields as the
+/// header; quoted fields unquoted).
+fn strict_rows(path: &Path) -> Vec<Vec<String>> {
+    let mut r = csv::ReaderBuilder::new()
+        .flexible(false)
+        .from_path(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut rows = vec![r.headers().unwrap().iter().map(String::from).collect()];
+    for rec in r.records() {
+        let rec = rec.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        rows.push(rec.iter().map(String::from).collect());
+    }
+    rows
+}
+
+/// Every CSV file `study` wrote in `dir` (and its subfolders) reads strictly.
+fn all_csv_strict(dir: &Path) -> usize {
+    let mut n = 0;
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            n += all_csv_strict(&p);
+        } else if p.extension().is_some_and(|x| x == "csv") {
+            assert!(strict_rows(&p).len() > 1, "{}: no rows", p.display());
+            n += 1;
+        }
+    }
+    n
+}
+
 fn csv_xy(path: &Path) -> Vec<(f64, f64)> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
+    strict_rows(path)
+        .iter()
         .skip(1)
-        .map(|l| {
-            let c: Vec<&str> = l.split(',').collect();
-            (c[1].parse().unwrap(), c[2].parse().unwrap())
-        })
+        .map(|c| (c[1].parse().unwrap(), c[2].parse().unwrap()))
         .collect()
 }
 
@@ -212,19 +238,15 @@ fn figures_and_conclusion_checks_come_from_the_runs() {
     // (a rigid-body settlement adds to the bending), nearly linearly; the
     // check's least-squares slope of W_z is recomputed here.
     ok(&["study", "fig21", "--quick", "--out", &out, "--quiet"]);
-    let t = std::fs::read_to_string(d.join("support.csv")).unwrap();
-    let head: Vec<&str> = t.lines().next().unwrap().split(',').collect();
-    let col = head
+    let t = strict_rows(&d.join("support.csv"));
+    let col = t[0]
         .iter()
-        .position(|h| *h == "bridge_midspan_max_deflection_m")
+        .position(|h| h == "bridge_midspan_max_deflection_m")
         .unwrap();
     let defl: Vec<(f64, f64)> = t
-        .lines()
+        .iter()
         .skip(1)
-        .map(|l| {
-            let c: Vec<&str> = l.split(',').collect();
-            (c[2].parse().unwrap(), c[col].parse().unwrap())
-        })
+        .map(|c| (c[2].parse().unwrap(), c[col].parse().unwrap()))
         .collect();
     assert!(defl.windows(2).all(|p| p[1].1 > p[0].1), "{defl:?}");
     let wz = csv_xy(&d.join("fig21.csv"));
@@ -246,20 +268,16 @@ fn figures_and_conclusion_checks_come_from_the_runs() {
     // The earlier study's check is still there: conclusions accumulate.
     assert_eq!(conclusion(&d, "8")["verdict"], "confirmed");
     assert_eq!(conclusion(&d, "7")["verdict"], "not run");
+    // Every CSV the studies wrote reads strictly.
+    assert!(all_csv_strict(&d) >= 5);
 }
 
-/// (curve label, x, y) of a figure's CSV (the label may hold commas).
+/// (curve label, x, y) of a figure's CSV (the label may hold commas: it is quoted).
 fn csv_curves(path: &Path) -> Vec<(String, f64, f64)> {
-    std::fs::read_to_string(path)
-        .unwrap()
-        .lines()
+    strict_rows(path)
+        .iter()
         .skip(1)
-        .map(|l| {
-            let mut c = l.rsplitn(3, ',');
-            let y = c.next().unwrap().parse().unwrap();
-            let x = c.next().unwrap().parse().unwrap();
-            (c.next().unwrap().to_string(), x, y)
-        })
+        .map(|c| (c[0].clone(), c[1].parse().unwrap(), c[2].parse().unwrap()))
         .collect()
 }
 

@@ -10,6 +10,7 @@ use railcosim_coupling::{
     CarAcceleration, Master, ParticipantError, TrackParticipant, TrackReport, VehicleParticipant,
     WheelState,
 };
+use railcosim_protocol::Transport;
 use railcosim_scenario::Scenario;
 use std::cell::Cell;
 use std::rc::Rc;
@@ -298,7 +299,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         Some(distributed(&a, &base).map_err(CliError::Failed)?)
     };
     if let Some(p) = &a.json {
-        crate::commands::write_json(
+        crate::print::write_json(
             p,
             &serde_json::json!({ "cases": rows, "distributed": dist }),
         )?;
@@ -313,7 +314,7 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
         "distributed vs in-process, full crossing of the base case ({} steps):",
         s.run_steps()
     );
-    let clock = crate::commands::wall_clock();
+    let clock = crate::print::wall_clock();
     let inproc = railcosim_run::run_in_process(s, false, &mut |_, _| {}, &clock)?.summary;
     let exe = std::env::current_exe()?;
     let dist_run = |pin: bool, log: bool| -> anyhow::Result<railcosim_run::Summary> {
@@ -426,28 +427,27 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
 #[derive(Args)]
 pub struct EchoArgs {
     #[command(flatten)]
-    pub bus: railcosim_cli::BusArgs,
+    pub bus: railcosim_args::BusArgs,
 }
 
 /// Echo every payload of `…/bench/ping` back on `…/bench/pong`; stop on an empty one.
 pub fn echo(a: EchoArgs) -> Result<(), CliError> {
     let run_id = a.bus.run_id.clone();
-    let session = railcosim_bus::open(&a.bus.options()).map_err(|e| CliError::Failed(e.into()))?;
+    let bus = a.bus.open("bench-echo")?;
     let root = railcosim_msgs::keys::root(&run_id);
-    let ping = railcosim_bus::subscribe(&session, format!("{root}/bench/ping"))
-        .map_err(|e| CliError::Failed(e.into()))?;
-    let pong = railcosim_bus::publisher(&session, format!("{root}/bench/pong"))
-        .map_err(|e| CliError::Failed(e.into()))?;
-    let _t = railcosim_bus::announce(&session, &run_id, "bench-echo")
-        .map_err(|e| CliError::Failed(e.into()))?;
+    let f = |e: railcosim_protocol::TransportError| CliError::Failed(e.into());
+    let ping = bus.subscribe(&format!("{root}/bench/ping")).map_err(f)?;
+    let pong = bus.publisher(&format!("{root}/bench/pong")).map_err(f)?;
+    let _t = bus
+        .token(&railcosim_msgs::keys::alive(&run_id, "bench-echo"))
+        .map_err(f)?;
     loop {
         match ping.recv_timeout(std::time::Duration::from_secs(30)) {
             Ok(Some(s)) => {
-                let p = railcosim_bus::payload(&s);
-                if p.is_empty() {
+                if s.payload.is_empty() {
                     return Ok(());
                 }
-                railcosim_bus::put_raw(&pong, p).map_err(|e| CliError::Failed(e.into()))?;
+                pong.put(s.payload).map_err(f)?;
             }
             _ => {
                 return Err(CliError::Failed(anyhow::anyhow!(
@@ -458,6 +458,16 @@ pub fn echo(a: EchoArgs) -> Result<(), CliError> {
     }
 }
 
+/// A child process that is killed when this is dropped (an error on the way).
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// Median and 90th percentile (µs) of `n` ping-pongs of `bytes` bytes with a
 /// `bench-echo` child process, on loopback.
 pub fn raw_round_trip(
@@ -465,22 +475,20 @@ pub fn raw_round_trip(
     n: usize,
     pin_core: Option<usize>,
 ) -> anyhow::Result<(f64, f64)> {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port();
     let run_id = format!("bench-{}", std::process::id());
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let session = railcosim_bus::open(&railcosim_bus::BusOptions {
+    let listen = vec!["tcp/127.0.0.1:0".to_string()];
+    let bus = railcosim_bus::open(&railcosim_bus::BusOptions {
         run_id: run_id.clone(),
-        listen: vec![ep.clone()],
+        listen: listen.clone(),
         connect: vec![],
         config_file: None,
         lease_ms: 1000,
     })?;
+    let ep = railcosim_bus::resolve_listening(&listen)?.remove(0);
     let root = railcosim_msgs::keys::root(&run_id);
-    let ping = railcosim_bus::publisher(&session, format!("{root}/bench/ping"))?;
-    let pong = railcosim_bus::subscribe(&session, format!("{root}/bench/pong"))?;
-    let mut live = railcosim_bus::Liveliness::new(&session, &run_id)?;
+    let ping = bus.publisher(&format!("{root}/bench/ping"))?;
+    let pong = bus.subscribe(&format!("{root}/bench/pong"))?;
+    let mut live = railcosim_protocol::Presence::new(&bus, &run_id)?;
     let exe = std::env::current_exe()?;
     let mut cmd = match pin_core {
         Some(c) => {
@@ -490,30 +498,30 @@ pub fn raw_round_trip(
         }
         None => std::process::Command::new(&exe),
     };
-    let mut child = cmd
-        .args(["bench-echo", "--run-id", &run_id, "--connect", &ep])
-        .spawn()?;
+    let mut child = KillOnDrop(
+        cmd.args(["bench-echo", "--run-id", &run_id, "--connect", &ep])
+            .spawn()?,
+    );
     live.wait_for("bench-echo", std::time::Duration::from_secs(10))?;
     let payload = vec![0x5au8; bytes];
     let mut times = Vec::with_capacity(n);
     // Warm-up, and make sure the echo's subscription has arrived.
     let mut warm = 0;
     while warm < 50 {
-        railcosim_bus::put_raw(&ping, payload.clone())?;
+        ping.put(payload.clone())?;
         if let Ok(Some(_)) = pong.recv_timeout(std::time::Duration::from_millis(200)) {
             warm += 1;
         }
     }
     for _ in 0..n {
         let t = Instant::now();
-        railcosim_bus::put_raw(&ping, payload.clone())?;
-        pong.recv_timeout(std::time::Duration::from_secs(5))
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .ok_or_else(|| anyhow::anyhow!("no pong"))?;
+        ping.put(payload.clone())?;
+        pong.recv_timeout(std::time::Duration::from_secs(5))?
+            .ok_or_else(|| anyhow::anyhow!("no pong from bench-echo within 5 s"))?;
         times.push(t.elapsed().as_secs_f64() * 1e6);
     }
-    railcosim_bus::put_raw(&ping, Vec::new())?;
-    let _ = child.wait();
+    ping.put(Vec::new())?;
+    let _ = child.0.wait();
     times.sort_by(f64::total_cmp);
     Ok((times[n / 2], times[n * 9 / 10]))
 }
@@ -525,10 +533,10 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
-    let run = crate::sweep::SweepRun {
-        scenario: a.scenario.clone(),
+    let run = railcosim_studies::sweep::SweepSpec {
+        scenario_file: a.scenario.scenario.clone(),
+        overrides: a.scenario.overrides(),
         vary: vec![format!("speed_kmh={speeds}")],
-        out: None,
         jobs: None,
         shard: None,
         quiet: true,
@@ -548,15 +556,17 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
     job_counts.dedup();
     let first_jobs = job_counts[0];
     for jobs in job_counts {
-        let plan = crate::sweep::plan(&run)?;
+        let plan = railcosim_studies::sweep::plan(&run).map_err(crate::studies::study_error)?;
         let t0 = Instant::now();
         let mut runs = Vec::new();
-        crate::sweep::execute(plan.points, jobs, true, |p, r| {
-            let s = r.map_err(|e| anyhow::anyhow!("run {}: {e}", p.index))?;
+        railcosim_studies::sweep::execute(plan.points, jobs, true, |p, r| {
+            let s = r.map_err(|e| {
+                railcosim_studies::StudyError::Failed(format!("run {}: {e}", p.index))
+            })?;
             runs.push((s.speed_kmh, s.wall_time_s));
             Ok(())
         })
-        .map_err(CliError::Failed)?;
+        .map_err(crate::studies::study_error)?;
         let wall = t0.elapsed().as_secs_f64();
         if jobs == first_jobs {
             per_run = runs;
@@ -565,15 +575,9 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
     }
     per_run.sort_by(|x, y| x.0.total_cmp(&y.0));
     // T(v) = c0 + c1/v by least squares (the steps of a run are (L/v)/dt).
-    let n = per_run.len() as f64;
-    let (sx, sy) = (
-        per_run.iter().map(|p| 1.0 / p.0).sum::<f64>() / n,
-        per_run.iter().map(|p| p.1).sum::<f64>() / n,
-    );
-    let sxx: f64 = per_run.iter().map(|p| (1.0 / p.0 - sx).powi(2)).sum();
-    let sxy: f64 = per_run.iter().map(|p| (1.0 / p.0 - sx) * (p.1 - sy)).sum();
-    let c1 = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-    let c0 = sy - c1 * sx;
+    let inverse: Vec<(f64, f64)> = per_run.iter().map(|(v, t)| (1.0 / v, *t)).collect();
+    let line = railcosim_studies::conclusions::line_fit(&inverse);
+    let (c0, c1) = (line.intercept, line.slope);
     // The fit is of the runs' times under `first_jobs` concurrent jobs.
     let fit_full: f64 = (1..=40).map(|k| c0 + c1 / (10.0 * k as f64)).sum();
     let speedup = by_jobs
@@ -607,7 +611,7 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
     let speedup = speedup.unwrap_or(f64::NAN);
     let serial_full = fit_full;
     if let Some(p) = &a.json {
-        crate::commands::write_json(
+        crate::print::write_json(
             p,
             &serde_json::json!({
                 "per_run": per_run, "by_jobs": by_jobs, "speedup": speedup,

@@ -1,4 +1,4 @@
-//! railcosim: the command line. Thin glue between the libraries and the user.
+//! railcosim: the command line. Parses, dispatches to the libraries, prints.
 //! Exit codes: 0 success; 1 a run or check failed; 2 bad input.
 
 /// println! that ends the process quietly when stdout is closed (e.g. `| head`)
@@ -23,16 +23,15 @@ macro_rules! out {
 }
 
 mod bench;
-mod commands;
-mod conclusions;
-mod distributed;
-mod logcmd;
-mod plot;
-mod study;
-mod sweep;
+mod launch;
+mod logs;
+mod physics;
+mod print;
+mod run;
+mod studies;
 
 use clap::{Parser, Subcommand};
-pub use railcosim_cli::{CliError, ScenarioArgs};
+use railcosim_args::{CliError, ScenarioArgs};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -49,7 +48,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run a crossing and print the ride-comfort summary.
-    Run(commands::RunArgs),
+    Run(run::RunArgs),
     /// Natural frequencies and mode descriptions of the vehicle and the bridge.
     Modes {
         #[command(flatten)]
@@ -68,48 +67,51 @@ enum Command {
     },
     /// Check a scenario file: exit 0 when valid, 2 with every problem named.
     ValidateScenario {
+        /// The scenario TOML file.
         file: String,
+        /// Any scenario field, e.g. --set run.speed_kmh=250 (applied over the file).
         #[arg(long = "set", value_name = "FIELD=VALUE")]
         set: Vec<String>,
     },
     /// Benchmark: wall time per coupled step and real-time factor, by cars and rail length.
     Bench(bench::BenchArgs),
     /// Run every combination of --vary axes on all cores; one CSV row per run; resumable.
-    Sweep(sweep::SweepArgs),
+    Sweep(studies::SweepArgs),
     /// The paper's figures (fig2 … fig21, dominant, all) as CSV, PNG and SVG, with the checks of its conclusions.
-    Study(study::StudyArgs),
+    Study(studies::StudyArgs),
     /// What a log holds: channels, counts, time span, summary, complete or not.
-    Inspect(logcmd::InspectArgs),
+    Inspect(logs::InspectArgs),
     /// Are two logs the same run, message for message; where do they first differ.
-    Diff(logcmd::DiffArgs),
+    Diff(logs::DiffArgs),
     /// Re-run one node against a log's recorded inputs and compare its outputs bit for bit.
-    Replay(logcmd::ReplayArgs),
+    Replay(logs::ReplayArgs),
     /// Rewrite a truncated log (a killed logger) into a finished MCAP file.
-    Recover(logcmd::RecoverArgs),
-    /// The log's plot channels as CSV files.
-    Export(logcmd::ExportArgs),
+    Recover(logs::RecoverArgs),
+    /// The log's time histories as the CSV files of `run --csv`, and comfort.csv.
+    Export(logs::ExportArgs),
     /// The echo end of the bench's raw Zenoh round trip (internal).
     #[command(hide = true)]
     BenchEcho(bench::EchoArgs),
 }
 
 fn main() -> ExitCode {
-    railcosim_cli::init_logging();
+    railcosim_args::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run(a) => commands::run(a),
-        Command::Modes { scenario, json } => commands::modes(&scenario, json),
-        Command::Rubber { scenario, out } => commands::rubber(&scenario, &out),
-        Command::ValidateScenario { file, set } => commands::validate(&file, &set),
+        Command::Run(a) if a.in_process => run::in_process(a),
+        Command::Run(a) => launch::distributed(a),
+        Command::Modes { scenario, json } => physics::modes(&scenario, json),
+        Command::Rubber { scenario, out } => physics::rubber(&scenario, &out),
+        Command::ValidateScenario { file, set } => physics::validate(&file, &set),
         Command::Bench(a) => bench::bench(a),
         Command::BenchEcho(a) => bench::echo(a),
-        Command::Sweep(a) => sweep::sweep(a),
-        Command::Study(a) => study::study(a),
-        Command::Inspect(a) => logcmd::inspect(a),
-        Command::Diff(a) => logcmd::diff(a),
-        Command::Replay(a) => logcmd::replay(a),
-        Command::Recover(a) => logcmd::recover(a),
-        Command::Export(a) => logcmd::export(a),
+        Command::Sweep(a) => studies::sweep(a),
+        Command::Study(a) => studies::study(a),
+        Command::Inspect(a) => logs::inspect(a),
+        Command::Diff(a) => logs::diff(a),
+        Command::Replay(a) => logs::replay(a),
+        Command::Recover(a) => logs::recover(a),
+        Command::Export(a) => logs::export(a),
     };
-    railcosim_cli::exit_with(result)
+    railcosim_args::exit_with(result)
 }

@@ -1,5 +1,5 @@
-//! The wire contract between railcosim's processes (DESIGN.md "Wire
-//! contract"; byte layouts in docs/protocol.md).
+//! The wire contract between railcosim's processes (byte layouts in
+//! docs/protocol.md).
 //!
 //! serde types encoded with bincode 2 in a fixed-width little-endian
 //! configuration: every integer and float has its natural width, a sequence
@@ -10,7 +10,10 @@
 //! error that names what is wrong.
 
 pub mod keys;
+pub mod logger_to_master;
+pub mod master_to_nodes;
 pub mod master_to_vehicle;
+pub mod monitor_to_nodes;
 pub mod to_monitor;
 pub mod vehicle_to_master;
 

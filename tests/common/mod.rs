@@ -58,3 +58,91 @@ pub fn pids_with(needle: &str) -> Vec<u32> {
     }
     out
 }
+
+/// A child process whose stderr is read line by line as it comes, so a test
+/// can wait for an event it reports (the port it listens on, a step
+/// reached) instead of for time. Killed when dropped.
+pub struct Proc {
+    pub child: std::process::Child,
+    lines: std::sync::mpsc::Receiver<String>,
+    err: std::sync::Arc<std::sync::Mutex<String>>,
+    reader: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Proc {
+    pub fn spawn(mut cmd: std::process::Command) -> Proc {
+        use std::io::BufRead;
+        let mut child = cmd
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let (tx, lines) = std::sync::mpsc::channel();
+        let err = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+        let e2 = err.clone();
+        let reader = std::thread::spawn(move || {
+            for line in std::io::BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                e2.lock().unwrap().push_str(&format!("{line}\n"));
+                let _ = tx.send(line);
+            }
+        });
+        Proc {
+            child,
+            lines,
+            err,
+            reader: Some(reader),
+        }
+    }
+
+    /// Wait until a stderr line satisfies `pred` and return it; fail the
+    /// test naming `what` if the process ends or `timeout` passes first.
+    pub fn wait_line(
+        &self,
+        what: &str,
+        timeout: std::time::Duration,
+        pred: impl Fn(&str) -> bool,
+    ) -> String {
+        let t0 = std::time::Instant::now();
+        loop {
+            let left = timeout.saturating_sub(t0.elapsed());
+            match self.lines.recv_timeout(left) {
+                Ok(l) if pred(&l) => return l,
+                Ok(_) => {}
+                Err(_) => panic!(
+                    "no {what} within {timeout:?}; stderr so far:\n{}",
+                    self.err.lock().unwrap()
+                ),
+            }
+        }
+    }
+
+    /// The endpoint a node started with `--listen tcp/127.0.0.1:0` got.
+    pub fn endpoint(&self) -> String {
+        let l = self.wait_line(
+            "listening endpoint",
+            std::time::Duration::from_secs(30),
+            |l| l.contains(": listening on "),
+        );
+        l.rsplit(' ').next().unwrap().to_string()
+    }
+
+    /// Wait for the process to end: its status and all it wrote on stderr.
+    pub fn finish(mut self) -> (std::process::ExitStatus, String) {
+        let st = self.child.wait().unwrap();
+        if let Some(r) = self.reader.take() {
+            let _ = r.join();
+        }
+        let e = self.err.lock().unwrap().clone();
+        (st, e)
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

@@ -1,8 +1,8 @@
 //! Template of a vehicle node in Rust: depends only on `railcosim-msgs` (the
-//! wire contract) and `railcosim-bus` (Zenoh plumbing and the protocol loop),
-//! not on railcosim's own vehicle models. Replace `MyVehicle`'s physics with
-//! yours; the rest (scenario query, handshake, advance/commit, end) is done by
-//! `railcosim_bus::serve_vehicle`.
+//! wire contract), `railcosim-protocol` (the vehicle's protocol loop) and
+//! `railcosim-bus` (Zenoh), not on railcosim's own vehicle models. Replace
+//! `MyVehicle`'s physics with yours; the rest (handshake, advance/commit,
+//! end) is done by `railcosim_protocol::serve_vehicle`.
 //!
 //! The model here is the simplest there is: constant forces (the static axle
 //! loads) moving at the train speed, i.e. the built-in `moving-force`
@@ -12,9 +12,10 @@
 
 use anyhow::{anyhow, Context};
 use clap::Parser;
-use railcosim_bus::{
-    self as bus, BusOptions, CarAcceleration, ParticipantError, VehicleIdentity,
-    VehicleParticipant, WheelState,
+use railcosim_bus::{self as bus, BusOptions};
+use railcosim_protocol::{
+    serve_vehicle, CarAcceleration, ParticipantError, VehicleIdentity, VehicleParticipant,
+    WheelState,
 };
 use std::time::Duration;
 
@@ -109,12 +110,8 @@ fn main() -> anyhow::Result<()> {
     })?;
     // The master's resolved scenario: parameters and derived geometry.
     let reply = bus::fetch_scenario(&session, &a.run_id, Duration::from_secs(30))?;
-    let d = &reply["derived"];
-    let num = |k: &str| {
-        d[k].as_f64()
-            .ok_or_else(|| anyhow!("scenario reply: no {k}"))
-    };
-    let train = d["cars"].as_u64().context("scenario reply: no cars")? as usize;
+    let d = &reply.derived;
+    let train = d.cars;
     let (first, last) = match a.cars.as_str() {
         "all" => (1, train),
         s => {
@@ -125,31 +122,26 @@ fn main() -> anyhow::Result<()> {
     if first == 0 || first > last || last > train {
         return Err(anyhow!("--cars {}: outside the {train}-car train", a.cars));
     }
-    let offsets: Vec<f64> = d["axle_offsets_m"]
-        .as_array()
-        .context("scenario reply: no axle_offsets_m")?
-        .iter()
-        .filter_map(|v| v.as_f64())
-        .collect();
+    let offsets = d
+        .axle_offsets_m
+        .get(4 * (first - 1)..4 * last)
+        .context("scenario reply: fewer axle offsets than wheelsets")?;
     let mut vehicle = MyVehicle {
-        x_front0_m: num("front_axle_start_m")?,
-        speed_ms: num("speed_ms")?,
-        dt_s: num("dt_s")?,
-        offsets_m: offsets[4 * (first - 1)..4 * last].to_vec(),
+        x_front0_m: d.front_axle_start_m,
+        speed_ms: d.speed_ms,
+        dt_s: d.dt_s,
+        offsets_m: offsets.to_vec(),
         cars: last + 1 - first,
-        axle_load_n: num("static_axle_load_n")?,
+        axle_load_n: d.static_axle_load_n,
         committed: 0,
         predicted: None,
     };
-    let digest = reply["digest"]
-        .as_str()
-        .context("scenario reply: no digest")?;
     let id = VehicleIdentity::new(
         railcosim_msgs::keys::vehicle_id(first, last),
         first as u32,
-        digest,
+        reply.digest.clone(),
     );
-    let steps = bus::serve_vehicle(&session, &a.run_id, &id, &mut vehicle)?;
+    let steps = serve_vehicle(&session, &a.run_id, &id, &mut vehicle)?;
     eprintln!("rust-vehicle: {steps} steps");
     Ok(())
 }

@@ -3,6 +3,9 @@
 //! comfort monitor, and summarise. The distributed run puts the same pieces
 //! behind a bus; this crate knows nothing about transport.
 
+mod reply;
+pub use reply::scenario_reply;
+
 use railcosim_comfort::{CarIndicators, Indicators, Monitor};
 use railcosim_coupling::{
     CouplingError, CouplingSettings, Master, RelaxationKind, StepReport, VehicleParticipant,

@@ -9,6 +9,7 @@
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+pub mod digest;
 mod validate;
 pub use validate::ValidationIssue;
 
@@ -447,11 +448,7 @@ impl Scenario {
     /// FNV-1a 64-bit digest of the canonical TOML: the same scenario gives the
     /// same digest on every machine (no hash-map order, no randomness).
     pub fn digest(&self) -> String {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in self.to_toml_string().bytes() {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
+        let h = digest::fnv1a(self.to_toml_string().as_bytes(), digest::FNV_OFFSET);
         format!("{h:016x}")
     }
 

@@ -1,0 +1,366 @@
+//! `railcosim run` (distributed): start the four nodes as child processes on
+//! this machine, on loopback, wait, and report. Any node that fails stops the
+//! others; no process is left behind.
+
+use crate::print::format_summary;
+use crate::run::RunArgs;
+use crate::CliError;
+use anyhow::{anyhow, Context};
+use railcosim_run::Summary;
+use railcosim_scenario::CarRange;
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStderr, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// How long the master may take to report the port it listens on.
+const LISTEN_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Forward the master's stderr to ours, line by line, and hand over the
+/// endpoint it reports listening on (it listens on port 0: the kernel picks
+/// a free port, so no one probes for one and races to bind it).
+fn watch_master(stderr: ChildStderr) -> mpsc::Receiver<String> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut tx = Some(tx);
+        for line in std::io::BufReader::new(stderr).lines() {
+            let Ok(line) = line else { break };
+            if let Some(ep) = line.strip_prefix("track-bridge-node: listening on ") {
+                if let Some(tx) = tx.take() {
+                    let _ = tx.send(ep.trim().to_string());
+                }
+                continue;
+            }
+            eprintln!("{line}");
+        }
+    });
+    rx
+}
+
+fn node_binary(name: &str) -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating railcosim")?;
+    let p = exe
+        .parent()
+        .map(|d| d.join(name))
+        .ok_or_else(|| anyhow!("no directory for {}", exe.display()))?;
+    if !p.exists() {
+        return Err(anyhow!(
+            "{} not found beside railcosim (build the workspace: cargo build --release)",
+            p.display()
+        ));
+    }
+    Ok(p)
+}
+
+struct Node {
+    name: String,
+    child: Child,
+    status: Option<std::process::ExitStatus>,
+}
+
+/// Kill and reap every node still running.
+fn stop_all(nodes: &mut [Node]) {
+    for n in nodes.iter_mut() {
+        if n.status.is_none() {
+            let _ = n.child.kill();
+            n.status = n.child.wait().ok();
+        }
+    }
+}
+
+/// `railcosim run` without `--in-process`.
+pub fn distributed(a: RunArgs) -> Result<(), CliError> {
+    let s = a.scenario.load()?;
+    let run_id = a.run_id();
+    let log = a.log_path(&run_id);
+    if !railcosim_msgs::keys::valid_run_id(&run_id) {
+        return Err(CliError::BadInput(anyhow!(
+            "bad --run-id `{run_id}`: use letters, digits, '-' and '_'"
+        )));
+    }
+    let dir = std::env::temp_dir().join(format!("railcosim-{run_id}"));
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    // Every node reads the same resolved scenario, so their digests agree.
+    let scenario = dir.join("scenario.toml");
+    std::fs::write(&scenario, s.to_toml_string()).context("writing the resolved scenario")?;
+    let summary_path = dir.join("summary.json");
+    let _ = std::fs::remove_file(&summary_path);
+    let sc = scenario
+        .to_str()
+        .ok_or_else(|| anyhow!("non-UTF-8 temp path"))?
+        .to_string();
+
+    let mut master_args = vec![
+        "--run-id".to_string(),
+        run_id.clone(),
+        "--listen".into(),
+        "tcp/127.0.0.1:0".into(),
+        "--scenario".into(),
+        sc.clone(),
+        "--summary-json".into(),
+        summary_path.to_string_lossy().into_owned(),
+        "--wait-for".into(),
+        if log.is_some() {
+            "comfort-monitor,mcap-logger".into()
+        } else {
+            "comfort-monitor".into()
+        },
+    ];
+    if let Some(c) = &a.csv {
+        master_args.extend(["--csv".to_string(), c.clone()]);
+    }
+    if !a.quiet {
+        master_args.push("--progress".into());
+    }
+    if a.report_every > 0 {
+        master_args.extend(["--report-every".to_string(), a.report_every.to_string()]);
+    }
+    // Everything that can be refused is checked before the first process starts.
+    let ranges = split_train(s.train.cars, a.vehicle_nodes)?;
+    let mut bins = std::collections::BTreeMap::new();
+    for name in [
+        "track-bridge-node",
+        "vehicle-node",
+        "comfort-monitor",
+        "mcap-logger",
+    ] {
+        bins.insert(name, node_binary(name).map_err(CliError::Failed)?);
+    }
+    let mut specs: Vec<(String, Command)> = Vec::new();
+    let node = |name: &str, args: Vec<String>| -> (String, Command) {
+        let bin = &bins[name];
+        let mut c = match a.pin_core {
+            Some(core) => {
+                let mut c = Command::new("taskset");
+                c.arg("-c").arg(core.to_string()).arg(bin);
+                c
+            }
+            None => Command::new(bin),
+        };
+        c.args(args);
+        (name.to_string(), c)
+    };
+    // The master first: the others connect to the port it got.
+    let (_, mut master) = node("track-bridge-node", master_args);
+    let mut master = master
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| CliError::Failed(anyhow!("starting track-bridge-node: {e}")))?;
+    let listening = watch_master(master.stderr.take().expect("piped stderr"));
+    let mut nodes: Vec<Node> = vec![Node {
+        name: "track-bridge-node".into(),
+        child: master,
+        status: None,
+    }];
+    let endpoint = match listening.recv_timeout(LISTEN_TIMEOUT) {
+        Ok(ep) => ep,
+        Err(_) => {
+            let status = nodes[0].child.try_wait().ok().flatten();
+            stop_all(&mut nodes);
+            return Err(CliError::Failed(match status {
+                Some(st) => anyhow!(
+                    "track-bridge-node exited with {} before it listened (its message is above)",
+                    describe(st)
+                ),
+                None => anyhow!(
+                    "track-bridge-node did not report its listening port within {} s",
+                    LISTEN_TIMEOUT.as_secs()
+                ),
+            }));
+        }
+    };
+    let connect = |extra: &[String]| -> Vec<String> {
+        let mut v = vec![
+            "--run-id".to_string(),
+            run_id.clone(),
+            "--connect".into(),
+            endpoint.clone(),
+        ];
+        v.extend(extra.iter().cloned());
+        v
+    };
+    if a.vehicle_cmd.is_empty() {
+        for r in ranges {
+            let (name, c) = node(
+                "vehicle-node",
+                connect(&[
+                    "--scenario".into(),
+                    sc.clone(),
+                    "--cars".into(),
+                    r.to_string(),
+                ]),
+            );
+            specs.push((format!("{name} (cars {r})"), c));
+        }
+    } else {
+        for cmd in &a.vehicle_cmd {
+            let line = cmd
+                .replace("{run_id}", &run_id)
+                .replace("{connect}", &endpoint)
+                .replace("{scenario}", &sc);
+            let mut c = Command::new("sh");
+            c.arg("-c")
+                .arg(&line)
+                .env("RAILCOSIM_RUN_ID", &run_id)
+                .env("RAILCOSIM_CONNECT", &endpoint)
+                .env("RAILCOSIM_SCENARIO", &sc);
+            specs.push((format!("vehicle command `{cmd}`"), c));
+        }
+    }
+    specs.push(node(
+        "comfort-monitor",
+        connect(&[
+            "--dt".into(),
+            format!("{:e}", s.run.dt_s),
+            "--out".into(),
+            dir.join("comfort.json").to_string_lossy().into_owned(),
+        ]),
+    ));
+    if let Some(p) = &log {
+        specs.push(node("mcap-logger", connect(&["--out".into(), p.clone()])));
+    }
+    for (name, mut cmd) in specs {
+        // The vehicle command's output is the user's to see; the nodes' stdout is not.
+        if !name.starts_with("vehicle command") {
+            cmd.stdout(Stdio::null());
+        }
+        match cmd.stdin(Stdio::null()).spawn() {
+            Ok(child) => nodes.push(Node {
+                name,
+                child,
+                status: None,
+            }),
+            Err(e) => {
+                stop_all(&mut nodes);
+                return Err(CliError::Failed(anyhow!("starting {name}: {e}")));
+            }
+        }
+    }
+    // Wait: the master's exit decides; any other node failing first stops the run.
+    let outcome = loop {
+        let mut failure: Option<String> = None;
+        for n in nodes.iter_mut() {
+            if n.status.is_none() {
+                if let Ok(Some(st)) = n.child.try_wait() {
+                    n.status = Some(st);
+                    if !st.success() {
+                        failure.get_or_insert_with(|| {
+                            format!("{} exited with {}", n.name, describe(st))
+                        });
+                    }
+                }
+            }
+        }
+        if let Some(f) = failure {
+            break Err(f);
+        }
+        if nodes[0].status.is_some() {
+            break Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    match outcome {
+        Err(f) => {
+            // The master notices a failed participant too, and says which
+            // one and why: give it a moment to do so before stopping it.
+            let t0 = Instant::now();
+            while nodes[0].status.is_none() && t0.elapsed() < Duration::from_secs(2) {
+                if let Ok(Some(st)) = nodes[0].child.try_wait() {
+                    nodes[0].status = Some(st);
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            stop_all(&mut nodes);
+            Err(CliError::Failed(anyhow!(
+                "the distributed run failed: {f} (each node's own message is above)"
+            )))
+        }
+        Ok(()) => {
+            // The others end on the master's end message; give them a moment.
+            let t0 = Instant::now();
+            while nodes
+                .iter_mut()
+                .any(|n| n.status.is_none() && n.child.try_wait().ok().flatten().is_none())
+                && t0.elapsed() < Duration::from_secs(5)
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            for n in nodes.iter_mut() {
+                if n.status.is_none() {
+                    n.status = n.child.try_wait().ok().flatten();
+                }
+            }
+            let late: Vec<String> = nodes
+                .iter()
+                .filter(|n| n.status.is_none())
+                .map(|n| n.name.to_string())
+                .collect();
+            let bad: Vec<String> = nodes
+                .iter()
+                .filter_map(|n| {
+                    n.status
+                        .filter(|s| !s.success())
+                        .map(|s| format!("{} exited with {}", n.name, describe(s)))
+                })
+                .collect();
+            stop_all(&mut nodes);
+            if !bad.is_empty() {
+                return Err(CliError::Failed(anyhow!(
+                    "the distributed run failed: {}",
+                    bad.join("; ")
+                )));
+            }
+            if !late.is_empty() {
+                return Err(CliError::Failed(anyhow!(
+                    "{} did not stop after the end of the run",
+                    late.join(", ")
+                )));
+            }
+            let summary = read_summary(&summary_path)?;
+            out!("{}", format_summary(&s, &summary));
+            if let Some(p) = &a.summary_json {
+                std::fs::copy(&summary_path, p).with_context(|| format!("writing {p}"))?;
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+            Ok(())
+        }
+    }
+}
+
+/// The train's cars in `n` contiguous ranges, as even as possible.
+fn split_train(cars: usize, n: usize) -> Result<Vec<CarRange>, CliError> {
+    if n == 0 || n > cars {
+        return Err(CliError::BadInput(anyhow!(
+            "--vehicle-nodes {n}: must be between 1 and the train's {cars} cars"
+        )));
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut first = 1;
+    for i in 0..n {
+        let count = cars / n + usize::from(i < cars % n);
+        out.push(CarRange {
+            first,
+            last: first + count - 1,
+        });
+        first += count;
+    }
+    Ok(out)
+}
+
+fn describe(s: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (s.code(), s.signal()) {
+        (Some(c), _) => format!("code {c}"),
+        (None, Some(sig)) => format!("signal {sig}"),
+        _ => "an unknown status".into(),
+    }
+}
+
+fn read_summary(p: &Path) -> Result<Summary, CliError> {
+    let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).context("summary JSON")?;
+    Ok(serde_json::from_value(v).context("summary fields")?)
+}

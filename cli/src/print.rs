@@ -1,0 +1,99 @@
+//! How results are printed: the run summary as text, JSON files.
+
+use crate::CliError;
+use anyhow::Context;
+use railcosim_comfort::comfort_label;
+use railcosim_run::Summary;
+use railcosim_scenario::Scenario;
+use std::fmt::Write as _;
+use std::time::Instant;
+
+pub fn wall_clock() -> impl Fn() -> f64 {
+    let t0 = Instant::now();
+    move || t0.elapsed().as_secs_f64()
+}
+
+pub fn write_json(path: &str, value: &impl serde::Serialize) -> Result<(), CliError> {
+    let text = serde_json::to_string_pretty(value).context("serialising JSON")?;
+    std::fs::write(path, text + "\n").with_context(|| format!("writing {path}"))?;
+    Ok(())
+}
+
+pub fn format_summary(s: &Scenario, r: &Summary) -> String {
+    let mut o = String::new();
+    let _ = writeln!(o, "railcosim run: {}", s.name);
+    let _ = writeln!(
+        o,
+        "  vehicle {} x {} cars, {:.1} km/h, track {} class {}, bridge {}{}",
+        r.vehicle,
+        s.train.cars,
+        r.speed_kmh,
+        if s.track.present {
+            format!("{:?}", s.track.model).to_lowercase()
+        } else {
+            "absent".into()
+        },
+        s.track.irregularity.label(),
+        if s.bridge.rigid {
+            "rigid".to_string()
+        } else {
+            format!("{:?}", s.bridge.support).to_lowercase()
+        },
+        if s.bridge.support == railcosim_scenario::BridgeSupport::Elastic {
+            format!(" (γ_sup = {})", s.bridge.support_ratio)
+        } else {
+            String::new()
+        },
+    );
+    let _ = writeln!(o, "  scenario digest {}", r.scenario_digest);
+    let _ = writeln!(o, "  car  point    max acc (m/s²)   W_z    dominant (Hz)");
+    for c in &r.cars {
+        for (name, p) in [
+            ("centre", &c.centre),
+            ("front", &c.front),
+            ("rear", &c.rear),
+        ] {
+            let _ = writeln!(
+                o,
+                "  {:>3}  {:<7} {:>14.4} {:>7.3} {:>12.3}",
+                c.car, name, p.max_acc_ms2, p.sperling_wz, p.dominant_freq_hz
+            );
+        }
+    }
+    let g = 9.81;
+    let _ = writeln!(
+        o,
+        "  train worst: max acc {:.4} m/s² ({:.3} g; limits 0.05 g SNCF, 1 m/s² Eurocode), W_z {:.3} in car {} ({}), dominant {:.3} Hz",
+        r.max_acc_ms2,
+        r.max_acc_ms2 / g,
+        r.sperling_wz,
+        r.worst_car,
+        comfort_label(r.sperling_wz),
+        r.dominant_freq_hz
+    );
+    let _ = writeln!(
+        o,
+        "  bridge midspan: max deflection {:.3} mm, max acceleration {:.4} m/s²",
+        r.bridge_midspan_max_deflection_m * 1e3,
+        r.bridge_midspan_max_acc_ms2
+    );
+    let _ = writeln!(
+        o,
+        "  contact losses: {} ({} wheelset-steps out of contact)",
+        r.contact_losses, r.contact_loss_steps
+    );
+    let _ = writeln!(
+        o,
+        "  coupling: {:.2} iterations mean, {} max, worst residual {:.2e}, {} steps unconverged",
+        r.coupling_iterations_mean,
+        r.coupling_iterations_max,
+        r.coupling_residual_max,
+        r.coupling_unconverged_steps
+    );
+    let _ = writeln!(
+        o,
+        "  {} steps of {} s = {:.3} s simulated in {:.2} s wall (real-time factor {:.2})",
+        r.steps, r.dt_s, r.sim_time_s, r.wall_time_s, r.real_time_factor
+    );
+    o
+}

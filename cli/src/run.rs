@@ -1,0 +1,176 @@
+//! `railcosim run`: its flags, and the crossing in this process (the
+//! distributed run is `launch`).
+
+use crate::print::{format_summary, wall_clock, write_json};
+use crate::{CliError, ScenarioArgs};
+use anyhow::Context;
+use clap::Args;
+use railcosim_args::Progress;
+use railcosim_log::RunLog;
+use railcosim_msgs::to_monitor::End;
+use railcosim_msgs::{encode, keys, PROTOCOL_VERSION};
+use railcosim_protocol::{step_message, Recorded, Sink, VehicleIdentity};
+use std::cell::RefCell;
+use std::path::Path;
+use std::rc::Rc;
+
+#[derive(Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Write the summary as JSON.
+    #[arg(long)]
+    pub summary_json: Option<String>,
+    /// Write time histories (bridge.csv, cars.csv, contacts.csv, irregularity.csv) here.
+    #[arg(long)]
+    pub csv: Option<String>,
+    /// Run every participant in this process instead of as four nodes over Zenoh.
+    #[arg(long)]
+    pub in_process: bool,
+    /// Run id of the distributed run (default: run-<pid>).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Pin every node of the distributed run to this CPU core (taskset): in
+    /// strict lock-step only one node computes at a time.
+    #[arg(long)]
+    pub pin_core: Option<usize>,
+    /// Split the train over this many built-in vehicle nodes (contiguous
+    /// cars each, as even as possible); the summary is the same bits.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub vehicle_nodes: usize,
+    /// Start this command (through `sh -c`) as the vehicle instead of the
+    /// built-in vehicle node; repeat for several. `{run_id}`, `{connect}` and
+    /// `{scenario}` in it are replaced (also given as RAILCOSIM_RUN_ID,
+    /// RAILCOSIM_CONNECT, RAILCOSIM_SCENARIO); together the commands' vehicles
+    /// must own every car once.
+    #[arg(long, value_name = "COMMAND")]
+    pub vehicle_cmd: Vec<String>,
+    /// Write the run's MCAP log here (default: logs/<run-id>.mcap).
+    #[arg(long)]
+    pub out: Option<String>,
+    /// Write no log (the distributed run then has no logger node).
+    #[arg(long)]
+    pub no_log: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Print "step N of M" on stderr every N committed steps (0: never): a
+    /// progress that scripts and tests can read.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub report_every: u64,
+}
+
+impl RunArgs {
+    /// The run id: given, or run-<pid>.
+    pub fn run_id(&self) -> String {
+        self.run_id
+            .clone()
+            .unwrap_or_else(|| format!("run-{}", std::process::id()))
+    }
+
+    /// Where the log goes, unless --no-log.
+    pub fn log_path(&self, run_id: &str) -> Option<String> {
+        (!self.no_log).then(|| {
+            self.out
+                .clone()
+                .unwrap_or_else(|| format!("logs/{run_id}.mcap"))
+        })
+    }
+}
+
+/// The in-process run: the same coupling, the same log, the same bits.
+pub fn in_process(a: RunArgs) -> Result<(), CliError> {
+    let s = a.scenario.load()?;
+    let total = s.run_steps();
+    let run_id = a.run_id();
+    // The same log as the distributed run's: the wire messages the vehicle
+    // would exchange with the master, every step, the end.
+    let log = match a.log_path(&run_id) {
+        Some(p) => Some(Rc::new(RefCell::new(
+            RunLog::create(
+                Path::new(&p),
+                &run_id,
+                &railcosim_run::scenario_reply(
+                    &s,
+                    a.scenario.scenario.as_deref(),
+                    &a.scenario.overrides(),
+                ),
+            )
+            .map_err(railcosim_args::failed)?,
+        ))),
+        None => None,
+    };
+    let mut vehicle = railcosim_vehicle::build(&s)
+        .map_err(|e| CliError::BadInput(anyhow::anyhow!("vehicle: {e}")))?;
+    if let Some(l) = &log {
+        // The in-process vehicle of the whole train, named as the vehicle node names it.
+        let id = VehicleIdentity::new(keys::vehicle_id(1, s.train.cars), 1, s.digest());
+        let sink: Rc<RefCell<dyn Sink>> = l.clone();
+        vehicle = Box::new(Recorded::new(vehicle, &id, sink).map_err(railcosim_args::failed)?);
+    }
+    let mut progress = Progress::new(total, a.quiet);
+    let clock = wall_clock();
+    let mut log_error = None;
+    let dt = s.run.dt_s;
+    let result = railcosim_run::drive(
+        &s,
+        vec![vehicle],
+        a.csv.is_some(),
+        &mut |r, _| {
+            if let (Some(l), None) = (&log, &log_error) {
+                if let Err(e) = l
+                    .borrow_mut()
+                    .push("to_monitor/step", encode(&step_message(r, dt)))
+                {
+                    log_error = Some(e);
+                }
+            }
+            if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
+                eprintln!("railcosim: step {} of {total}", r.step);
+            }
+            progress.update(r.step)
+        },
+        &clock,
+    );
+    let end = match &result {
+        Ok(o) => End {
+            protocol: PROTOCOL_VERSION,
+            ok: true,
+            steps: o.summary.steps,
+            reason: String::new(),
+            summary_json: serde_json::to_string_pretty(&o.summary).context("summary")?,
+        },
+        Err(e) => End {
+            protocol: PROTOCOL_VERSION,
+            ok: false,
+            steps: 0,
+            reason: e.to_string(),
+            summary_json: String::new(),
+        },
+    };
+    if let Some(l) = log {
+        let mut l = Rc::try_unwrap(l)
+            .map_err(|_| anyhow::anyhow!("the log is still shared"))?
+            .into_inner();
+        l.push("control/end", encode(&end))
+            .map_err(railcosim_args::failed)?;
+        l.finish(end.ok).map_err(railcosim_args::failed)?;
+    }
+    if let Some(e) = log_error {
+        return Err(railcosim_args::failed(
+            anyhow::Error::new(e).context("writing the log"),
+        ));
+    }
+    let outcome =
+        result.map_err(|e| CliError::Failed(anyhow::Error::new(e).context("the run failed")))?;
+    progress.finish();
+    out!("{}", format_summary(&s, &outcome.summary));
+    if let Some(p) = &a.summary_json {
+        write_json(p, &outcome.summary)?;
+    }
+    if let (Some(dir), Some(h)) = (&a.csv, &outcome.history) {
+        railcosim_log::tables::write_history(Path::new(dir), h)
+            .with_context(|| format!("writing CSV to {dir}"))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,253 @@
+//! What every railcosim binary shares: the scenario flags, the bus flags,
+//! exit codes and error printing, logging, the progress bar.
+
+use clap::Args;
+use railcosim_scenario::Scenario;
+use std::time::Instant;
+
+/// Scenario selection and the seed's options, shared by every command that runs physics.
+#[derive(Args, Clone, Debug, Default)]
+pub struct ScenarioArgs {
+    /// Scenario TOML file (default: the embedded seed case, scenarios/default.toml).
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Train speed (km/h).
+    #[arg(long)]
+    pub speed_kmh: Option<f64>,
+    /// Irregularity class: smooth, 4, 5 or 6.
+    #[arg(long)]
+    pub track_class: Option<String>,
+    /// Track model: linear or nonlinear.
+    #[arg(long)]
+    pub track_model: Option<String>,
+    /// Suspension type: 1 linear, 2 rubber secondary, 3 rubber primary.
+    #[arg(long)]
+    pub suspension: Option<u8>,
+    /// Bridge support: simply-supported or elastic.
+    #[arg(long)]
+    pub bridge: Option<String>,
+    /// Support flexibility γ_sup = K_ref/K_E-S (implies --bridge elastic when > 0).
+    #[arg(long)]
+    pub support_ratio: Option<f64>,
+    /// No track: the wheels run on the bridge beam (seed Fig. 9).
+    #[arg(long)]
+    pub no_track: bool,
+    /// Rigid bridge with the track (seed Fig. 9).
+    #[arg(long)]
+    pub rigid_bridge: bool,
+    /// Vehicle model: sks300, moving-force or sprung-mass.
+    #[arg(long)]
+    pub vehicle: Option<String>,
+    /// Number of carriages.
+    #[arg(long)]
+    pub cars: Option<usize>,
+    /// Irregularity seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Time step (s).
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Any scenario field, e.g. --set coupling.tolerance=1e-10 (applied last).
+    #[arg(long = "set", value_name = "FIELD=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl ScenarioArgs {
+    /// The flags as `FIELD=VALUE` overrides, `--set` last.
+    pub fn overrides(&self) -> Vec<String> {
+        let mut o = Vec::new();
+        if let Some(v) = self.speed_kmh {
+            o.push(format!("run.speed_kmh={v}"));
+        }
+        if let Some(v) = &self.track_class {
+            o.push(format!("track.irregularity=\"{v}\""));
+        }
+        if let Some(v) = &self.track_model {
+            o.push(format!("track.model=\"{v}\""));
+        }
+        if let Some(v) = self.suspension {
+            o.push(format!("train.suspension={v}"));
+        }
+        if let Some(g) = self.support_ratio {
+            if self.bridge.is_none() {
+                let kind = if g > 0.0 {
+                    "elastic"
+                } else {
+                    "simply-supported"
+                };
+                o.push(format!("bridge.support=\"{kind}\""));
+            }
+            o.push(format!("bridge.support_ratio={g:e}"));
+        }
+        if let Some(v) = &self.bridge {
+            o.push(format!("bridge.support=\"{v}\""));
+        }
+        if self.no_track {
+            o.push("track.present=false".into());
+        }
+        if self.rigid_bridge {
+            o.push("bridge.rigid=true".into());
+        }
+        if let Some(v) = &self.vehicle {
+            o.push(format!("train.model=\"{v}\""));
+        }
+        if let Some(v) = self.cars {
+            o.push(format!("train.cars={v}"));
+        }
+        if let Some(v) = self.seed {
+            o.push(format!("track.seed={v}"));
+        }
+        if let Some(v) = self.dt {
+            o.push(format!("run.dt_s={v:e}"));
+        }
+        o.extend(self.set.iter().cloned());
+        o
+    }
+
+    pub fn load(&self) -> Result<Scenario, CliError> {
+        Scenario::load(self.scenario.as_deref(), &self.overrides())
+            .map_err(|e| CliError::BadInput(e.into()))
+    }
+}
+
+/// An error with its exit code.
+#[derive(Debug)]
+pub enum CliError {
+    /// Exit 2: arguments or scenario.
+    BadInput(anyhow::Error),
+    /// Exit 1: a run or check failed.
+    Failed(anyhow::Error),
+}
+
+impl From<anyhow::Error> for CliError {
+    fn from(e: anyhow::Error) -> Self {
+        CliError::Failed(e)
+    }
+}
+
+impl CliError {
+    pub fn code(&self) -> u8 {
+        match self {
+            CliError::BadInput(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+/// How a node joins the bus (every node takes these).
+#[derive(Args, Clone, Debug)]
+pub struct BusArgs {
+    /// Run id: every key of the run lives under railcosim/<run-id>/.
+    #[arg(long, default_value = "default")]
+    pub run_id: String,
+    /// Zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447;
+    /// port 0 takes a free port and prints it ("listening on tcp/…").
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Zenoh endpoint to connect to (repeatable), e.g. tcp/192.168.1.10:7447.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Zenoh configuration file (JSON5); the flags above are applied over it.
+    #[arg(long)]
+    pub zenoh_config: Option<String>,
+    /// Link lease (ms): a hung peer is declared gone after about this long.
+    #[arg(long, default_value_t = 1000)]
+    pub lease_ms: u64,
+}
+
+impl BusArgs {
+    /// Open this node's session; with a port-0 listener, print the endpoint
+    /// it got on stderr (`<node>: listening on tcp/HOST:PORT`), which
+    /// `railcosim run` and the tests read to connect the others.
+    pub fn open(&self, node: &str) -> Result<railcosim_bus::ZenohTransport, CliError> {
+        let bus = railcosim_bus::open(&self.options()).map_err(|e| CliError::BadInput(e.into()))?;
+        if self.listen.iter().any(|e| e.ends_with(":0")) {
+            for e in railcosim_bus::resolve_listening(&self.listen).map_err(failed)? {
+                eprintln!("{node}: listening on {e}");
+            }
+        }
+        Ok(bus)
+    }
+
+    pub fn options(&self) -> railcosim_bus::BusOptions {
+        railcosim_bus::BusOptions {
+            run_id: self.run_id.clone(),
+            listen: self.listen.clone(),
+            connect: self.connect.clone(),
+            config_file: self.zenoh_config.clone(),
+            lease_ms: self.lease_ms,
+        }
+    }
+}
+
+/// Logging of every binary: tracing to stderr, `RAILCOSIM_LOG` as the filter
+/// (default: warnings, Zenoh's own only when they are errors).
+pub fn init_logging() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("RAILCOSIM_LOG")
+                .unwrap_or_else(|_| "warn,zenoh=error".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+}
+
+/// A run or check failed (exit 1).
+pub fn failed(e: impl Into<anyhow::Error>) -> CliError {
+    CliError::Failed(e.into())
+}
+
+/// Print an error and turn it into the process exit code.
+pub fn exit_with(result: Result<(), CliError>) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            let (CliError::BadInput(m) | CliError::Failed(m)) = &e;
+            eprintln!("error: {m:#}");
+            std::process::ExitCode::from(e.code())
+        }
+    }
+}
+
+/// A progress bar on stderr that appears once the run has lasted a second.
+pub struct Progress {
+    bar: indicatif::ProgressBar,
+    start: Instant,
+    shown: bool,
+    quiet: bool,
+}
+
+impl Progress {
+    pub fn new(total: u64, quiet: bool) -> Self {
+        let bar = indicatif::ProgressBar::with_draw_target(
+            Some(total),
+            indicatif::ProgressDrawTarget::hidden(),
+        );
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps ({eta} left) {msg}",
+            )
+            .expect("valid template"),
+        );
+        Progress {
+            bar,
+            start: Instant::now(),
+            shown: false,
+            quiet,
+        }
+    }
+    pub fn update(&mut self, step: u64) {
+        if !step.is_multiple_of(64) {
+            return;
+        }
+        if !self.shown && !self.quiet && self.start.elapsed().as_secs_f64() > 1.0 {
+            self.bar
+                .set_draw_target(indicatif::ProgressDrawTarget::stderr());
+            self.shown = true;
+        }
+        self.bar.set_position(step);
+    }
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}

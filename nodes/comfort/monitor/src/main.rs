@@ -1,0 +1,175 @@
+//! comfort-monitor: subscribes to the committed steps of a run, keeps the
+//! comfort indicators per car (Sperling W_z, maximum acceleration, dominant
+//! frequency), publishes running values while the run goes on and the final
+//! per-car indicators (JSON on stdout, or --out) at the end.
+
+use anyhow::anyhow;
+use clap::Parser;
+use railcosim_args::{failed, BusArgs, CliError};
+use railcosim_comfort::{Indicators, Monitor};
+use railcosim_msgs::monitor_to_nodes::{CarComfort, MonitorRunning, MonitorSummary, PointComfort};
+use railcosim_msgs::to_monitor::{End, Step};
+use railcosim_msgs::{decode, keys};
+use railcosim_protocol::{Outlet, Presence, Sample, Transport};
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "comfort-monitor",
+    version,
+    about = "railcosim comfort monitor: Sperling W_z, maximum acceleration and dominant frequency per car, from the committed steps"
+)]
+struct Args {
+    #[command(flatten)]
+    bus: BusArgs,
+    /// Time step of the run (s): the sample interval of the accelerations.
+    #[arg(long)]
+    dt: f64,
+    /// Publish (and with --verbose print) the running indicators every this many steps.
+    #[arg(long, default_value_t = 250)]
+    every: u64,
+    /// Print the running indicators on stderr too.
+    #[arg(long)]
+    verbose: bool,
+    /// Write the final per-car indicators as JSON here (default: stdout).
+    #[arg(long)]
+    out: Option<String>,
+}
+
+fn main() -> std::process::ExitCode {
+    railcosim_args::init_logging();
+    railcosim_args::exit_with(run(Args::parse()))
+}
+
+fn point(i: &Indicators) -> PointComfort {
+    PointComfort {
+        max_acc_ms2: i.max_acc_ms2,
+        sperling_wz: i.sperling_wz,
+        dominant_freq_hz: i.dominant_freq_hz,
+    }
+}
+
+fn run(a: Args) -> Result<(), CliError> {
+    if !(a.dt.is_finite() && a.dt > 0.0) {
+        return Err(CliError::BadInput(anyhow!(
+            "--dt {}: must be a finite number > 0 s",
+            a.dt
+        )));
+    }
+    let run_id = a.bus.run_id.clone();
+    let bus = a.bus.open("comfort-monitor")?;
+    let steps = bus.subscribe(&keys::step(&run_id)).map_err(failed)?;
+    let end = bus.subscribe(&keys::end(&run_id)).map_err(failed)?;
+    let mut live = Presence::new(&bus, &run_id).map_err(failed)?;
+    let running = bus
+        .publisher(&keys::monitor_running(&run_id))
+        .map_err(failed)?;
+    let final_pub = bus
+        .publisher(&keys::monitor_summary(&run_id))
+        .map_err(failed)?;
+    let _token = bus
+        .token(&keys::alive(&run_id, "comfort-monitor"))
+        .map_err(failed)?;
+    let out = Out {
+        running: running.as_ref(),
+        every: a.every,
+        verbose: a.verbose,
+    };
+    let mut monitor: Option<Monitor> = None;
+    let mut last = 0u64;
+    let mut master_seen = false;
+    loop {
+        if let Some(sample) = end.try_recv().map_err(failed)? {
+            // Drain the steps published before the end.
+            while let Ok(Some(s)) = steps.try_recv() {
+                take(&s, &mut monitor, &mut last, a.dt, &out);
+            }
+            let e: End = match decode(&sample.payload) {
+                Ok(e) => e,
+                Err(e) => {
+                    eprintln!("comfort-monitor: refused a malformed end: {e}");
+                    continue;
+                }
+            };
+            if !e.ok {
+                return Err(failed(anyhow!("the run stopped: {}", e.reason)));
+            }
+            let summary = MonitorSummary {
+                steps: last,
+                cars: monitor
+                    .as_ref()
+                    .map(|m| m.summarize())
+                    .unwrap_or_default()
+                    .iter()
+                    .map(|c| CarComfort {
+                        centre: point(&c.centre),
+                        front: point(&c.front),
+                        rear: point(&c.rear),
+                    })
+                    .collect(),
+            };
+            let json =
+                serde_json::to_string_pretty(&summary).map_err(|e| failed(anyhow!("{e}")))?;
+            final_pub.put(json.clone().into_bytes()).map_err(failed)?;
+            match &a.out {
+                Some(p) => std::fs::write(p, json + "\n")
+                    .map_err(|e| failed(anyhow!("writing {p}: {e}")))?,
+                None => println!("{json}"),
+            }
+            return Ok(());
+        }
+        master_seen |= live.is_alive("track-bridge");
+        if master_seen && !live.is_alive("track-bridge") {
+            return Err(failed(anyhow!(
+                "track-bridge node lost (its liveliness token went away) after step {last}"
+            )));
+        }
+        if let Some(s) = steps
+            .recv_timeout(Duration::from_millis(100))
+            .map_err(failed)?
+        {
+            take(&s, &mut monitor, &mut last, a.dt, &out);
+        }
+    }
+}
+
+/// Where the running indicators go.
+struct Out<'a> {
+    running: &'a dyn Outlet,
+    every: u64,
+    verbose: bool,
+}
+
+fn take(sample: &Sample, monitor: &mut Option<Monitor>, last: &mut u64, dt: f64, out: &Out) {
+    let m: Step = match decode(&sample.payload) {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("comfort-monitor: refused a malformed step: {e}");
+            return;
+        }
+    };
+    if m.header.step != *last + 1 {
+        eprintln!(
+            "comfort-monitor: step {} out of order (last {})",
+            m.header.step, *last
+        );
+        return;
+    }
+    let mon = monitor.get_or_insert_with(|| Monitor::new(m.cars.len(), dt));
+    let acc: Vec<_> = m.cars.iter().map(|c| c.triple()).collect();
+    mon.push(&acc);
+    *last = m.header.step;
+    if out.every > 0 && m.header.step.is_multiple_of(out.every) {
+        let r = MonitorRunning {
+            step: m.header.step,
+            t_s: m.t_s,
+            running_max_acc_ms2: mon.running_max_acc(),
+            midspan_deflection_m: m.midspan_deflection_m,
+        };
+        let json = serde_json::to_string(&r).unwrap_or_default();
+        if out.verbose {
+            eprintln!("comfort-monitor: {json}");
+        }
+        let _ = out.running.put(json.into_bytes());
+    }
+}

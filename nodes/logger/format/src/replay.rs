@@ -1,0 +1,311 @@
+//! Re-run one node against a log's recorded inputs and compare its outputs
+//! bit for bit: the vehicle models against the recorded advances and
+//! commits, or the coupling master with the track-bridge against the
+//! recorded vehicle answers.
+
+use crate::diff::{first_difference, to_json};
+use crate::{message_type, LogContents, LogError, LogMessage};
+use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
+use railcosim_msgs::master_to_vehicle::Advance;
+use railcosim_msgs::vehicle_to_master::{Hello, Wheels};
+use railcosim_msgs::{decode, encode, StepHeader};
+use railcosim_protocol::{
+    car_from_wire, hello_of, step_message, wheel_from_wire, wheels_of, VehicleIdentity,
+};
+use railcosim_scenario::{CarRange, Scenario};
+use std::cell::RefCell;
+use std::collections::{BTreeMap, VecDeque};
+use std::rc::Rc;
+
+/// The first difference a replay found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mismatch {
+    pub step: u64,
+    pub iteration: u32,
+    pub channel: String,
+    pub field: String,
+    pub recorded: String,
+    pub replayed: String,
+}
+
+impl std::fmt::Display for Mismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "step {}, iteration {}, channel {}, field {}: recorded {} vs replayed {}",
+            self.step, self.iteration, self.channel, self.field, self.recorded, self.replayed
+        )
+    }
+}
+
+/// The node to re-run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Node {
+    Vehicle,
+    TrackBridge,
+}
+
+/// Messages compared, and the first mismatch if any.
+pub type ReplayResult = (u64, Option<Mismatch>);
+
+pub fn replay(c: &LogContents, s: &Scenario, node: Node) -> Result<ReplayResult, LogError> {
+    match node {
+        Node::Vehicle => replay_vehicles(c, s),
+        Node::TrackBridge => replay_track(c, s),
+    }
+}
+
+fn compare(topic: &str, recorded: &[u8], replayed: &[u8]) -> Option<Mismatch> {
+    if recorded == replayed {
+        return None;
+    }
+    let h = railcosim_msgs::peek_header(recorded).unwrap_or(StepHeader::new(0, 0));
+    let (field, a, b) = first_difference(
+        &to_json(topic, recorded, false),
+        &to_json(topic, replayed, false),
+        String::new(),
+    )
+    .unwrap_or((
+        "(bytes)".into(),
+        format!("{recorded:?}"),
+        format!("{replayed:?}"),
+    ));
+    Some(Mismatch {
+        step: h.step,
+        iteration: h.iteration,
+        channel: topic.into(),
+        field,
+        recorded: a,
+        replayed: b,
+    })
+}
+
+/// The vehicles of a log: (vid, hello), in train order.
+fn vehicles_of(c: &LogContents) -> Result<Vec<(String, Hello)>, LogError> {
+    let mut v = Vec::new();
+    for m in &c.messages {
+        if message_type(&m.topic) == "Hello" {
+            let vid = m.topic.split('/').nth(1).unwrap_or("").to_string();
+            let h: Hello = decode(&m.data)
+                .map_err(|e| LogError::Content(format!("the log's hello on {}: {e}", m.topic)))?;
+            v.push((vid, h));
+        }
+    }
+    if v.is_empty() {
+        return Err(LogError::Content("the log has no vehicle hello".into()));
+    }
+    v.sort_by_key(|(_, h)| h.first_car);
+    Ok(v)
+}
+
+/// Rebuild each vehicle from the logged scenario and its cars, feed it the
+/// recorded advances and commits, and compare its hello and every answer.
+fn replay_vehicles(c: &LogContents, s: &Scenario) -> Result<ReplayResult, LogError> {
+    struct V {
+        model: Box<dyn VehicleParticipant>,
+        expected: VecDeque<Vec<u8>>,
+    }
+    let mut vs: BTreeMap<String, V> = BTreeMap::new();
+    let mut compared = 0u64;
+    for (vid, h) in vehicles_of(c)? {
+        let range = CarRange {
+            first: h.first_car as usize,
+            last: (h.first_car + h.cars - 1) as usize,
+        };
+        let model = railcosim_vehicle::build_cars(s, range)
+            .map_err(|e| LogError::Content(format!("rebuilding vehicle {vid}: {e}")))?;
+        if model.name() != h.model {
+            return Err(LogError::Content(format!(
+                "vehicle {vid} is `{}`, not one of railcosim's models (it rebuilds as `{}`): replay that model with its own tools",
+                h.model,
+                model.name()
+            )));
+        }
+        let mut id = VehicleIdentity::new(vid.clone(), h.first_car, s.digest());
+        id.protocol = h.protocol;
+        let topic = format!("vehicle_to_master/{vid}/hello");
+        if let Some(m) = compare(&topic, &encode(&h), &encode(&hello_of(&id, &*model))) {
+            return Ok((compared, Some(m)));
+        }
+        compared += 1;
+        vs.insert(
+            vid,
+            V {
+                model,
+                expected: VecDeque::new(),
+            },
+        );
+    }
+    let failed = |e: ParticipantError| LogError::Replay(format!("replayed vehicle: {e}"));
+    for m in &c.messages {
+        let mut parts = m.topic.splitn(3, '/');
+        let (dir, vid, _) = (parts.next(), parts.next(), parts.next());
+        let Some(v) = vid.and_then(|vid| vs.get_mut(vid)) else {
+            continue;
+        };
+        match (dir, message_type(&m.topic)) {
+            (Some("master_to_vehicle"), "Advance") => {
+                let adv: Advance = decode(&m.data)
+                    .map_err(|e| LogError::Content(format!("recorded advance: {e}")))?;
+                let w = v.model.advance(&adv.contact_forces_n).map_err(failed)?;
+                v.expected
+                    .push_back(encode(&wheels_of(adv.header, &w, &*v.model)));
+            }
+            (Some("vehicle_to_master"), "Wheels") => {
+                let Some(replayed) = v.expected.pop_front() else {
+                    return Err(LogError::Content(format!(
+                        "recorded wheels at step {} without an advance before them",
+                        m.step
+                    )));
+                };
+                if let Some(x) = compare(&m.topic, &m.data, &replayed) {
+                    return Ok((compared, Some(x)));
+                }
+                compared += 1;
+            }
+            (Some("master_to_vehicle"), "Commit") => {
+                v.model.commit().map_err(failed)?;
+            }
+            _ => {}
+        }
+    }
+    Ok((compared, None))
+}
+
+/// What a replayed track-bridge node shares with its recorded vehicles.
+#[derive(Default)]
+struct TrackReplay {
+    compared: u64,
+    mismatch: Option<Mismatch>,
+    /// The log ran out (an incomplete log): stop there.
+    exhausted: bool,
+}
+
+/// A vehicle that answers with what the log recorded, and checks that the
+/// master asks exactly what it asked then.
+struct Recorded {
+    vid: String,
+    hello: Hello,
+    /// (advance bytes, wheels bytes) in order.
+    exchanges: VecDeque<(Vec<u8>, Vec<u8>)>,
+    committed: u64,
+    iteration: u32,
+    cars: Vec<CarAcceleration>,
+    state: Rc<RefCell<TrackReplay>>,
+}
+
+impl VehicleParticipant for Recorded {
+    fn name(&self) -> String {
+        self.hello.model.clone()
+    }
+    fn wheel_count(&self) -> usize {
+        self.hello.wheelsets as usize
+    }
+    fn car_count(&self) -> usize {
+        self.hello.cars as usize
+    }
+    fn static_contact_forces(&self) -> Vec<f64> {
+        self.hello.static_forces_n.clone()
+    }
+    fn committed_wheels(&self) -> Vec<WheelState> {
+        self.hello
+            .initial_wheels
+            .iter()
+            .map(wheel_from_wire)
+            .collect()
+    }
+    fn advance(&mut self, f: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
+        self.iteration += 1;
+        let header = StepHeader::new(self.committed + 1, self.iteration);
+        let asked = encode(&Advance {
+            header,
+            contact_forces_n: f.to_vec(),
+        });
+        let stop = |why: &str| ParticipantError::new("replay", why.to_string());
+        let Some((adv, wheels)) = self.exchanges.pop_front() else {
+            self.state.borrow_mut().exhausted = true;
+            return Err(stop("the log ends here"));
+        };
+        let topic = format!("master_to_vehicle/{}/advance", self.vid);
+        if let Some(m) = compare(&topic, &adv, &asked) {
+            self.state.borrow_mut().mismatch = Some(m);
+            return Err(stop("mismatch"));
+        }
+        self.state.borrow_mut().compared += 1;
+        let w: Wheels =
+            decode(&wheels).map_err(|e| ParticipantError::new("replay", e.to_string()))?;
+        self.cars = w.cars.iter().map(car_from_wire).collect();
+        Ok(w.wheels.iter().map(wheel_from_wire).collect())
+    }
+    fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {
+        self.cars.clone()
+    }
+    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
+        self.committed += 1;
+        self.iteration = 0;
+        Ok(self.cars.clone())
+    }
+}
+
+/// Re-run the coupling master and the track-bridge from the logged scenario
+/// against the recorded vehicle answers; compare every advance it sends and
+/// every committed step.
+fn replay_track(c: &LogContents, s: &Scenario) -> Result<ReplayResult, LogError> {
+    let state = Rc::new(RefCell::new(TrackReplay::default()));
+    let mut vehicles: Vec<Box<dyn VehicleParticipant>> = Vec::new();
+    for (vid, hello) in vehicles_of(c)? {
+        let (ka, kw) = (
+            format!("master_to_vehicle/{vid}/advance"),
+            format!("vehicle_to_master/{vid}/wheels"),
+        );
+        let adv: Vec<&LogMessage> = c.topic(&ka).collect();
+        let whe: Vec<&LogMessage> = c.topic(&kw).collect();
+        let exchanges = adv
+            .iter()
+            .zip(&whe)
+            .map(|(a, w)| (a.data.clone(), w.data.clone()))
+            .collect();
+        vehicles.push(Box::new(Recorded {
+            vid,
+            hello,
+            exchanges,
+            committed: 0,
+            iteration: 0,
+            cars: Vec::new(),
+            state: state.clone(),
+        }));
+    }
+    let mut steps = c.topic("to_monitor/step").map(|m| m.data.clone());
+    let dt = s.run.dt_s;
+    let st = state.clone();
+    let r = railcosim_run::drive(
+        s,
+        vehicles,
+        false,
+        &mut |r, _| {
+            let mut b = st.borrow_mut();
+            if b.mismatch.is_some() {
+                return;
+            }
+            match steps.next() {
+                Some(rec) => {
+                    match compare("to_monitor/step", &rec, &encode(&step_message(r, dt))) {
+                        Some(m) => b.mismatch = Some(m),
+                        None => b.compared += 1,
+                    }
+                }
+                None => b.exhausted = true,
+            }
+        },
+        &|| 0.0,
+    );
+    let mut b = state.borrow_mut();
+    if let Err(e) = r {
+        if b.mismatch.is_none() && !b.exhausted {
+            return Err(LogError::Replay(format!(
+                "the replayed track-bridge node failed: {e}"
+            )));
+        }
+    }
+    Ok((b.compared, b.mismatch.take()))
+}

@@ -1,0 +1,116 @@
+//! mcap-logger: writes every message of a run to an MCAP file (zstd chunks,
+//! one channel per key expression with its schema, JSON plot channels,
+//! metadata and attachments that make the file self-contained). Receives
+//! into an unbounded queue, so that writing never holds the master up;
+//! flushes a chunk every FLUSH_EVERY_STEPS steps, so a kill loses at most
+//! that many. At the end it confirms to the master what it wrote.
+
+use anyhow::anyhow;
+use clap::Parser;
+use railcosim_args::{failed, BusArgs, CliError};
+use railcosim_log::RunLog;
+use railcosim_msgs::keys;
+use railcosim_msgs::logger_to_master::LoggerDone;
+use railcosim_protocol::{Presence, ProtocolError, Transport};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "mcap-logger",
+    version,
+    about = "railcosim MCAP logger: every message of a run, with its schema, in one self-contained file"
+)]
+struct Args {
+    #[command(flatten)]
+    bus: BusArgs,
+    /// The MCAP file to write (default: logs/<run-id>.mcap).
+    #[arg(long)]
+    out: Option<String>,
+    /// Give up if the master's scenario query is not answered within this (s).
+    #[arg(long, default_value_t = 30.0)]
+    startup_timeout_s: f64,
+}
+
+fn main() -> std::process::ExitCode {
+    railcosim_args::init_logging();
+    railcosim_args::exit_with(run(Args::parse()))
+}
+
+fn run(a: Args) -> Result<(), CliError> {
+    let run_id = a.bus.run_id.clone();
+    let out = PathBuf::from(
+        a.out
+            .clone()
+            .unwrap_or_else(|| format!("logs/{run_id}.mcap")),
+    );
+    let startup = Duration::try_from_secs_f64(a.startup_timeout_s).map_err(|_| {
+        CliError::BadInput(anyhow!(
+            "--startup-timeout-s {}: must be a finite number of seconds >= 0",
+            a.startup_timeout_s
+        ))
+    })?;
+    let bus = a.bus.open("mcap-logger")?;
+    let root = keys::root(&run_id);
+    let inbox = bus.subscribe(&format!("{root}/**")).map_err(failed)?;
+    let mut live = Presence::new(&bus, &run_id).map_err(failed)?;
+    let done = bus.publisher(&keys::logger_done(&run_id)).map_err(failed)?;
+    let reply = railcosim_bus::fetch_scenario(&bus, &run_id, startup).map_err(failed)?;
+    let mut log = RunLog::create(&out, &run_id, &reply).map_err(failed)?;
+    // The token last: the master waits for it before the handshake.
+    let _token = bus
+        .token(&keys::alive(&run_id, "mcap-logger"))
+        .map_err(failed)?;
+    let prefix = format!("{root}/");
+    let mut master_seen = false;
+    loop {
+        if let Some(sample) = inbox
+            .recv_timeout(Duration::from_millis(100))
+            .map_err(failed)?
+        {
+            let below = sample.key.strip_prefix(&prefix).unwrap_or(&sample.key);
+            // What the master sends, and what it relays from the vehicles
+            // (accepted, in the order it used them); nothing else.
+            let topic = match below.strip_prefix("relay/") {
+                Some(t) => t,
+                None if below.starts_with("master_to_vehicle/")
+                    || below.starts_with("to_monitor/")
+                    || below.starts_with("control/") =>
+                {
+                    below
+                }
+                None => continue,
+            };
+            match log.push(topic, sample.payload) {
+                Ok(Some(end)) => {
+                    let steps = log.finish(end.ok).map_err(failed)?;
+                    let msg = LoggerDone {
+                        steps,
+                        path: out.display().to_string(),
+                    };
+                    done.put(msg.to_json()).map_err(failed)?;
+                    eprintln!("mcap-logger: wrote {} ({steps} steps)", out.display());
+                    // Let the confirmation leave before the session closes.
+                    std::thread::sleep(Duration::from_millis(200));
+                    return if end.ok {
+                        Ok(())
+                    } else {
+                        Err(failed(anyhow!("the run stopped: {}", end.reason)))
+                    };
+                }
+                Ok(None) => {}
+                Err(e) => eprintln!("mcap-logger: {e} (on {topic})"),
+            }
+        }
+        master_seen |= live.is_alive("track-bridge");
+        if master_seen && !live.is_alive("track-bridge") {
+            // Keep what we have: a complete file of every step received.
+            let steps = log.steps;
+            let _ = log.finish(false);
+            return Err(failed(ProtocolError::Lost {
+                node: "track-bridge".into(),
+                when: format!("after step {steps} (the log keeps every step received)"),
+            }));
+        }
+    }
+}

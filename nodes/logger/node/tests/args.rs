@@ -1,0 +1,17 @@
+//! The binary refuses bad input with exit 2 and the flag's name. (Also
+//! makes `cargo test` build the binary, which the process tests in tests/
+//! start beside `railcosim`.)
+
+#[test]
+fn bad_arguments_exit_2_naming_the_flag() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mcap-logger"))
+        .args(["--zenoh-config", "/nonexistent/zenoh.json5"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--zenoh-config /nonexistent/zenoh.json5: No such file"),
+        "{err}"
+    );
+}

@@ -1,0 +1,149 @@
+//! The vehicle side of the protocol: hello until welcomed, then answer every
+//! advance with wheels (and the predicted car-body accelerations), commit on
+//! commit, until the master ends the run. Any `VehicleParticipant` can be
+//! served; vehicle-node and examples/rust-vehicle both use this loop.
+
+use crate::presence::Presence;
+use crate::transport::Transport;
+use crate::wire::{hello_of, wheels_of, VehicleIdentity};
+use crate::ProtocolError;
+use railcosim_coupling::VehicleParticipant;
+use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
+use railcosim_msgs::to_monitor::End;
+use railcosim_msgs::vehicle_to_master::expect_count;
+use railcosim_msgs::{decode, encode, keys, StepHeader};
+use std::time::{Duration, Instant};
+
+/// Serve `vehicle` in run `run_id` until the master ends it; returns the
+/// number of committed steps.
+pub fn serve_vehicle(
+    t: &dyn Transport,
+    run_id: &str,
+    id: &VehicleIdentity,
+    vehicle: &mut dyn VehicleParticipant,
+) -> Result<u64, ProtocolError> {
+    if !keys::valid_run_id(&id.vid) {
+        return Err(ProtocolError::BadId(format!(
+            "bad vehicle id `{}`: use letters, digits, '-' and '_'",
+            id.vid
+        )));
+    }
+    let inbox = t.subscribe(&keys::to_vehicle(run_id, &id.vid))?;
+    let end = t.subscribe(&keys::end(run_id))?;
+    let hello_pub = t.publisher(&keys::vehicle_hello(run_id, &id.vid))?;
+    let wheels_pub = t.publisher(&keys::wheels(run_id, &id.vid))?;
+    let mut live = Presence::new(t, run_id)?;
+    // The token last: a peer that sees it already knows our subscriptions.
+    let _token = t.token(&keys::alive(run_id, &keys::vehicle_node(&id.vid)))?;
+
+    let hello = encode(&hello_of(id, vehicle));
+    // Handshake: repeat the hello until the master answers (a first put
+    // before the master's subscription has arrived is lost silently).
+    let t0 = Instant::now();
+    loop {
+        if t0.elapsed() > id.welcome_timeout {
+            return Err(ProtocolError::Timeout {
+                what: "the track-bridge node's welcome".into(),
+                seconds: id.welcome_timeout.as_secs_f64(),
+            });
+        }
+        hello_pub.put(hello.clone())?;
+        match inbox.recv_timeout(Duration::from_millis(200))? {
+            Some(sample) if sample.suffix() == "welcome" => {
+                let w: Welcome = decode(&sample.payload)?;
+                if !w.accepted {
+                    return Err(ProtocolError::Refused(format!(
+                        "refused by the track-bridge node: {}",
+                        w.reason
+                    )));
+                }
+                break;
+            }
+            _ => {}
+        }
+    }
+    tracing::info!(vid = %id.vid, "welcomed; serving");
+
+    let n = vehicle.wheel_count();
+    let mut committed_step = 0u64;
+    let mut predicted: Option<StepHeader> = None;
+    loop {
+        if let Some(sample) = end.try_recv()? {
+            match decode::<End>(&sample.payload) {
+                Ok(e) if e.ok => return Ok(committed_step),
+                Ok(e) => {
+                    return Err(ProtocolError::Stopped(format!(
+                        "the run stopped: {}",
+                        e.reason
+                    )))
+                }
+                Err(e) => eprintln!("vehicle-node: refused a malformed end: {e}"),
+            }
+        }
+        if live.poll().iter().any(|g| g == "track-bridge") {
+            return Err(ProtocolError::Lost {
+                node: "track-bridge".into(),
+                when: format!("after step {committed_step}"),
+            });
+        }
+        let Some(sample) = inbox.recv_timeout(Duration::from_millis(100))? else {
+            continue;
+        };
+        let bytes = &sample.payload;
+        match sample.suffix() {
+            "advance" => {
+                let m: Advance = match decode(bytes) {
+                    Ok(m) => m,
+                    Err(e) => {
+                        eprintln!("vehicle-node: refused a malformed advance: {e}");
+                        continue;
+                    }
+                };
+                if let Err(e) =
+                    expect_count("Advance", "contact_forces_n", m.contact_forces_n.len(), n)
+                {
+                    eprintln!("vehicle-node: refused an advance: {e}");
+                    continue;
+                }
+                if m.header.step != committed_step + 1 {
+                    eprintln!(
+                        "vehicle-node: refused an advance of step {} (committed: {committed_step})",
+                        m.header.step
+                    );
+                    continue;
+                }
+                let wheels = vehicle
+                    .advance(&m.contact_forces_n)
+                    .map_err(|e| ProtocolError::Model(e.to_string()))?;
+                predicted = Some(m.header);
+                wheels_pub.put(encode(&wheels_of(m.header, &wheels, vehicle)))?;
+            }
+            "commit" => {
+                let m: Commit = match decode(bytes) {
+                    Ok(m) => m,
+                    Err(e) => {
+                        eprintln!("vehicle-node: refused a malformed commit: {e}");
+                        continue;
+                    }
+                };
+                if m.header.step != committed_step + 1
+                    || predicted.map(|p| p.step) != Some(m.header.step)
+                {
+                    eprintln!(
+                        "vehicle-node: refused a commit of step {} (committed: {committed_step})",
+                        m.header.step
+                    );
+                    continue;
+                }
+                // No answer: the master already has this step's car-body
+                // accelerations (they came with the wheels).
+                vehicle
+                    .commit()
+                    .map_err(|e| ProtocolError::Model(e.to_string()))?;
+                committed_step += 1;
+                predicted = None;
+            }
+            _ => {}
+        }
+    }
+}

@@ -1,0 +1,300 @@
+//! The protocol driven with in-memory participants: the admission rules
+//! (every refusal docs/protocol.md lists), and whole crossings whose master
+//! talks to vehicles served over the in-memory transport, which must give
+//! the in-process run's bits.
+
+use crate::admission::{Admission, Decision};
+use crate::memory::MemoryBus;
+use crate::transport::Transport;
+use crate::{master, serve_vehicle, wire, ProtocolError, VehicleIdentity};
+use railcosim_coupling::VehicleParticipant;
+use railcosim_msgs::vehicle_to_master::{Hello, Wheel};
+use railcosim_msgs::{encode, keys, PROTOCOL_VERSION};
+use railcosim_scenario::{CarRange, Scenario};
+use std::time::Duration;
+
+fn hello(first_car: u32, cars: u32, digest: &str) -> Hello {
+    let w = Wheel {
+        x_m: 0.0,
+        w_m: 0.0,
+        v_ms: 0.0,
+        prescribed_force_n: None,
+        assumed_force_n: 1.0,
+        compliance_m_per_n: 0.0,
+    };
+    Hello {
+        protocol: PROTOCOL_VERSION,
+        scenario_digest: digest.into(),
+        model: "test".into(),
+        first_car,
+        cars,
+        wheelsets: 4 * cars,
+        static_forces_n: vec![1.0; 4 * cars as usize],
+        initial_wheels: vec![w; 4 * cars as usize],
+    }
+}
+
+fn refusal(d: Decision) -> (String, String) {
+    match d {
+        Decision::Refuse { who, reason } => (who, reason),
+        d => panic!("expected a refusal, got {d:?}"),
+    }
+}
+
+#[test]
+fn admission_covers_the_train_once() {
+    let mut a = Admission::new(3, "d");
+    assert_eq!(a.missing_cars(), vec![1, 2, 3]);
+    assert!(matches!(
+        a.offer("cars-2-3", &encode(&hello(2, 2, "d"))),
+        Decision::Admit(_)
+    ));
+    assert!(!a.complete());
+    assert_eq!(a.missing_cars(), vec![1]);
+    // The same participant again (its hello crossed our welcome): welcome again.
+    assert_eq!(
+        a.offer("cars-2-3", &encode(&hello(2, 2, "d"))),
+        Decision::Repeat
+    );
+    assert!(matches!(
+        a.offer("cars-1-1", &encode(&hello(1, 1, "d"))),
+        Decision::Admit(_)
+    ));
+    assert!(a.complete());
+    assert!(a.missing_cars().is_empty());
+}
+
+#[test]
+fn admission_refuses_what_docs_protocol_lists() {
+    let mut a = Admission::new(3, "d");
+    // Another protocol version.
+    let mut h = hello(1, 1, "d");
+    h.protocol = 99;
+    let (who, why) = refusal(a.offer("v", &encode(&h)));
+    assert_eq!(who, "vehicle v");
+    assert_eq!(
+        why,
+        format!("protocol version 99, the track-bridge node speaks {PROTOCOL_VERSION}")
+    );
+    // Bytes that are not a hello.
+    let (_, why) = refusal(a.offer("v", &[2, 0, 0, 0, 1]));
+    assert!(
+        why.starts_with("malformed hello: Hello: cannot decode"),
+        "{why}"
+    );
+    // Another scenario.
+    let (who, why) = refusal(a.offer("v", &encode(&hello(1, 1, "other"))));
+    assert_eq!(who, "vehicle v (test, cars 1-1)");
+    assert!(why.contains("scenario digest other differs"), "{why}");
+    // Cars beyond the train, and none.
+    let (_, why) = refusal(a.offer("v", &encode(&hello(3, 2, "d"))));
+    assert_eq!(why, "cars outside the 3-car train");
+    let (_, why) = refusal(a.offer("v", &encode(&hello(1, 0, "d"))));
+    assert_eq!(why, "cars outside the 3-car train");
+    // Wheelsets that do not make cars.
+    let mut h = hello(1, 1, "d");
+    h.wheelsets = 3;
+    h.static_forces_n.truncate(3);
+    h.initial_wheels.truncate(3);
+    let (_, why) = refusal(a.offer("v", &encode(&h)));
+    assert_eq!(why, "3 wheelsets for 1 cars (4 per car)");
+    // Overlap with a participant already admitted.
+    assert!(matches!(
+        a.offer("a", &encode(&hello(1, 2, "d"))),
+        Decision::Admit(_)
+    ));
+    let (who, why) = refusal(a.offer("b", &encode(&hello(2, 2, "d"))));
+    assert_eq!(who, "vehicle b (test, cars 2-3)");
+    assert_eq!(
+        why,
+        "its cars overlap those of vehicle a (test, cars 1-2) (each car must be owned once)"
+    );
+    // None of the refusals was admitted.
+    assert_eq!(a.missing_cars(), vec![3]);
+}
+
+/// A short crossing: `cars` cars, 5 m either side of the bridge.
+fn short(cars: usize, extra: &[&str]) -> Scenario {
+    let mut o = vec![
+        format!("train.cars={cars}"),
+        "run.approach_m=5".to_string(),
+        "run.settling_m=5".to_string(),
+        "run.speed_kmh=360".to_string(),
+        "track.irregularity=\"6\"".to_string(),
+    ];
+    o.extend(extra.iter().map(|s| s.to_string()));
+    Scenario::load(None, &o).unwrap()
+}
+
+/// Serve cars `r` of `s` on `bus` in a thread of its own.
+fn spawn_vehicle(
+    bus: &MemoryBus,
+    s: &Scenario,
+    r: CarRange,
+) -> std::thread::JoinHandle<Result<u64, ProtocolError>> {
+    let t = bus.session();
+    let s = s.clone();
+    std::thread::spawn(move || {
+        let mut v = railcosim_vehicle::build_cars(&s, r).unwrap();
+        let id = VehicleIdentity::new(
+            keys::vehicle_id(r.first, r.last),
+            r.first as u32,
+            s.digest(),
+        );
+        serve_vehicle(&t, "mem", &id, v.as_mut())
+    })
+}
+
+/// The master's part: handshake, then the coupling loop over the remote vehicles.
+fn master_run(bus: &MemoryBus, s: &Scenario) -> Result<railcosim_run::Summary, ProtocolError> {
+    let t = bus.session();
+    let hellos = t.subscribe(&keys::vehicle_hello_all("mem"))?;
+    let end = t.publisher(&keys::end("mem"))?;
+    let _token = t.token(&keys::alive("mem", "track-bridge"))?;
+    let mut admission = Admission::new(s.train.cars as u32, s.digest());
+    let vehicles = master::handshake(
+        &t,
+        "mem",
+        &mut admission,
+        hellos.as_ref(),
+        Duration::from_secs(20),
+        Duration::from_secs(20),
+        false,
+    )?;
+    let vehicles: Vec<Box<dyn VehicleParticipant>> = vehicles
+        .into_iter()
+        .map(|v| Box::new(v) as Box<dyn VehicleParticipant>)
+        .collect();
+    let outcome = railcosim_run::drive(s, vehicles, false, &mut |_, _| {}, &|| 0.0)
+        .map_err(|e| ProtocolError::Stopped(e.to_string()))?;
+    end.put(encode(&railcosim_msgs::to_monitor::End {
+        protocol: PROTOCOL_VERSION,
+        ok: true,
+        steps: outcome.summary.steps,
+        reason: String::new(),
+        summary_json: String::new(),
+    }))?;
+    Ok(outcome.summary)
+}
+
+#[test]
+fn a_split_train_over_the_transport_gives_the_in_process_bits() {
+    for extra in [&[][..], &["train.suspension=3"][..]] {
+        let s = short(3, extra);
+        let bus = MemoryBus::new();
+        let vs = [
+            spawn_vehicle(&bus, &s, CarRange { first: 1, last: 1 }),
+            spawn_vehicle(&bus, &s, CarRange { first: 2, last: 3 }),
+        ];
+        let remote = master_run(&bus, &s).unwrap();
+        for v in vs {
+            assert_eq!(v.join().unwrap().unwrap(), remote.steps);
+        }
+        let local = railcosim_run::run_in_process(&s, false, &mut |_, _| {}, &|| 0.0)
+            .unwrap()
+            .summary;
+        assert!(remote.steps > 100);
+        assert_eq!(remote.deterministic(), local.deterministic(), "{extra:?}");
+    }
+}
+
+#[test]
+fn a_vehicle_with_another_scenario_is_refused_and_told_why() {
+    let s = short(1, &[]);
+    let other = short(1, &["track.seed=99"]);
+    let bus = MemoryBus::new();
+    let v = spawn_vehicle(&bus, &other, CarRange { first: 1, last: 1 });
+    let e = master_run(&bus, &s).unwrap_err().to_string();
+    assert!(
+        e.starts_with("refused vehicle cars-1-1 (vehicle sks300, cars 1-1): scenario digest"),
+        "{e}"
+    );
+    let e = v.join().unwrap().unwrap_err().to_string();
+    assert!(
+        e.starts_with("refused by the track-bridge node: scenario digest"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_lost_vehicle_is_named_with_its_step() {
+    // A vehicle that drops its token (dies) after its hello was welcomed.
+    let s = short(1, &[]);
+    let bus = MemoryBus::new();
+    let t = bus.session();
+    let s2 = s.clone();
+    let v = std::thread::spawn(move || {
+        let vehicle = railcosim_vehicle::build(&s2).unwrap();
+        let id = VehicleIdentity::new("cars-1-1", 1, s2.digest());
+        let welcome = t.subscribe(&keys::to_vehicle("mem", "cars-1-1")).unwrap();
+        let token = t
+            .token(&keys::alive("mem", &keys::vehicle_node("cars-1-1")))
+            .unwrap();
+        let hello = t
+            .publisher(&keys::vehicle_hello("mem", "cars-1-1"))
+            .unwrap();
+        let bytes = encode(&wire::hello_of(&id, vehicle.as_ref()));
+        // Hello until welcomed (the master may not listen yet), then wait
+        // for the first advance, and die.
+        loop {
+            hello.put(bytes.clone()).unwrap();
+            let m = welcome.recv_timeout(Duration::from_millis(100)).unwrap();
+            if m.is_some_and(|m| m.suffix() == "welcome") {
+                break;
+            }
+        }
+        while welcome
+            .recv_timeout(Duration::from_secs(20))
+            .unwrap()
+            .is_some_and(|m| m.suffix() != "advance")
+        {}
+        drop(token);
+    });
+    let e = master_run(&bus, &s).unwrap_err().to_string();
+    v.join().unwrap();
+    assert!(
+        e.contains(
+            "vehicle cars-1-1 (vehicle sks300, cars 1-1): lost (its liveliness token went away) at step 1, iteration 1"
+        ),
+        "{e}"
+    );
+}
+
+#[test]
+fn missing_cars_are_named_when_the_handshake_times_out() {
+    let s = short(3, &[]);
+    let bus = MemoryBus::new();
+    let v = spawn_vehicle(&bus, &s, CarRange { first: 2, last: 2 });
+    let t = bus.session();
+    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
+    let mut admission = Admission::new(3, s.digest());
+    let e = master::handshake(
+        &t,
+        "mem",
+        &mut admission,
+        hellos.as_ref(),
+        Duration::from_millis(600),
+        Duration::from_secs(1),
+        false,
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert_eq!(
+        e,
+        "timed out after 0.6 s waiting for vehicle nodes for cars 1,3 of the 3-car train"
+    );
+    drop(t);
+    // The vehicle is still waiting; stop it by ending the run.
+    let end = bus.session().publisher(&keys::end("mem")).unwrap();
+    end.put(encode(&railcosim_msgs::to_monitor::End {
+        protocol: PROTOCOL_VERSION,
+        ok: false,
+        steps: 0,
+        reason: "test over".into(),
+        summary_json: String::new(),
+    }))
+    .unwrap();
+    let e = v.join().unwrap().unwrap_err().to_string();
+    assert_eq!(e, "the run stopped: test over");
+}

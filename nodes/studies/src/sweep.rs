@@ -1,0 +1,323 @@
+//! A sweep run: every combination of `--vary` axes, in process on all
+//! cores, one CSV row per run written as it finishes (so an interrupted
+//! sweep resumes where it stopped), one progress bar with an ETA over the
+//! whole sweep. A shard runs one slice; [`merge`] joins slices.
+
+use crate::grid::{self, Point, Table};
+use crate::{io, StudyError};
+use railcosim_run::Summary;
+use railcosim_scenario::Scenario;
+use std::collections::VecDeque;
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// What to sweep: the base scenario (a file or the embedded default, with
+/// overrides), the axes, and how to run.
+#[derive(Debug, Clone, Default)]
+pub struct SweepSpec {
+    pub scenario_file: Option<String>,
+    /// `FIELD=VALUE` overrides of the base scenario, in order.
+    pub overrides: Vec<String>,
+    /// `NAME=LIST` axes.
+    pub vary: Vec<String>,
+    /// Runs at once (default: the machine's cores).
+    pub jobs: Option<usize>,
+    /// `I/N`: run one slice of the grid.
+    pub shard: Option<String>,
+    /// No progress bar.
+    pub quiet: bool,
+}
+
+/// The indicators of a run, in CSV column order.
+pub const COLUMNS: &[&str] = &[
+    "max_acc_ms2",
+    "sperling_wz",
+    "dominant_freq_hz",
+    "worst_car",
+    "car1_max_acc_ms2",
+    "car1_sperling_wz",
+    "bridge_midspan_max_deflection_m",
+    "bridge_midspan_max_acc_ms2",
+    "contact_losses",
+    "coupling_iterations_mean",
+    "coupling_unconverged_steps",
+    "steps",
+    "scenario_digest",
+    "status",
+    "wall_time_s",
+];
+
+fn cells(s: &Summary) -> Vec<String> {
+    let car1 = s.cars.first();
+    let worst1 = |f: &dyn Fn(&railcosim_comfort::Indicators) -> f64| {
+        car1.map(|c| f(&c.centre).max(f(&c.front)).max(f(&c.rear)))
+            .unwrap_or(0.0)
+    };
+    vec![
+        format!("{:e}", s.max_acc_ms2),
+        format!("{:e}", s.sperling_wz),
+        format!("{:e}", s.dominant_freq_hz),
+        s.worst_car.to_string(),
+        format!("{:e}", worst1(&|i| i.max_acc_ms2)),
+        format!("{:e}", worst1(&|i| i.sperling_wz)),
+        format!("{:e}", s.bridge_midspan_max_deflection_m),
+        format!("{:e}", s.bridge_midspan_max_acc_ms2),
+        s.contact_losses.to_string(),
+        format!("{:e}", s.coupling_iterations_mean),
+        s.coupling_unconverged_steps.to_string(),
+        s.steps.to_string(),
+        s.scenario_digest.clone(),
+        "ok".into(),
+        format!("{:.3}", s.wall_time_s),
+    ]
+}
+
+/// A planned sweep: its header, its points (with their scenarios), validated.
+pub struct Plan {
+    pub header: Vec<String>,
+    pub points: Vec<(Point, Scenario)>,
+}
+
+pub fn plan(a: &SweepSpec) -> Result<Plan, StudyError> {
+    if a.vary.is_empty() {
+        return Err(StudyError::Input(
+            "sweep: give at least one --vary NAME=LIST".into(),
+        ));
+    }
+    let base = Scenario::load(a.scenario_file.as_deref(), &a.overrides)
+        .map_err(|e| StudyError::Input(e.to_string()))?;
+    let table: toml::Table = toml::from_str(&base.to_toml_string())
+        .map_err(|e| StudyError::Failed(format!("the base scenario: {e}")))?;
+    let axes = a
+        .vary
+        .iter()
+        .map(|v| grid::parse_axis(v, &table))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut points = grid::grid(&axes);
+    if let Some(sh) = &a.shard {
+        let (i, n) = grid::parse_shard(sh)?;
+        points = grid::shard(points, i, n);
+    }
+    let mut header = vec!["index".to_string()];
+    header.extend(axes.iter().map(|x| x.name.clone()));
+    header.extend(COLUMNS.iter().map(|c| c.to_string()));
+    // Every point's scenario is checked before anything runs.
+    let mut out = Vec::with_capacity(points.len());
+    for p in points {
+        let mut o = a.overrides.clone();
+        o.extend(p.overrides.iter().cloned());
+        let s = Scenario::load(a.scenario_file.as_deref(), &o).map_err(|e| {
+            StudyError::Input(format!(
+                "sweep point {} ({}): {e}",
+                p.index,
+                p.labels.join(", ")
+            ))
+        })?;
+        out.push((p, s));
+    }
+    Ok(Plan {
+        header,
+        points: out,
+    })
+}
+
+/// Run `points` on `jobs` threads; `row(point, result)` sees each as it
+/// ends. Returns the number of failed runs.
+pub fn execute(
+    points: Vec<(Point, Scenario)>,
+    jobs: usize,
+    quiet: bool,
+    mut row: impl FnMut(&Point, Result<Summary, String>) -> Result<(), StudyError>,
+) -> Result<usize, StudyError> {
+    let total: u64 = points.iter().map(|(_, s)| s.run_steps()).sum();
+    let n = points.len();
+    let queue = Arc::new(Mutex::new(points.into_iter().collect::<VecDeque<_>>()));
+    let done_steps = Arc::new(AtomicU64::new(0));
+    let (tx, rx) = mpsc::channel::<(Point, Result<Summary, String>)>();
+    let jobs = jobs.max(1).min(n.max(1));
+    let mut handles = Vec::new();
+    for _ in 0..jobs {
+        let (q, d, tx) = (queue.clone(), done_steps.clone(), tx.clone());
+        handles.push(std::thread::spawn(move || {
+            while let Some((p, s)) = q.lock().ok().and_then(|mut q| q.pop_front()) {
+                let t0 = Instant::now();
+                let clock = move || t0.elapsed().as_secs_f64();
+                let mut last = 0u64;
+                let r = railcosim_run::run_in_process(
+                    &s,
+                    false,
+                    &mut |step, _| {
+                        if step % 256 == 0 {
+                            d.fetch_add(step - last, Ordering::Relaxed);
+                            last = step;
+                        }
+                    },
+                    &clock,
+                );
+                d.fetch_add(s.run_steps().saturating_sub(last), Ordering::Relaxed);
+                let r = r.map(|o| o.summary).map_err(|e| e.to_string());
+                if tx.send((p, r)).is_err() {
+                    break;
+                }
+            }
+        }));
+    }
+    drop(tx);
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(total),
+        if quiet {
+            indicatif::ProgressDrawTarget::hidden()
+        } else {
+            indicatif::ProgressDrawTarget::stderr()
+        },
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {msg} ({eta} left)",
+        )
+        .expect("valid template"),
+    );
+    let mut finished = 0usize;
+    let mut failed = 0usize;
+    bar.set_message(format!("0/{n} runs"));
+    loop {
+        match rx.recv_timeout(Duration::from_millis(250)) {
+            Ok((p, r)) => {
+                finished += 1;
+                if r.is_err() {
+                    failed += 1;
+                }
+                row(&p, r)?;
+                bar.set_message(format!("{finished}/{n} runs"));
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        bar.set_position(done_steps.load(Ordering::Relaxed).min(total));
+    }
+    bar.finish_and_clear();
+    for h in handles {
+        let _ = h.join();
+    }
+    Ok(failed)
+}
+
+/// What a finished sweep holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepOutcome {
+    pub runs: usize,
+    pub failed: usize,
+    /// Runs already in the file when the sweep started (resumed).
+    pub kept: usize,
+}
+
+/// Run (or resume) the sweep `a` into the CSV file `out`.
+pub fn run(a: &SweepSpec, out: &str) -> Result<SweepOutcome, StudyError> {
+    let plan = plan(a)?;
+    // Resume: rows already in the file (of the same sweep) are not run again.
+    let mut table = Table {
+        header: plan.header.clone(),
+        rows: Default::default(),
+    };
+    if let Ok(text) = std::fs::read_to_string(out) {
+        let t = Table::parse(out, &text)?;
+        if !t.header.is_empty() && t.header != plan.header {
+            return Err(StudyError::Input(format!(
+                "{out} holds another sweep (its columns differ); choose another --out"
+            )));
+        }
+        table.rows = t.rows;
+    }
+    let naxes = plan.header.len() - 1 - COLUMNS.len();
+    let status_col = plan
+        .header
+        .iter()
+        .position(|h| h == "status")
+        .expect("status");
+    let mut todo = Vec::new();
+    let mut kept = 0;
+    for (p, s) in plan.points {
+        match table.rows.get(&p.index) {
+            Some(r) if r[1..=naxes] == p.labels[..] && r[status_col] == "ok" => kept += 1,
+            Some(r) if r[1..=naxes] != p.labels[..] => return Err(StudyError::Input(format!(
+                "{out}: run {} has other values ({}) than this sweep's ({}); choose another --out",
+                p.index,
+                r[1..=naxes].join(","),
+                p.labels.join(",")
+            ))),
+            _ => todo.push((p, s)),
+        }
+    }
+    // Rewrite what is kept (drops cut-off and failed rows), then append.
+    table.rows.retain(|_, r| r[status_col] == "ok");
+    if let Some(d) = Path::new(out).parent() {
+        if !d.as_os_str().is_empty() {
+            std::fs::create_dir_all(d).map_err(|e| io(d.display(), e))?;
+        }
+    }
+    std::fs::write(out, table.to_csv()).map_err(|e| io(out, e))?;
+    if kept > 0 {
+        eprintln!("sweep: {kept} runs already in {out}; {} to go", todo.len());
+    }
+    let file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(out)
+        .map_err(|e| io(out, e))?;
+    let mut csv = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(file);
+    let width = COLUMNS.len();
+    let jobs = a.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let failed = execute(todo, jobs, a.quiet, |p, r| {
+        let mut row = vec![p.index.to_string()];
+        row.extend(p.labels.iter().cloned());
+        match r {
+            Ok(s) => row.extend(cells(&s)),
+            Err(e) => {
+                eprintln!(
+                    "sweep: run {} ({}) failed: {e}",
+                    p.index,
+                    p.labels.join(", ")
+                );
+                row.extend(std::iter::repeat_n(String::new(), width - 2));
+                row.push("failed".into());
+                row.push(String::new());
+            }
+        }
+        // Each row reaches the file as its run ends: a stopped sweep resumes.
+        csv.write_record(&row).map_err(|e| io(out, e))?;
+        csv.flush().map_err(|e| io(out, e))?;
+        table.rows.insert(p.index, row);
+        Ok(())
+    })?;
+    drop(csv);
+    // The final file in grid order, the same whatever order the runs ended in.
+    std::fs::write(out, table.to_csv()).map_err(|e| io(out, e))?;
+    Ok(SweepOutcome {
+        runs: table.rows.len(),
+        failed,
+        kept,
+    })
+}
+
+/// Join the CSV files of a sharded sweep into `out`; returns the runs.
+pub fn merge(files: &[String], out: &str) -> Result<usize, StudyError> {
+    if files.is_empty() {
+        return Err(StudyError::Input("sweep merge: no files".into()));
+    }
+    let mut t = Table::default();
+    for f in files {
+        let text =
+            std::fs::read_to_string(f).map_err(|e| StudyError::Input(format!("{f}: {e}")))?;
+        let part = Table::parse(f, &text)?;
+        t.merge(part, f)?;
+    }
+    std::fs::write(out, t.to_csv()).map_err(|e| io(out, e))?;
+    Ok(t.rows.len())
+}

@@ -1,0 +1,198 @@
+//! track-bridge-node: the track-bridge subsystem and the coupling master.
+//! Answers scenario queries, admits vehicles until their cars cover the
+//! train exactly once (`railcosim_protocol::master::handshake`), then drives
+//! the crossing step by step over the bus with the same loop as the
+//! in-process run, publishing every committed step to the comfort monitor
+//! and the logger, and the summary at the end.
+
+use anyhow::anyhow;
+use clap::Parser;
+use railcosim_args::{failed, BusArgs, CliError, ScenarioArgs};
+use railcosim_coupling::VehicleParticipant;
+use railcosim_msgs::to_monitor::End;
+use railcosim_msgs::{encode, keys, PROTOCOL_VERSION};
+use railcosim_protocol::master::{handshake, wait_logger};
+use railcosim_protocol::{step_message, Admission, Presence, Transport};
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(
+    name = "track-bridge-node",
+    version,
+    about = "railcosim track-bridge node and coupling master: admits the vehicles, runs the crossing, publishes every committed step and the summary"
+)]
+struct Args {
+    #[command(flatten)]
+    bus: BusArgs,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Also wait for these nodes before step 0 (comma-separated: comfort-monitor,mcap-logger).
+    #[arg(long, value_delimiter = ',')]
+    wait_for: Vec<String>,
+    /// Start-up timeout (s): the vehicle's hello and the nodes of --wait-for.
+    #[arg(long, default_value_t = 30.0)]
+    startup_timeout_s: f64,
+    /// A vehicle that does not answer an advance or commit within this is lost (s).
+    #[arg(long, default_value_t = 5.0)]
+    step_timeout_s: f64,
+    /// Write the summary as JSON.
+    #[arg(long)]
+    summary_json: Option<String>,
+    /// Write time histories (CSV) here.
+    #[arg(long)]
+    csv: Option<String>,
+    /// Show a progress bar on stderr (after the run has lasted a second).
+    #[arg(long)]
+    progress: bool,
+    /// Print "track-bridge-node: step N of M" on stderr every N committed steps (0: never).
+    #[arg(long, default_value_t = 0)]
+    report_every: u64,
+}
+
+fn main() -> std::process::ExitCode {
+    railcosim_args::init_logging();
+    railcosim_args::exit_with(run(Args::parse()))
+}
+
+fn seconds(what: &str, s: f64) -> Result<Duration, CliError> {
+    Duration::try_from_secs_f64(s).map_err(|_| {
+        CliError::BadInput(anyhow!(
+            "--{what} {s}: must be a finite number of seconds >= 0"
+        ))
+    })
+}
+
+fn run(a: Args) -> Result<(), CliError> {
+    let s = a.scenario.load()?;
+    let startup = seconds("startup-timeout-s", a.startup_timeout_s)?;
+    let step_timeout = seconds("step-timeout-s", a.step_timeout_s)?;
+    let run_id = a.bus.run_id.clone();
+    let bus = a.bus.open("track-bridge-node")?;
+    let hellos = bus
+        .subscribe(&keys::vehicle_hello_all(&run_id))
+        .map_err(failed)?;
+    let reply =
+        railcosim_run::scenario_reply(&s, a.scenario.scenario.as_deref(), &a.scenario.overrides());
+    let _scenario_q = railcosim_bus::serve_scenario(&bus, &run_id, &reply).map_err(failed)?;
+    // A logger hears the master only (peers do not forward): the master
+    // relays what it accepted from the vehicles, in the order it used it.
+    let relay = a.wait_for.iter().any(|n| n == "mcap-logger");
+    let logger_done = bus.subscribe(&keys::logger_done(&run_id)).map_err(failed)?;
+    let step_pub = bus.publisher(&keys::step(&run_id)).map_err(failed)?;
+    let end_pub = bus.publisher(&keys::end(&run_id)).map_err(failed)?;
+    let mut live = Presence::new(&bus, &run_id).map_err(failed)?;
+    // The token last: a peer that sees it already knows our subscriptions.
+    let _token = bus
+        .token(&keys::alive(&run_id, "track-bridge"))
+        .map_err(failed)?;
+
+    let mut vehicle_nodes: Vec<String> = Vec::new();
+    let result = (|| -> Result<railcosim_run::Outcome, CliError> {
+        // The others first, so that a logger sees the handshake too.
+        for node in &a.wait_for {
+            live.wait_for(node, startup).map_err(failed)?;
+        }
+        let mut admission = Admission::new(s.train.cars as u32, s.digest());
+        let vehicles = handshake(
+            &bus,
+            &run_id,
+            &mut admission,
+            hellos.as_ref(),
+            startup,
+            step_timeout,
+            relay,
+        )
+        .map_err(failed)?;
+        drop(hellos);
+        vehicle_nodes = vehicles
+            .iter()
+            .map(|v| keys::vehicle_node(v.id()))
+            .collect();
+        let vehicles: Vec<Box<dyn VehicleParticipant>> = vehicles
+            .into_iter()
+            .map(|v| Box::new(v) as Box<dyn VehicleParticipant>)
+            .collect();
+        let clock = {
+            let t0 = Instant::now();
+            move || t0.elapsed().as_secs_f64()
+        };
+        let mut publish_error = None;
+        let mut progress = railcosim_args::Progress::new(s.run_steps(), !a.progress);
+        let dt = s.run.dt_s;
+        let outcome = railcosim_run::drive(
+            &s,
+            vehicles,
+            a.csv.is_some(),
+            &mut |r, total| {
+                if publish_error.is_none() {
+                    if let Err(e) = step_pub.put(encode(&step_message(r, dt))) {
+                        publish_error = Some(e);
+                    }
+                }
+                if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
+                    eprintln!("track-bridge-node: step {} of {total}", r.step);
+                }
+                progress.update(r.step);
+            },
+            &clock,
+        )
+        .map_err(|e| failed(anyhow!("{e}")))?;
+        progress.finish();
+        if let Some(e) = publish_error {
+            return Err(failed(e));
+        }
+        Ok(outcome)
+    })();
+
+    match result {
+        Ok(outcome) => {
+            let json = serde_json::to_string_pretty(&outcome.summary)
+                .map_err(|e| failed(anyhow!("{e}")))?;
+            let end = End {
+                protocol: PROTOCOL_VERSION,
+                ok: true,
+                steps: outcome.summary.steps,
+                reason: String::new(),
+                summary_json: json.clone(),
+            };
+            end_pub.put(encode(&end)).map_err(failed)?;
+            if relay {
+                // Nothing lost: the run is over when the logger has written it all.
+                wait_logger(
+                    logger_done.as_ref(),
+                    outcome.summary.steps,
+                    &mut live,
+                    Duration::from_secs(60),
+                )
+                .map_err(failed)?;
+            }
+            if let Some(p) = &a.summary_json {
+                std::fs::write(p, json + "\n").map_err(|e| failed(anyhow!("writing {p}: {e}")))?;
+            }
+            if let (Some(dir), Some(h)) = (&a.csv, &outcome.history) {
+                railcosim_log::tables::write_history(std::path::Path::new(dir), h)
+                    .map_err(failed)?;
+            }
+            // Give the others a moment to receive the end before the session closes.
+            let t0 = Instant::now();
+            while vehicle_nodes.iter().any(|n| live.is_alive(n))
+                && t0.elapsed() < Duration::from_secs(2)
+            {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Ok(())
+        }
+        Err(e) => {
+            let (CliError::BadInput(m) | CliError::Failed(m)) = &e;
+            let _ = end_pub.put(encode(&End {
+                protocol: PROTOCOL_VERSION,
+                ok: false,
+                steps: 0,
+                reason: format!("{m:#}"),
+                summary_json: String::new(),
+            }));
+            std::thread::sleep(Duration::from_millis(100));
+            Err(e)
+        }
+    }
+}

@@ -1,0 +1,181 @@
+//! The architecture as a test: physics and format packages never depend on
+//! Zenoh (only `railcosim-bus` and the binaries that glue it to a library
+//! may), and `cli/` stays thin. Read from `cargo metadata`, so a new package
+//! is checked without being listed here.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+/// The packages that may reach Zenoh: the bus itself, the flags crate that
+/// opens it for the binaries, and the binaries.
+const MAY_USE_ZENOH: &[&str] = &[
+    "railcosim-bus",
+    "railcosim-args",
+    "railcosim-cli",
+    "railcosim-vehicle-node",
+    "railcosim-track-bridge-node",
+    "railcosim-comfort-monitor",
+    "railcosim-mcap-logger",
+    "railcosim-example-rust-vehicle",
+];
+
+fn workspace_root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap()
+}
+
+/// (workspace members by name, normal dependencies by package id, names by id).
+type Graph = (
+    BTreeMap<String, String>,
+    BTreeMap<String, Vec<String>>,
+    BTreeMap<String, String>,
+);
+
+/// This machine's target triple (`rustc -vV`): the resolve is filtered to
+/// it, so `cargo metadata` needs no other platform's crates (and no network).
+fn host() -> String {
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
+    let out = std::process::Command::new(rustc)
+        .arg("-vV")
+        .output()
+        .expect("rustc -vV runs");
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .find_map(|l| l.strip_prefix("host: ").map(str::to_string))
+        .expect("rustc -vV names the host")
+}
+
+fn metadata() -> Graph {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = std::process::Command::new(cargo)
+        .args(["metadata", "--format-version", "1", "--offline"])
+        .args(["--filter-platform", &host()])
+        .current_dir(workspace_root())
+        .output()
+        .expect("cargo metadata runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names: BTreeMap<String, String> = v["packages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            (
+                p["id"].as_str().unwrap().to_string(),
+                p["name"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    let members: BTreeMap<String, String> = v["workspace_members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|id| {
+            let id = id.as_str().unwrap().to_string();
+            (names[&id].clone(), id)
+        })
+        .collect();
+    let mut deps = BTreeMap::new();
+    for n in v["resolve"]["nodes"].as_array().unwrap() {
+        let normal: Vec<String> = n["deps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|d| {
+                d["dep_kinds"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .any(|k| k["kind"].is_null())
+            })
+            .map(|d| d["pkg"].as_str().unwrap().to_string())
+            .collect();
+        deps.insert(n["id"].as_str().unwrap().to_string(), normal);
+    }
+    (members, deps, names)
+}
+
+/// The chain of packages from `from` to a package named `target`, if any.
+fn path_to(
+    from: &str,
+    target: &str,
+    deps: &BTreeMap<String, Vec<String>>,
+    names: &BTreeMap<String, String>,
+) -> Option<Vec<String>> {
+    let mut seen = BTreeSet::new();
+    let mut stack = vec![vec![from.to_string()]];
+    while let Some(path) = stack.pop() {
+        let last = path.last().unwrap().clone();
+        if names[&last] == target {
+            return Some(path.iter().map(|id| names[id].clone()).collect());
+        }
+        if !seen.insert(last.clone()) {
+            continue;
+        }
+        for d in deps.get(&last).into_iter().flatten() {
+            let mut p = path.clone();
+            p.push(d.clone());
+            stack.push(p);
+        }
+    }
+    None
+}
+
+#[test]
+fn physics_and_format_packages_never_depend_on_zenoh() {
+    let (members, deps, names) = metadata();
+    assert!(members.contains_key("railcosim-protocol"), "{members:?}");
+    let mut offenders = Vec::new();
+    for (name, id) in &members {
+        if MAY_USE_ZENOH.contains(&name.as_str()) {
+            continue;
+        }
+        if let Some(chain) = path_to(id, "zenoh", &deps, &names) {
+            offenders.push(chain.join(" -> "));
+        }
+    }
+    assert!(
+        offenders.is_empty(),
+        "packages that must not depend on Zenoh do: {offenders:#?}"
+    );
+    // And the bus is the only package that names Zenoh itself.
+    for (name, id) in &members {
+        let direct = deps[id].iter().any(|d| names[d] == "zenoh");
+        assert!(
+            !direct || name == "railcosim-bus",
+            "{name} depends on zenoh directly; go through railcosim-bus"
+        );
+    }
+}
+
+fn rust_lines(dir: &Path) -> usize {
+    let mut n = 0;
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            if p.file_name().is_some_and(|f| f == "target") {
+                continue;
+            }
+            n += rust_lines(&p);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            n += std::fs::read_to_string(&p).unwrap().lines().count();
+        }
+    }
+    n
+}
+
+#[test]
+fn the_cli_only_parses_dispatches_and_prints() {
+    let root = workspace_root();
+    let cli = rust_lines(&root.join("cli"));
+    let all = cli + rust_lines(&root.join("nodes")) + rust_lines(&root.join("msgs"));
+    let share = cli as f64 / all as f64;
+    assert!(
+        share < 0.15,
+        "cli/ holds {cli} of {all} lines ({:.0}%): move the logic to a library",
+        100.0 * share
+    );
+}
