@@ -16,12 +16,16 @@ const TRACK_BW: usize = 4;
 
 /// Symmetric positive-definite matrix in lower band storage:
 /// entry (i, j) with i − bw ≤ j ≤ i at `data[i * (bw + 1) + (j + bw − i)]`.
+/// [`BandedSpd::factor`] consumes it and gives a [`BandedCholesky`]: only a
+/// factor can be solved with.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BandedSpd {
     n: usize,
     bw: usize,
     data: Vec<f64>,
-    factored: bool,
+    /// Use the general kernels even at the track's half-bandwidth (to check
+    /// that the fixed-size ones give the same bits).
+    generic: bool,
     /// 1/L(i,i) after factorisation: substitutions multiply instead of divide.
     inv_diag: Vec<f64>,
     /// Rows `lo..hi` are active: `factor` and the solves work on that
@@ -36,7 +40,7 @@ impl BandedSpd {
             n,
             bw: half_bandwidth,
             data: vec![0.0; n * (half_bandwidth + 1)],
-            factored: false,
+            generic: false,
             inv_diag: Vec::new(),
             lo: 0,
             hi: n,
@@ -53,7 +57,18 @@ impl BandedSpd {
         );
         self.lo = lo;
         self.hi = hi;
-        self.factored = false;
+    }
+
+    /// Use the general kernels at every half-bandwidth (the fixed-size
+    /// half-bandwidth-4 kernels are meant to give the same bits: a test
+    /// checks it with this).
+    pub fn force_generic_kernels(&mut self, on: bool) {
+        self.generic = on;
+    }
+
+    /// The fixed-size kernels apply.
+    fn fixed(&self) -> bool {
+        self.bw == TRACK_BW && !self.generic
     }
 
     /// The active rows.
@@ -112,7 +127,7 @@ impl BandedSpd {
     pub fn mul_add_rows(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
         // Row r's upper part is stored in rows r+1..=r+bw.
         let end = (rows.end + self.bw).min(self.n);
-        if self.bw == TRACK_BW {
+        if self.fixed() {
             return self.mul_add_bw4(x, y, rows.start..end);
         }
         self.mul_add_generic(x, y, rows.start..end);
@@ -164,18 +179,22 @@ impl BandedSpd {
         y[rows.end - 4..rows.end].copy_from_slice(&[y0, y1, y2, y3]);
     }
 
-    /// In-place Cholesky A = L Lᵀ.
-    pub fn factor(&mut self) -> Result<(), DynamicsError> {
+    /// Cholesky A = L Lᵀ of the active rows, in this matrix's storage.
+    pub fn factor(mut self) -> Result<BandedCholesky, DynamicsError> {
+        self.factor_in_place()?;
+        Ok(BandedCholesky(self))
+    }
+
+    fn factor_in_place(&mut self) -> Result<(), DynamicsError> {
         self.inv_diag.resize(self.n, 0.0);
         let (lo, hi) = (self.lo, self.hi);
-        if self.bw == TRACK_BW {
+        if self.fixed() {
             let split = (lo + TRACK_BW).min(hi);
             self.factor_rows(lo..split)?;
             self.factor_fixed::<TRACK_BW>(split..hi)?;
         } else {
             self.factor_rows(lo..hi)?;
         }
-        self.factored = true;
         Ok(())
     }
 
@@ -236,9 +255,8 @@ impl BandedSpd {
         Ok(())
     }
 
-    /// Solve A x = b in place (after `factor`) on the active rows; x is
-    /// zero outside them.
-    pub fn solve_in_place(&self, b: &mut [f64]) {
+    /// Solve A x = b in place with the factor in this storage.
+    fn solve_factored(&self, b: &mut [f64]) {
         self.zero_inactive(b);
         self.forward_in_place(b, self.lo);
         self.backward_in_place(b);
@@ -246,10 +264,9 @@ impl BandedSpd {
 
     /// L y = b in place on the active rows, for a b whose entries before
     /// `start` are zero.
-    pub fn forward_in_place(&self, b: &mut [f64], start: usize) {
-        assert!(self.factored, "BandedSpd::solve before factor");
+    fn forward_in_place(&self, b: &mut [f64], start: usize) {
         let start = start.max(self.lo);
-        if self.bw == TRACK_BW {
+        if self.fixed() {
             return self.forward_bw4(b, start);
         }
         self.forward_rows(b, start, start..self.hi);
@@ -289,9 +306,8 @@ impl BandedSpd {
 
     /// Lᵀ x = y in place on the active rows (column sweep: row i of L is
     /// contiguous).
-    pub fn backward_in_place(&self, b: &mut [f64]) {
-        assert!(self.factored, "BandedSpd::solve before factor");
-        if self.bw == TRACK_BW {
+    fn backward_in_place(&self, b: &mut [f64]) {
+        if self.fixed() {
             return self.backward_fixed::<TRACK_BW>(b);
         }
         self.backward_rows(b, self.lo..self.hi);
@@ -345,13 +361,52 @@ impl BandedSpd {
     }
 }
 
+/// The Cholesky factor L of a [`BandedSpd`] (on its active rows).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandedCholesky(BandedSpd);
+
+impl BandedCholesky {
+    /// Solve A x = b in place on the active rows; x is zero outside them.
+    pub fn solve_in_place(&self, b: &mut [f64]) {
+        self.0.solve_factored(b);
+    }
+
+    /// L y = b in place on the active rows, for a b whose entries before
+    /// `start` are zero.
+    pub fn forward_in_place(&self, b: &mut [f64], start: usize) {
+        self.0.forward_in_place(b, start);
+    }
+
+    /// Lᵀ x = y in place on the active rows.
+    pub fn backward_in_place(&self, b: &mut [f64]) {
+        self.0.backward_in_place(b);
+    }
+
+    pub fn active(&self) -> std::ops::Range<usize> {
+        self.0.active()
+    }
+
+    /// L's entry (i, j), j ≤ i.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.0.get(i, j)
+    }
+
+    /// The storage back, to be refilled and factored again (its values are
+    /// the factor's until then).
+    pub fn into_storage(self) -> BandedSpd {
+        self.0
+    }
+}
+
 /// [B E; Eᵀ D] with B banded (n×n), E dense (n×m) but non-zero only in the
 /// rows `border_start..border_end`, D dense (m×m). With B = L Lᵀ and
 /// Y = L⁻¹E (zero above `border_start`, so a forward substitution from there),
 /// the Schur complement is S = D − YᵀY: no backward solves for the border.
 ///
-/// With active rows `lo..hi` in B (`band.set_active`), `factor` and
-/// `solve_in_place` work on [B_aa E_a; E_aᵀ D]: the other rows are held fixed.
+/// With active rows `lo..hi` in B (`band.set_active`), `factor` and the
+/// factor's `solve_in_place` work on [B_aa E_a; E_aᵀ D]: the other rows are
+/// held fixed. [`BorderedSpd::factor`] consumes the matrix and gives a
+/// [`BorderedCholesky`], the only one that solves.
 #[derive(Debug, Clone)]
 pub struct BorderedSpd {
     pub band: BandedSpd,
@@ -434,8 +489,13 @@ impl BorderedSpd {
     }
 
     /// Factor B, then form and factor the Schur complement.
-    pub fn factor(&mut self) -> Result<(), DynamicsError> {
-        self.band.factor()?;
+    pub fn factor(mut self) -> Result<BorderedCholesky, DynamicsError> {
+        self.factor_in_place()?;
+        Ok(BorderedCholesky(self))
+    }
+
+    fn factor_in_place(&mut self) -> Result<(), DynamicsError> {
+        self.band.factor_in_place()?;
         let (n, m) = (self.n(), self.m());
         let bound = self.fill_bound();
         let r1 = self.border_end.min(bound.end);
@@ -519,9 +579,7 @@ impl BorderedSpd {
         Ok(())
     }
 
-    /// Solve in place: `top` has n entries, `bottom` m. `top` is zero
-    /// outside the active rows.
-    pub fn solve_in_place(&self, top: &mut [f64], bottom: &mut [f64]) {
+    fn solve_factored(&self, top: &mut [f64], bottom: &mut [f64]) {
         let (n, m) = (self.n(), self.m());
         self.band.zero_inactive(top);
         self.band.forward_in_place(top, self.band.active().start);
@@ -588,5 +646,42 @@ impl BorderedSpd {
                 y_bottom[c] += self.corner[(c, d)] * x_bottom[d];
             }
         }
+    }
+}
+
+/// The factor of a [`BorderedSpd`]: L, Y = L⁻¹E and the Schur complement's
+/// Cholesky factor.
+#[derive(Debug, Clone)]
+pub struct BorderedCholesky(BorderedSpd);
+
+impl BorderedCholesky {
+    /// Solve in place: `top` has n entries, `bottom` m. `top` is zero
+    /// outside the active rows.
+    pub fn solve_in_place(&self, top: &mut [f64], bottom: &mut [f64]) {
+        self.0.solve_factored(top, bottom);
+    }
+
+    /// The band's active rows.
+    pub fn active(&self) -> std::ops::Range<usize> {
+        self.0.band.active()
+    }
+
+    /// L's entry (i, j), j ≤ i, of the band.
+    pub fn band_get(&self, i: usize, j: usize) -> f64 {
+        self.0.band.get(i, j)
+    }
+
+    pub fn n(&self) -> usize {
+        self.0.n()
+    }
+
+    pub fn m(&self) -> usize {
+        self.0.m()
+    }
+
+    /// The storage back, to be refilled (`copy_active_from`) and factored
+    /// again: a step's matrix reuses the last step's allocation.
+    pub fn into_storage(self) -> BorderedSpd {
+        self.0
     }
 }

@@ -11,7 +11,7 @@
 use nalgebra::{DMatrix, DVector};
 
 mod banded;
-pub use banded::{BandedSpd, BorderedSpd};
+pub use banded::{BandedCholesky, BandedSpd, BorderedCholesky, BorderedSpd};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DynamicsError {

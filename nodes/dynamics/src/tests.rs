@@ -237,8 +237,7 @@ fn banded_cholesky_matches_dense() {
     let mut y = vec![0.0; n];
     a.mul_add(expected.as_slice(), &mut y);
     assert!(y.iter().zip(&b).all(|(p, q)| (p - q).abs() < 1e-12));
-    let mut f = a.clone();
-    f.factor().unwrap();
+    let f = a.clone().factor().unwrap();
     let mut x = b.clone();
     f.solve_in_place(&mut x);
     for i in 0..n {
@@ -273,7 +272,7 @@ fn banded_cholesky_matches_dense() {
         .unwrap()
         .solve(&DVector::from_vec(rhs.clone()));
     let mut unfactored = bs.clone();
-    bs.factor().unwrap();
+    let bs = bs.factor().unwrap();
     let mut top = rhs[..n].to_vec();
     let mut bottom = rhs[n..].to_vec();
     bs.solve_in_place(&mut top, &mut bottom);
@@ -295,7 +294,7 @@ fn banded_cholesky_matches_dense() {
         let want = sub.cholesky().unwrap().solve(&sub_rhs);
         let mut w = unfactored.clone();
         w.band.set_active(lo, hi);
-        w.factor().unwrap();
+        let w = w.factor().unwrap();
         let mut top = rhs[..n].to_vec();
         let mut bottom = rhs[n..].to_vec();
         w.solve_in_place(&mut top, &mut bottom);
@@ -332,4 +331,60 @@ fn banded_refuses_indefinite() {
         a.factor(),
         Err(DynamicsError::NotPositiveDefinite { index: 1, .. })
     ));
+}
+
+#[test]
+fn the_half_bandwidth_4_kernels_give_the_general_kernels_bits() {
+    // A track-like band (half-bandwidth 4), every window shape the track
+    // uses: all rows, a window at the start, in the middle, at the end.
+    let (n, bw, m) = (60, 4, 2);
+    let mut seed = 99u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let mut a = BorderedSpd::zeros(n, bw, m);
+    for i in 0..n {
+        for j in i.saturating_sub(bw)..i {
+            a.band.add(i, j, rnd());
+        }
+        a.band.add(i, i, 6.0 + rnd());
+    }
+    for r in 20..35 {
+        a.border[(r, 0)] = 0.1 * rnd();
+        a.border[(r, 1)] = 0.1 * rnd();
+    }
+    a.corner = DMatrix::from_row_slice(2, 2, &[4.0, 0.5, 0.5, 3.0]);
+    a.border_start = 20;
+    a.border_end = 35;
+    let x: Vec<f64> = (0..n).map(|i| (0.7 * i as f64).sin()).collect();
+    let xb = [0.3, -0.2];
+    for (lo, hi) in [(0, n), (0, 25), (10, 50), (30, n), (21, 27)] {
+        let run = |generic: bool| {
+            let mut w = a.clone();
+            w.band.force_generic_kernels(generic);
+            w.band.set_active(lo, hi);
+            let (mut yt, mut yb) = (vec![0.0; n], vec![0.0; m]);
+            w.mul_add_rows(&x, &xb, &mut yt, &mut yb, lo..hi);
+            let f = w.factor().unwrap();
+            let (mut top, mut bottom) = (x.clone(), xb.to_vec());
+            f.solve_in_place(&mut top, &mut bottom);
+            let l: Vec<u64> = (lo..hi)
+                .flat_map(|i| {
+                    let f = &f;
+                    (i.saturating_sub(bw).max(lo)..=i).map(move |j| f.band_get(i, j).to_bits())
+                })
+                .collect();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            (bits(&yt[lo..hi]), l, bits(&top), bits(&bottom))
+        };
+        let (fixed, general) = (run(false), run(true));
+        assert!(fixed.1.len() > 10);
+        assert_eq!(fixed.0, general.0, "product, window {lo}..{hi}");
+        assert_eq!(fixed.1, general.1, "factor, window {lo}..{hi}");
+        assert_eq!(fixed.2, general.2, "solve (band), window {lo}..{hi}");
+        assert_eq!(fixed.3, general.3, "solve (border), window {lo}..{hi}");
+    }
 }

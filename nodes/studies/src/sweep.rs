@@ -241,12 +241,14 @@ pub fn run(a: &SweepSpec, out: &str) -> Result<SweepOutcome, StudyError> {
     for (p, s) in plan.points {
         match table.rows.get(&p.index) {
             Some(r) if r[1..=naxes] == p.labels[..] && r[status_col] == "ok" => kept += 1,
-            Some(r) if r[1..=naxes] != p.labels[..] => return Err(StudyError::Input(format!(
+            Some(r) if r[1..=naxes] != p.labels[..] => {
+                return Err(StudyError::Input(format!(
                 "{out}: run {} has other values ({}) than this sweep's ({}); choose another --out",
                 p.index,
                 r[1..=naxes].join(","),
                 p.labels.join(",")
-            ))),
+            )))
+            }
             _ => todo.push((p, s)),
         }
     }

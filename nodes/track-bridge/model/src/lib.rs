@@ -31,6 +31,12 @@ pub enum TrackError {
     NonFinite { wheel: usize, value: f64 },
     #[error("step {step}: Newton iterations did not converge in {iterations}")]
     NotConverged { step: u64, iterations: usize },
+    #[error("step {step}: the Hertz contact of wheel {wheel} with its compliance did not converge in {iterations} iterations")]
+    ContactNotConverged {
+        step: u64,
+        wheel: usize,
+        iterations: usize,
+    },
     #[error("solver: {0}")]
     Solver(railcosim_dynamics::DynamicsError),
     #[error("commit without a preceding solve")]

@@ -1,0 +1,223 @@
+//! The assembled track-bridge subsystem: lumped rail (Timoshenko elements)
+//! on pads, sleepers and ballast, the ballast on rigid ground or on the
+//! bridge's modes, and Hertz contact under each wheel. One job a file:
+//! `assembly` (mesh, numbering, matrices, static equilibrium), `contact`
+//! (Hertz), `window` (the rows a step solves), `stepper` (Newmark with
+//! Newton on the contacts and cubic springs, commit).
+//!
+//! Unknowns: the rail and sleeper DOFs (banded, numbered along the track)
+//! and the bridge's modal coordinates (the border). A step solves the Newmark
+//! equations with Newton iterations on the nonlinear contact (and cubic pad
+//! and ballast). Within a step, the iteration matrix is factorised once (at
+//! the first request) and later requests start from the previous answer: a
+//! solve depends on the committed state and the requests of the step so
+//! far. The master's sequence of requests is deterministic, so a run, its
+//! distributed twin and a replay give the same bits.
+
+use crate::bridge::BridgeModes;
+use crate::irregularity::Profile;
+use crate::rail::Element;
+use crate::TrackError;
+use railcosim_coupling::WheelState;
+
+mod assembly;
+mod contact;
+mod stepper;
+mod window;
+
+use railcosim_dynamics::{BorderedCholesky, BorderedSpd, NewmarkCoeffs};
+use railcosim_scenario::Scenario;
+use std::ops::Range;
+
+/// Modified-Newton iterations before the matrix is refreshed at the iterate
+/// (then full Newton). The contact forces swing from step to step on a rough
+/// rail, so the step's first tangent contracts the error by only ~0.03-0.1 per
+/// iteration; one refresh after 3 cuts a step's first solve from 9.3 to ~6
+/// iterations on the default crossing (docs/performance.md).
+const NEWTON_REFRESH: usize = 3;
+
+/// Newton iterations of one wheel's contact with its own compliance.
+const HERTZ_ITERATIONS: usize = 60;
+
+/// Where a wheel acts: weights on the banded DOFs and on the modes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Location {
+    pub top: Vec<(usize, f64)>,
+    pub bottom: Vec<f64>,
+}
+
+impl Location {
+    fn value(&self, top: &[f64], bottom: &[f64]) -> f64 {
+        let a: f64 = self.top.iter().map(|&(i, w)| w * top[i]).sum();
+        let b: f64 = self.bottom.iter().zip(bottom).map(|(w, q)| w * q).sum();
+        a + b
+    }
+    fn add(&self, f: f64, top: &mut [f64], bottom: &mut [f64]) {
+        for &(i, w) in &self.top {
+            top[i] += w * f;
+        }
+        for (b, w) in bottom.iter_mut().zip(&self.bottom) {
+            *b += w * f;
+        }
+    }
+    /// k·l·lᵀ into the bordered matrix.
+    fn add_outer(&self, k: f64, a: &mut BorderedSpd) {
+        for &(i, wi) in &self.top {
+            for &(j, wj) in &self.top {
+                if j <= i {
+                    a.band.add(i, j, k * wi * wj);
+                }
+            }
+            for (c, wc) in self.bottom.iter().enumerate() {
+                a.border[(i, c)] += k * wi * wc;
+            }
+        }
+        for (c, wc) in self.bottom.iter().enumerate() {
+            for (d, wd) in self.bottom.iter().enumerate() {
+                a.corner[(c, d)] += k * wc * wd;
+            }
+        }
+    }
+}
+
+/// One cubic spring (pad or ballast): Δ = lᵀu, extra force K₃Δ³ over its linear part.
+#[derive(Debug, Clone, PartialEq)]
+struct Cubic {
+    loc: Location,
+    k3: f64,
+    /// Its first banded row: it is solved when that row is active.
+    row: usize,
+}
+
+impl Cubic {
+    /// Acts on the solved unknowns: its rows are active, or it stands on the
+    /// bridge (whose modes are always solved).
+    fn active(&self, rows: &Range<usize>) -> bool {
+        rows.contains(&self.row) || !self.loc.bottom.is_empty()
+    }
+}
+
+/// Committed state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackState {
+    pub step: u64,
+    pub u: Vec<f64>,
+    pub v: Vec<f64>,
+    pub a: Vec<f64>,
+    /// Wheel states the step was solved for.
+    pub wheels: Vec<WheelState>,
+    pub forces: Vec<f64>,
+}
+
+/// The track-bridge model and its committed state.
+pub struct TrackBridge {
+    n: usize,
+    m: usize,
+    coeffs: NewmarkCoeffs,
+    /// a0·M + a1·C + K of the linear parts (unfactored).
+    j_lin: BorderedSpd,
+    k_lin: BorderedSpd,
+    mass: BorderedSpd,
+    damp: BorderedSpd,
+    cubic: Vec<Cubic>,
+    pub bridge: Option<BridgeModes>,
+    pub profile: Profile,
+    /// Rail nodes (m); empty without track.
+    node_x: Vec<f64>,
+    element: Option<Element>,
+    dof_w: Vec<usize>,
+    dof_t: Vec<usize>,
+    /// n_c · C_H (N/m^1.5)
+    hertz: f64,
+    /// Wheel reference heights: wheel position = y0 + w_w (m).
+    y0: Vec<f64>,
+    newton_max: usize,
+    newton_tol: f64,
+    /// Use the wheels' reported step compliance (coupling.wheel_compliance).
+    use_compliance: bool,
+    /// Moving window: rail within this distance of the outermost wheels is
+    /// solved, the rest held at rest (run.moving_window); None: all of it.
+    window_margin_m: Option<f64>,
+    midspan: Vec<f64>,
+    pub committed: TrackState,
+    pending: Option<TrackState>,
+    /// (step, factorised iteration matrix, rhs of the committed state); the
+    /// matrix's active rows are the step's window.
+    cache: Option<(u64, BorderedCholesky, Vec<f64>, Vec<f64>)>,
+    /// Storage for a refreshed tangent (its contents never outlive a solve).
+    refresh_storage: Option<BorderedSpd>,
+    in_contact: Vec<bool>,
+    pub contact_loss_events: u64,
+    pub newton_iterations_max: usize,
+    /// Solves and Newton iterations so far (for benchmarks).
+    pub solves: u64,
+    pub newton_iterations_total: u64,
+}
+
+/// The scenario's irregularity profile over the modelled rail (with the
+/// fade-in ramp at the start): what the wheels roll over.
+pub fn irregularity_profile(s: &Scenario) -> Profile {
+    let (x_start, x_end) = s.rail_extent_m();
+    Profile::generate(
+        s.track.irregularity,
+        &s.track.psd,
+        s.track.seed,
+        x_start - 1.0,
+        x_end + 1.0,
+    )
+    .with_ramp(s.front_axle_start_m(), s.track.psd.ramp_m)
+}
+
+impl TrackBridge {
+    pub fn dofs(&self) -> (usize, usize) {
+        (self.n, self.m)
+    }
+
+    pub fn rail_nodes(&self) -> &[f64] {
+        &self.node_x
+    }
+
+    /// Where the running surface under x is: the rail (track present), the
+    /// bridge beam (no track, on the bridge) or rigid ground.
+    pub fn location(&self, x: f64) -> Result<Location, TrackError> {
+        if let Some(el) = &self.element {
+            let x0 = self.node_x[0];
+            let last = self.node_x.len() - 1;
+            let s = (x - x0) / el.l;
+            if !(0.0..=last as f64).contains(&s) {
+                return Err(TrackError::OffRail {
+                    x_m: x,
+                    start_m: x0,
+                    end_m: self.node_x[last],
+                });
+            }
+            let k = (s.floor() as usize).min(last - 1);
+            let xi = s - k as f64;
+            let nsh = el.shape(xi);
+            return Ok(Location {
+                top: vec![
+                    (self.dof_w[k], nsh[0]),
+                    (self.dof_t[k], nsh[1]),
+                    (self.dof_w[k + 1], nsh[2]),
+                    (self.dof_t[k + 1], nsh[3]),
+                ],
+                bottom: vec![],
+            });
+        }
+        Ok(Location {
+            top: vec![],
+            bottom: self
+                .bridge
+                .as_ref()
+                .map(|b| b.deflections(x))
+                .unwrap_or_default(),
+        })
+    }
+
+    /// Rail-surface deflection at x of the committed state (m).
+    pub fn surface_deflection(&self, x: f64) -> Result<f64, TrackError> {
+        let loc = self.location(x)?;
+        let (t, b) = self.committed.u.split_at(self.n);
+        Ok(loc.value(t, b))
+    }
+}

@@ -1,0 +1,294 @@
+//! One Newmark step of the track-bridge: the committed state's right-hand
+//! side, the iteration matrix, modified Newton with a refreshed tangent on
+//! the contacts and cubic springs, and the commit.
+
+use super::{Location, TrackBridge, TrackState, NEWTON_REFRESH};
+use crate::TrackError;
+use railcosim_coupling::{TrackReport, WheelState};
+use railcosim_dynamics::{BorderedCholesky, BorderedSpd};
+use std::ops::Range;
+
+impl TrackBridge {
+    /// Cubic spring forces (added to `ft`, `fb`) and tangents, of the springs
+    /// acting on the solved rows `rows`.
+    pub(super) fn add_cubic(
+        &self,
+        u: &[f64],
+        ft: &mut [f64],
+        fb: &mut [f64],
+        tan: Option<&mut BorderedSpd>,
+        rows: &Range<usize>,
+    ) {
+        let (t, b) = u.split_at(self.n);
+        let mut tan = tan;
+        for c in self.cubic.iter().filter(|c| c.active(rows)) {
+            let d = c.loc.value(t, b);
+            c.loc.add(c.k3 * d * d * d, ft, fb);
+            if let Some(a) = tan.as_deref_mut() {
+                c.loc.add_outer(3.0 * c.k3 * d * d, a);
+            }
+        }
+    }
+
+    /// Newmark right-hand side of the committed state:
+    /// M(a0 u + a2 v + a3 a) + C(a1 u + a4 v + a5 a), exact on `rows`.
+    pub(super) fn committed_rhs(&self, rows: &Range<usize>) -> (Vec<f64>, Vec<f64>) {
+        let (n, m) = (self.n, self.m);
+        let c = &self.coeffs;
+        let st = &self.committed;
+        // The products read the rows within a half-bandwidth of the window,
+        // the border rows and the modes.
+        let hw = self.j_lin.band.half_bandwidth();
+        let near = rows.start.saturating_sub(hw)..(rows.end + hw).min(n);
+        let (mut xm, mut xc) = (vec![0.0; n + m], vec![0.0; n + m]);
+        for i in near.chain(self.j_lin.border_rows()).chain(n..n + m) {
+            xm[i] = c.a0 * st.u[i] + c.a2 * st.v[i] + c.a3 * st.a[i];
+            xc[i] = c.a1 * st.u[i] + c.a4 * st.v[i] + c.a5 * st.a[i];
+        }
+        let (mut rt, mut rb) = (vec![0.0; n], vec![0.0; m]);
+        self.mass
+            .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone());
+        self.damp
+            .mul_add_rows(&xc[..n], &xc[n..], &mut rt, &mut rb, rows.clone());
+        (rt, rb)
+    }
+
+    /// Iteration matrix of step n+1: the linear part, the cubic tangents at
+    /// the committed state and each wheel's contact tangent at the
+    /// compression of the step's first request (the committed surface under
+    /// the requested wheel).
+    pub(super) fn iteration_matrix(
+        &self,
+        a: BorderedSpd,
+        locs: &[Location],
+        wheels: &[WheelState],
+        rough: &[f64],
+        rows: &Range<usize>,
+    ) -> Result<BorderedCholesky, TrackError> {
+        self.tangent_at(a, &self.committed.u, locs, wheels, rough, true, rows)
+    }
+
+    /// The tangent at iterate `u`: cubic springs and contacts at their
+    /// deformation there. With `floor`, a wheel out of contact still gets a
+    /// tenth of its static contact stiffness, so that a returning contact
+    /// converges (the residual is always the exact one).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn tangent_at(
+        &self,
+        mut a: BorderedSpd,
+        u: &[f64],
+        locs: &[Location],
+        wheels: &[WheelState],
+        rough: &[f64],
+        floor: bool,
+        rows: &Range<usize>,
+    ) -> Result<BorderedCholesky, TrackError> {
+        a.copy_active_from(&self.j_lin, rows.clone());
+        let (mut dt, mut db) = (vec![0.0; self.n], vec![0.0; self.m]);
+        self.add_cubic(u, &mut dt, &mut db, Some(&mut a), rows);
+        let (t, b) = u.split_at(self.n);
+        for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
+            if w.prescribed_force_n.is_some() {
+                continue;
+            }
+            let (_, k) = self.wheel_contact(j, w, l.value(t, b), rough[j])?;
+            let k_min = if floor {
+                0.15 * self.hertz * (self.committed.forces[j].max(1.0) / self.hertz).powf(1.0 / 3.0)
+            } else {
+                0.0
+            };
+            l.add_outer(k.max(k_min), &mut a);
+        }
+        a.factor().map_err(TrackError::Solver)
+    }
+
+    /// Solve step n+1 for these wheel states; returns the contact forces (N).
+    /// Does not commit.
+    pub fn solve(&mut self, wheels: &[WheelState]) -> Result<Vec<f64>, TrackError> {
+        let (n, m) = (self.n, self.m);
+        if wheels.len() != self.y0.len() {
+            return Err(TrackError::WheelCount {
+                expected: self.y0.len(),
+                got: wheels.len(),
+            });
+        }
+        for (j, w) in wheels.iter().enumerate() {
+            let bad = [w.x_m, w.w_m, w.v_ms, w.prescribed_force_n.unwrap_or(0.0)];
+            if let Some(v) = bad.iter().find(|v| !v.is_finite()) {
+                return Err(TrackError::NonFinite {
+                    wheel: j,
+                    value: *v,
+                });
+            }
+        }
+        let step = self.committed.step + 1;
+        let locs: Vec<Location> = wheels
+            .iter()
+            .map(|w| self.location(w.x_m))
+            .collect::<Result<_, _>>()?;
+        let rough: Vec<f64> = wheels.iter().map(|w| self.profile.at(w.x_m)).collect();
+        let need = !matches!(&self.cache, Some((s, ..)) if *s == step);
+        if need {
+            // The step's first request fixes its window (a later one's
+            // wheels are at the same x, give or take the vehicle's answer).
+            let rows = self.window(wheels);
+            // Reuse the last step's matrix storage: only the window is copied.
+            let storage = match self.cache.take() {
+                Some((_, a, ..)) => a.into_storage(),
+                None => self.j_lin.clone(),
+            };
+            let a = self.iteration_matrix(storage, &locs, wheels, &rough, &rows)?;
+            let (rt, rb) = self.committed_rhs(&rows);
+            self.cache = Some((step, a, rt, rb));
+        }
+        let (_, cached, rhs_t, rhs_b) = self.cache.as_ref().expect("just set");
+        let rows = cached.active();
+        // Modified Newton with the step's matrix; if it stalls (a contact
+        // opening or closing), refactor at the current iterate: full Newton.
+        let mut spare = self.refresh_storage.take();
+        let mut refreshed: Option<BorderedCholesky> = None;
+        // Start from the last solve of this step (a coupling iteration
+        // changes the wheels little), else from the constant-acceleration
+        // predictor.
+        let dt = self.coeffs.dt;
+        // Rows outside the window keep their committed displacement.
+        let mut u: Vec<f64> = match &self.pending {
+            Some(p) if p.step == step => p.u.clone(),
+            _ => {
+                let st = &self.committed;
+                let mut u = st.u.clone();
+                for i in self.solved(&rows) {
+                    u[i] = st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i];
+                }
+                u
+            }
+        };
+        let mut forces = vec![0.0; wheels.len()];
+        let mut iterations = 0;
+        loop {
+            iterations += 1;
+            let (mut rt, mut rb) = (rhs_t.clone(), rhs_b.clone());
+            let (t, b) = u.split_at(n);
+            for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
+                let f = match w.prescribed_force_n {
+                    Some(f) => f,
+                    None => self.wheel_contact(j, w, l.value(t, b), rough[j])?.0,
+                };
+                forces[j] = f;
+                l.add(f, &mut rt, &mut rb);
+            }
+            let (mut jt, mut jb) = (vec![0.0; n], vec![0.0; m]);
+            self.j_lin
+                .mul_add_rows(t, b, &mut jt, &mut jb, rows.clone());
+            self.add_cubic(&u, &mut jt, &mut jb, None, &rows);
+            // Only the window's rows are solved (the rest of rt is ignored).
+            for i in rows.clone() {
+                rt[i] -= jt[i];
+            }
+            for j in 0..m {
+                rb[j] -= jb[j];
+            }
+            refreshed
+                .as_ref()
+                .unwrap_or(cached)
+                .solve_in_place(&mut rt, &mut rb);
+            let mut inc: f64 = 0.0;
+            let mut umax: f64 = 0.0;
+            for i in rows.clone() {
+                u[i] += rt[i];
+                inc = inc.max(rt[i].abs());
+                umax = umax.max(u[i].abs());
+            }
+            // Modal coordinates are not lengths: measure them by their
+            // largest deflection on the bridge (≈ midspan).
+            for j in 0..m {
+                u[n + j] += rb[j];
+                let scale = self.midspan.get(j).copied().unwrap_or(1.0).abs().max(1e-12);
+                inc = inc.max((rb[j] * scale).abs());
+                umax = umax.max((u[n + j] * scale).abs());
+            }
+            if inc <= self.newton_tol * umax.max(1e-3) {
+                break;
+            }
+            if iterations >= self.newton_max {
+                return Err(TrackError::NotConverged { step, iterations });
+            }
+            if iterations % NEWTON_REFRESH == 0 {
+                let storage = match refreshed.take() {
+                    Some(f) => f.into_storage(),
+                    None => spare.take().unwrap_or_else(|| self.j_lin.clone()),
+                };
+                refreshed =
+                    Some(self.tangent_at(storage, &u, &locs, wheels, &rough, false, &rows)?);
+            }
+        }
+        self.refresh_storage = refreshed.map(BorderedCholesky::into_storage).or(spare);
+        // Forces at the converged displacement.
+        let (t, b) = u.split_at(n);
+        for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
+            forces[j] = match w.prescribed_force_n {
+                Some(f) => f,
+                None => self.wheel_contact(j, w, l.value(t, b), rough[j])?.0,
+            };
+        }
+        self.newton_iterations_max = self.newton_iterations_max.max(iterations);
+        self.solves += 1;
+        self.newton_iterations_total += iterations as u64;
+        let cf = &self.coeffs;
+        let st = &self.committed;
+        let mut a_new = vec![0.0; n + m];
+        let mut v_new = vec![0.0; n + m];
+        // Outside the window the rail is held at rest (v = a = 0).
+        for i in self.solved(&rows) {
+            let (v, acc) = cf.update(st.u[i], st.v[i], st.a[i], u[i]);
+            v_new[i] = v;
+            a_new[i] = acc;
+        }
+        self.pending = Some(TrackState {
+            step,
+            u,
+            v: v_new,
+            a: a_new,
+            wheels: wheels.to_vec(),
+            forces: forces.clone(),
+        });
+        Ok(forces)
+    }
+
+    /// Commit the last solve; report the bridge and the contacts.
+    pub fn commit(&mut self) -> Result<TrackReport, TrackError> {
+        let next = self.pending.take().ok_or(TrackError::NothingToCommit)?;
+        let n = self.n;
+        let mut out = 0;
+        for (j, f) in next.forces.iter().enumerate() {
+            let prescribed = next.wheels[j].prescribed_force_n.is_some();
+            let touching = prescribed || *f > 0.0;
+            if !touching {
+                out += 1;
+                if self.in_contact[j] {
+                    self.contact_loss_events += 1;
+                }
+            }
+            self.in_contact[j] = touching;
+        }
+        let mid = |v: &[f64]| {
+            self.midspan
+                .iter()
+                .zip(&v[n..])
+                .map(|(p, q)| p * q)
+                .sum::<f64>()
+        };
+        let report = TrackReport {
+            midspan_deflection_m: mid(&next.u),
+            midspan_acc_ms2: mid(&next.a),
+            irregularity_front_m: next
+                .wheels
+                .first()
+                .map(|w| self.profile.at(w.x_m))
+                .unwrap_or(0.0),
+            wheels_out_of_contact: out,
+        };
+        self.committed = next;
+        Ok(report)
+    }
+}
