@@ -202,10 +202,10 @@ fn conclusion(dir: &Path, id: &str) -> serde_json::Value {
 fn figures_and_conclusion_checks_come_from_the_runs() {
     let d = tmp("study");
     let out = d.to_string_lossy().into_owned();
-    // Fig. 2 against seed eq. 22 with MODEL.md's constants, computed here.
+    // Fig. 2 against seed eq. 22 with docs/MODEL.md's constants, computed here.
     ok(&["study", "fig2", "--out", &out, "--quiet"]);
     let t = std::fs::read_to_string(d.join("fig2.csv")).unwrap();
-    let (o1, o2) = (2.06e-2, 0.825); // MODEL.md §3
+    let (o1, o2) = (2.06e-2, 0.825); // docs/MODEL.md §3
     for l in t.lines().skip(1).step_by(50) {
         let c: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
         for (a, s) in [(2.39e-5, c[1]), (9.35e-6, c[2]), (1.5e-6, c[3])] {

@@ -60,7 +60,7 @@ enum Command {
     /// Berg rubber element: calibrated parameters, equivalent values, force-displacement loops.
     Rubber {
         #[command(flatten)]
-        scenario: ScenarioArgs,
+        scenario: railcosim_args::ScenarioFileArgs,
         /// Where the loops' CSV and plots go.
         #[arg(long, default_value = "logs")]
         out: String,

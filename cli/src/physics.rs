@@ -82,7 +82,7 @@ pub fn modes(args: &ScenarioArgs, json: bool) -> Result<(), CliError> {
     Ok(())
 }
 
-pub fn rubber(args: &ScenarioArgs, out: &str) -> Result<(), CliError> {
+pub fn rubber(args: &railcosim_args::ScenarioFileArgs, out: &str) -> Result<(), CliError> {
     let s = args.load()?;
     let dir = std::path::PathBuf::from(out);
     let reports =

@@ -21,30 +21,11 @@ pub fn write_json(path: &str, value: &impl serde::Serialize) -> Result<(), CliEr
 
 pub fn format_summary(s: &Scenario, r: &Summary) -> String {
     let mut o = String::new();
-    let _ = writeln!(o, "railcosim run: {}", s.name);
-    let _ = writeln!(
-        o,
-        "  vehicle {} x {} cars, {:.1} km/h, track {} class {}, bridge {}{}",
-        r.vehicle,
-        s.train.cars,
-        r.speed_kmh,
-        if s.track.present {
-            format!("{:?}", s.track.model).to_lowercase()
-        } else {
-            "absent".into()
-        },
-        s.track.irregularity.label(),
-        if s.bridge.rigid {
-            "rigid".to_string()
-        } else {
-            format!("{:?}", s.bridge.support).to_lowercase()
-        },
-        if s.bridge.support == railcosim_scenario::BridgeSupport::Elastic {
-            format!(" (γ_sup = {})", s.bridge.support_ratio)
-        } else {
-            String::new()
-        },
-    );
+    let _ = writeln!(o, "railcosim run: {}", r.run_description);
+    if s.name != r.run_description {
+        let _ = writeln!(o, "  from scenario: {}", s.name);
+    }
+    let _ = writeln!(o, "  model: {}", r.vehicle);
     let _ = writeln!(o, "  scenario digest {}", r.scenario_digest);
     let _ = writeln!(o, "  car  point    max acc (m/s²)   W_z    dominant (Hz)");
     for c in &r.cars {

@@ -32,18 +32,18 @@ pub struct RunArgs {
     pub run_id: Option<String>,
     /// Pin every node of the distributed run to this CPU core (taskset): in
     /// strict lock-step only one node computes at a time.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "in_process")]
     pub pin_core: Option<usize>,
     /// Split the train over this many built-in vehicle nodes (contiguous
     /// cars each, as even as possible); the summary is the same bits.
-    #[arg(long, default_value_t = 1, value_name = "N")]
+    #[arg(long, default_value_t = 1, value_name = "N", conflicts_with = "in_process")]
     pub vehicle_nodes: usize,
     /// Start this command (through `sh -c`) as the vehicle instead of the
     /// built-in vehicle node; repeat for several. `{run_id}`, `{connect}` and
     /// `{scenario}` in it are replaced (also given as RAILCOSIM_RUN_ID,
     /// RAILCOSIM_CONNECT, RAILCOSIM_SCENARIO); together the commands' vehicles
     /// must own every car once.
-    #[arg(long, value_name = "COMMAND")]
+    #[arg(long, value_name = "COMMAND", conflicts_with = "in_process")]
     pub vehicle_cmd: Vec<String>,
     /// Write the run's MCAP log here (default: logs/<run-id>.mcap).
     #[arg(long)]

@@ -22,6 +22,7 @@ use std::time::Duration;
 #[derive(Parser)]
 #[command(name = "rust-vehicle", about = "railcosim vehicle node template")]
 struct Args {
+    /// The run to join (the master's --run-id).
     #[arg(long)]
     run_id: String,
     /// The track-bridge node's endpoint, e.g. tcp/127.0.0.1:7447.

@@ -110,6 +110,25 @@ impl ScenarioArgs {
     }
 }
 
+/// Only a scenario file and `--set`: for commands that read the train's
+/// values and nothing of the run (flags that would do nothing are not offered).
+#[derive(Args, Clone, Debug, Default)]
+pub struct ScenarioFileArgs {
+    /// Scenario TOML file (default: the embedded seed case, scenarios/default.toml).
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Any scenario field, e.g. --set train.rubber_secondary.maxwell_tau_s=1e-3.
+    #[arg(long = "set", value_name = "FIELD=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl ScenarioFileArgs {
+    pub fn load(&self) -> Result<Scenario, CliError> {
+        Scenario::load(self.scenario.as_deref(), &self.set)
+            .map_err(|e| CliError::BadInput(e.into()))
+    }
+}
+
 /// An error with its exit code.
 #[derive(Debug)]
 pub enum CliError {

@@ -34,10 +34,13 @@ pub struct CarSummary {
     pub rear: Indicators,
 }
 
-/// The summary of a crossing; the keys of DESIGN.md "Command line", SI units.
+/// The summary of a crossing; the keys of docs/DESIGN.md "Command line", SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
+    /// The scenario's name (free text, as its file gives it).
     pub scenario_name: String,
+    /// The run that happened, from the resolved values (overrides included).
+    pub run_description: String,
     pub scenario_digest: String,
     pub vehicle: String,
     pub speed_kmh: f64,
@@ -190,6 +193,7 @@ impl Accumulator {
         let sim_time_s = self.steps as f64 * self.dt_s;
         Summary {
             scenario_name: s.name.clone(),
+            run_description: s.description(),
             scenario_digest: s.digest(),
             vehicle: vehicle.to_string(),
             speed_kmh: s.run.speed_kmh,

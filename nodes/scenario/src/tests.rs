@@ -17,14 +17,14 @@ fn default_is_the_papers_case() {
     let s = Scenario::default_scenario();
     assert_eq!(s.train.cars, 10);
     assert_eq!(s.train.model, VehicleKind::Sks300);
-    assert_eq!(s.train.suspension, 1);
+    assert_eq!(s.train.suspension, Suspension::Linear);
     assert_eq!(s.track.model, TrackModel::Linear);
     assert_eq!(s.track.irregularity, TrackClass::Class5);
     assert_eq!(s.bridge.support, BridgeSupport::SimplySupported);
     assert_eq!(s.run.speed_kmh, 300.0);
-    // MODEL.md §2: static wheelset load ≈ 134.8 kN.
+    // docs/MODEL.md §2: static wheelset load ≈ 134.8 kN.
     assert!((s.static_axle_load_n() - 134.8e3).abs() < 0.1e3);
-    // MODEL.md §3: linearised Hertz ≈ 1.25e9 N/m per wheel, two wheels per wheelset.
+    // docs/MODEL.md §3: linearised Hertz ≈ 1.25e9 N/m per wheel, two wheels per wheelset.
     let k = s.linear_contact_stiffness_n_per_m() / 2.0;
     assert!((k / 1.25e9 - 1.0).abs() < 0.01, "{k}");
 }
@@ -84,14 +84,15 @@ fn time_step_too_large_for_contact_is_refused() {
 
 #[test]
 fn several_issues_are_all_reported() {
-    let m = refused(&[
-        "train.cars=0",
-        "bridge.damping_ratio=2.0",
-        "train.suspension=4",
-    ]);
+    let m = refused(&["train.cars=0", "bridge.damping_ratio=2.0"]);
     assert!(m.contains("train.cars = 0"), "{m}");
     assert!(m.contains("bridge.damping_ratio = 2"), "{m}");
-    assert!(m.contains("train.suspension = 4"), "{m}");
+    // A suspension type is one of three by its type: refused as it is read.
+    let m = refused(&["train.suspension=4"]);
+    assert!(
+        m.contains("train.suspension = 4: allowed 1 (linear), 2 (rubber secondary), 3 (rubber primary)"),
+        "{m}"
+    );
 }
 
 #[test]

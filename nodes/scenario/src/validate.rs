@@ -98,13 +98,7 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
     let t = &s.train;
     c.count("train.cars", t.cars, 1, 64);
     c.positive("train.car_spacing_m", t.car_spacing_m, "m");
-    if ![1u8, 2, 3].contains(&t.suspension) {
-        c.refuse(
-            "train.suspension",
-            t.suspension,
-            "allowed 1 (linear), 2 (rubber secondary), 3 (rubber primary)",
-        );
-    }
+    // train.suspension is one of the three types by its type (Suspension).
     let car = &t.car;
     c.positive("train.car.body_mass_kg", car.body_mass_kg, "kg");
     c.positive(
@@ -368,7 +362,7 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
         c.refuse("run.dt_s", r.dt_s, "must be a finite number > 0 s");
     } else if c.issues.is_empty() {
         // The stiffest physics the integrator must follow is a wheelset on its
-        // Hertz contact (MODEL.md §3, ~190 Hz for the SKS300): ask for at least
+        // Hertz contact (docs/MODEL.md §3, ~190 Hz for the SKS300): ask for at least
         // 10 steps per period, where average-acceleration Newmark's period
         // error is (ωΔt)²/12 ≈ 3%.
         let f_c = s.contact_frequency_hz();

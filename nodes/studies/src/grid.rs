@@ -43,10 +43,10 @@ pub const ALIASES: &[(&str, &str, bool)] = &[
     ("suspension", "train.suspension", false),
     ("cars", "train.cars", false),
     ("seed", "track.seed", false),
-    // γ_sup = K_ref/K_E-S (MODEL.md §4); 0 = simply supported.
+    // γ_sup = K_ref/K_E-S (docs/MODEL.md §4); 0 = simply supported.
     ("gamma_sup", "bridge.support_ratio", false),
     ("support_ratio", "bridge.support_ratio", false),
-    // β_D, β_S: secondary damping and stiffness over the SKS300's (MODEL.md §7).
+    // β_D, β_S: secondary damping and stiffness over the SKS300's (docs/MODEL.md §7).
     ("beta_d", "train.car.secondary_damping_ns_per_m", true),
     ("beta_s", "train.car.secondary_stiffness_n_per_m", true),
     // ξ_B: ballast stiffness over the seed's (linear track).

@@ -1,4 +1,4 @@
-//! Ride-comfort indicators (seed §4, eqs. 27-28; MODEL.md §6): Sperling's
+//! Ride-comfort indicators (seed §4, eqs. 27-28; docs/MODEL.md §6): Sperling's
 //! vertical filter and comfort index W_z, maximum acceleration and the
 //! dominant frequency of the car-body acceleration, fed sample by sample and
 //! summarised at the end (FFT with rustfft).

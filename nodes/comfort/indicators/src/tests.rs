@@ -10,7 +10,7 @@ fn sine(amp: f64, f: f64, fs: f64, seconds: f64) -> Vec<f64> {
 
 #[test]
 fn sperling_filter_values_of_model_md() {
-    // MODEL.md §6: H(1) = 0.4891, H(5) = 0.8128, peak 0.8138 at 5.17 Hz (4 digits quoted).
+    // docs/MODEL.md §6: H(1) = 0.4891, H(5) = 0.8128, peak 0.8138 at 5.17 Hz (4 digits quoted).
     assert!(
         (sperling_weight(1.0) - 0.4891).abs() < 5e-5,
         "{}",
@@ -36,7 +36,7 @@ fn sperling_filter_values_of_model_md() {
 
 #[test]
 fn one_hertz_sine_gives_the_quoted_index() {
-    // MODEL.md §6: 0.1 m/s² at 1 Hz → a_w = 0.03459 m/s², W_z = 1.611.
+    // docs/MODEL.md §6: 0.1 m/s² at 1 Hz → a_w = 0.03459 m/s², W_z = 1.611.
     // An integer number of periods makes the FFT exact (no leakage).
     let x = sine(0.1, 1.0, 500.0, 20.0);
     let aw = weighted_rms(&x, 500.0);

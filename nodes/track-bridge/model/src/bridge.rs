@@ -1,5 +1,5 @@
 //! The bridge as a Timoshenko beam in modal coordinates (seed eqs. 16-17,
-//! 26 and its Appendix; MODEL.md §4).
+//! 26 and its Appendix; docs/MODEL.md §4).
 //!
 //! Simply supported: sine modes with the exact Timoshenko frequencies.
 //! Elastically supported: the two rigid-body modes and the exact flexural

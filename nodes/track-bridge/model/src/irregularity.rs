@@ -1,4 +1,4 @@
-//! Random vertical track irregularity from the PSD of seed eq. 22 (MODEL.md §3).
+//! Random vertical track irregularity from the PSD of seed eq. 22 (docs/MODEL.md §3).
 //!
 //! Spectral representation (Au, Wang & Cheung 2002):
 //! r(x) = Σ_k sqrt(4·S(Ω_k)·ΔΩ)·cos(Ω_k·x − θ_k), θ_k uniform in [0, 2π) from

@@ -1,4 +1,4 @@
-//! Track and bridge physics (MODEL.md §1, §3-§5): a UIC60 rail pair lumped
+//! Track and bridge physics (docs/MODEL.md §1, §3-§5): a UIC60 rail pair lumped
 //! into one Timoshenko beam on discrete pads, sleepers and ballast (linear or
 //! cubic), on rigid ground off the bridge and on the bridge's modes over it;
 //! the bridge as a Timoshenko beam, simply or elastically supported; random

@@ -17,7 +17,7 @@ fn simply_supported_bridge_frequencies() {
     let b = &s.bridge;
     let f_t = timoshenko_ss_omega(&b.section, b.length_m, 1) / (2.0 * PI);
     let f_e = euler_ss_omega(&b.section, b.length_m, 1) / (2.0 * PI);
-    // MODEL.md §4: 4.70 Hz Timoshenko, 4.88 Hz Euler-Bernoulli.
+    // docs/MODEL.md §4: 4.70 Hz Timoshenko, 4.88 Hz Euler-Bernoulli.
     assert!((f_t - 4.70).abs() < 0.005, "{f_t}");
     assert!((f_e - 4.88).abs() < 0.005, "{f_e}");
     // Euler-Bernoulli limit: shear stiffness ×1e6 and rotary inertia ×1e-4 (E×1e4, I×1e-4 keep EI).
@@ -148,7 +148,7 @@ fn fryba_daf(alpha: f64, terms: usize) -> f64 {
 
 #[test]
 fn moving_force_on_the_bridge_matches_fryba() {
-    // MODEL.md §8 (Fryba): 1.065 at α = 0.2, 1.705 at 0.5, 1.732 at 0.62.
+    // docs/MODEL.md §8 (Fryba): 1.065 at α = 0.2, 1.705 at 0.5, 1.732 at 0.62.
     for (alpha, quoted) in [(0.2, 1.065), (0.5, 1.705), (0.62, 1.732)] {
         let series = fryba_daf(alpha, 40);
         assert!(
@@ -337,7 +337,7 @@ fn static_rail_deflection_matches_beam_on_elastic_foundation() {
 fn irregularity_rms_and_spectrum() {
     let s = scenario(&[]);
     let p = &s.track.psd;
-    // MODEL.md §3: class 4 ≈ 12.3 mm, 5 ≈ 7.7 mm, 6 ≈ 3.1 mm (factor 4, 0.03-30 m).
+    // docs/MODEL.md §3: class 4 ≈ 12.3 mm, 5 ≈ 7.7 mm, 6 ≈ 3.1 mm (factor 4, 0.03-30 m).
     for (class, quoted) in [
         (TrackClass::Class4, 12.3e-3),
         (TrackClass::Class5, 7.7e-3),

@@ -1,5 +1,5 @@
 //! Vehicle models: the 10-DOF Shinkansen 300 carriage and a train of them
-//! (MODEL.md §2, seed eqs. 1-10), with linear or Berg-rubber suspensions;
+//! (docs/MODEL.md §2, seed eqs. 1-10), with linear or Berg-rubber suspensions;
 //! and two simple models for validation and swapping: moving constant forces
 //! and one sprung mass per axle.
 //!

@@ -1,5 +1,5 @@
 //! Natural frequencies and mode shapes of one car on a rigid rail (wheelsets
-//! on their linearised Hertz springs, MODEL.md §3), with the suspension at
+//! on their linearised Hertz springs, docs/MODEL.md §3), with the suspension at
 //! its type-1 (equivalent linear) values.
 
 use crate::sks300::Car;
@@ -125,7 +125,48 @@ pub fn vehicle_modes(s: &Scenario) -> Vec<Mode> {
     }
 }
 
+/// Modes whose frequencies agree to this (relative) are one degenerate
+/// frequency: any combination of their shapes is a mode too, so naming each
+/// one's phase pattern would be arbitrary.
+const DEGENERATE: f64 = 1e-6;
+
 fn modes_from(
+    m: &DMatrix<f64>,
+    und: Vec<(f64, DVector<f64>)>,
+    dmp: Vec<(f64, f64, f64)>,
+    describe: impl Fn(&DVector<f64>, &DMatrix<f64>) -> String,
+) -> Vec<Mode> {
+    let mut modes = modes_of(m, und, dmp, describe);
+    let mut i = 0;
+    while i < modes.len() {
+        let f = modes[i].freq_hz;
+        let n = modes[i..]
+            .iter()
+            .take_while(|x| (x.freq_hz / f - 1.0).abs() < DEGENERATE)
+            .count();
+        if n > 1 {
+            // The mode's kind without the phase pattern (the part before ", "
+            // or " (").
+            let d = &modes[i].description;
+            let kind = d
+                .split([',', '('])
+                .next()
+                .unwrap_or(d)
+                .trim()
+                .to_string();
+            for (k, x) in modes[i..i + n].iter_mut().enumerate() {
+                x.description = format!(
+                    "{kind}, {} of {n} at one frequency (degenerate: any combination of them is a mode)",
+                    k + 1
+                );
+            }
+        }
+        i += n;
+    }
+    modes
+}
+
+fn modes_of(
     m: &DMatrix<f64>,
     und: Vec<(f64, DVector<f64>)>,
     dmp: Vec<(f64, f64, f64)>,

@@ -13,7 +13,7 @@ use railcosim_coupling::{CarAcceleration, WheelState};
 use railcosim_dynamics::{
     step_nonlinear, Internal, Kinematics, LinearNewmark, Newmark, NewtonSettings, NonlinearSystem,
 };
-use railcosim_scenario::{CarRange, Scenario};
+use railcosim_scenario::{CarRange, Scenario, Suspension};
 
 pub const DOF: usize = 10;
 
@@ -67,7 +67,7 @@ impl Car {
             m[(i, i)] = *d;
         }
         let grid = &s.train.rubber_calibration;
-        let secondary = if s.train.suspension == 2 {
+        let secondary = if s.train.suspension == Suspension::RubberSecondary {
             let cal = calibrate(
                 &s.train.rubber_secondary,
                 grid,
@@ -85,7 +85,7 @@ impl Car {
                 c: c.secondary_damping_ns_per_m,
             }
         };
-        let primary = if s.train.suspension == 3 {
+        let primary = if s.train.suspension == Suspension::RubberPrimary {
             let cal = calibrate(
                 &s.train.rubber_primary,
                 grid,
@@ -157,7 +157,7 @@ impl Car {
     /// linear) value: what the modal analysis uses.
     pub fn equivalent_linear(s: &Scenario) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
         let mut lin = s.clone();
-        lin.train.suspension = 1;
+        lin.train.suspension = Suspension::Linear;
         let car = Car::new(&lin).expect("type 1 needs no calibration");
         (car.mass, car.k_lin, car.c_lin)
     }

@@ -23,7 +23,7 @@ fn body_bounce_and_pitch_match_closed_form() {
     let f_bounce = (2.0 * k / c.body_mass_kg).sqrt() / (2.0 * PI);
     let f_pitch =
         (2.0 * k * c.half_bogie_distance_m.powi(2) / c.body_pitch_inertia_kgm2).sqrt() / (2.0 * PI);
-    // MODEL.md §2 quotes ≈ 0.72 and ≈ 0.90 Hz.
+    // docs/MODEL.md §2 quotes ≈ 0.72 and ≈ 0.90 Hz.
     assert!((f_bounce - 0.72).abs() < 0.01, "{f_bounce}");
     assert!((f_pitch - 0.90).abs() < 0.01, "{f_pitch}");
     let modes = modes::vehicle_modes(&s);
@@ -50,7 +50,7 @@ fn body_bounce_and_pitch_match_closed_form() {
         pitch.freq_hz
     );
     assert!(bounce.freq_hz < pitch.freq_hz);
-    // Damped pitch ≈ 0.87 Hz (MODEL.md §2).
+    // Damped pitch ≈ 0.87 Hz (docs/MODEL.md §2).
     let fd = pitch.damped_freq_hz.unwrap();
     assert!((fd - 0.87).abs() < 0.02, "{fd}");
     // Bogie and wheelset modes are far above the body modes (bogie pitch:
