@@ -36,7 +36,12 @@ pub struct RunArgs {
     pub pin_core: Option<usize>,
     /// Split the train over this many built-in vehicle nodes (contiguous
     /// cars each, as even as possible); the summary is the same bits.
-    #[arg(long, default_value_t = 1, value_name = "N", conflicts_with = "in_process")]
+    #[arg(
+        long,
+        default_value_t = 1,
+        value_name = "N",
+        conflicts_with = "in_process"
+    )]
     pub vehicle_nodes: usize,
     /// Start this command (through `sh -c`) as the vehicle instead of the
     /// built-in vehicle node; repeat for several. `{run_id}`, `{connect}` and

@@ -9,6 +9,7 @@
 //! version, a truncated or oversized payload and non-finite numbers, with an
 //! error that names what is wrong.
 
+pub mod json_shapes;
 pub mod keys;
 pub mod logger_to_master;
 pub mod master_to_nodes;
@@ -68,10 +69,20 @@ fn config() -> impl bincode::config::Config {
 /// Every message: its name for errors, its version and its own checks.
 pub trait Message: Serialize + DeserializeOwned {
     const NAME: &'static str;
+    /// Its fields in wire order with their types (`name Type, …`): the MCAP
+    /// schema text and docs/protocol.md say the same (a test checks the
+    /// names against the serde fields).
+    const LAYOUT: &'static str;
     fn protocol(&self) -> u32;
     /// Finite numbers, consistent counts.
     fn check(&self) -> Result<(), WireError>;
 }
+
+/// The layout of the types the messages share, in the same notation as
+/// [`Message::LAYOUT`].
+pub const SHARED_LAYOUT: &str = "StepHeader { protocol u32, step u64, iteration u32 }; \
+Wheel { x_m f64, w_m f64, v_ms f64, prescribed_force_n Option<f64>, assumed_force_n f64, \
+compliance_m_per_n f64 }; CarAcc { centre_ms2 f64, front_ms2 f64, rear_ms2 f64 }";
 
 /// Header of every per-step message: who, which step, which iteration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -13,6 +13,7 @@ pub struct Welcome {
 
 impl Message for Welcome {
     const NAME: &'static str = "Welcome";
+    const LAYOUT: &'static str = "protocol u32, accepted bool, reason String";
     fn protocol(&self) -> u32 {
         self.protocol
     }
@@ -31,6 +32,7 @@ pub struct Advance {
 
 impl Message for Advance {
     const NAME: &'static str = "Advance";
+    const LAYOUT: &'static str = "header StepHeader, contact_forces_n Vec<f64>";
     fn protocol(&self) -> u32 {
         self.header.protocol
     }
@@ -50,6 +52,7 @@ pub struct Commit {
 
 impl Message for Commit {
     const NAME: &'static str = "Commit";
+    const LAYOUT: &'static str = "header StepHeader";
     fn protocol(&self) -> u32 {
         self.header.protocol
     }

@@ -157,3 +157,88 @@ fn peek_header_reads_the_first_sixteen_bytes() {
     assert_eq!(peek_header(&encode(&w)), Some(w.header));
     assert_eq!(peek_header(&[1, 2, 3]), None);
 }
+
+/// The field names of a `name Type, …` layout, sorted.
+fn layout_names(layout: &str) -> Vec<String> {
+    let mut v: Vec<String> = layout
+        .split(", ")
+        .map(|f| f.split(' ').next().unwrap().to_string())
+        .collect();
+    v.sort();
+    v
+}
+
+fn serde_names<T: serde::Serialize>(m: &T) -> Vec<String> {
+    // serde_json sorts an object's keys.
+    serde_json::to_value(m)
+        .unwrap()
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect()
+}
+
+#[test]
+fn each_layout_names_the_fields_of_its_type() {
+    use super::to_monitor::{End, Step};
+    let w = wheels();
+    let h = StepHeader::new(1, 1);
+    let step = Step {
+        header: h,
+        t_s: 0.0,
+        cars: w.cars.clone(),
+        midspan_deflection_m: 0.0,
+        midspan_acc_ms2: 0.0,
+        contact_forces_n: vec![],
+        coupling_residual: 0.0,
+        front_x_m: 0.0,
+        front_irregularity_m: 0.0,
+    };
+    let end = End {
+        protocol: PROTOCOL_VERSION,
+        ok: true,
+        steps: 1,
+        reason: String::new(),
+        summary_json: String::new(),
+    };
+    let hello = Hello {
+        protocol: PROTOCOL_VERSION,
+        scenario_digest: String::new(),
+        model: String::new(),
+        first_car: 1,
+        cars: 1,
+        wheelsets: 4,
+        static_forces_n: vec![],
+        initial_wheels: vec![],
+    };
+    let adv = Advance {
+        header: h,
+        contact_forces_n: vec![],
+    };
+    let checks = [
+        (Wheels::LAYOUT, serde_names(&w)),
+        (Step::LAYOUT, serde_names(&step)),
+        (End::LAYOUT, serde_names(&end)),
+        (Hello::LAYOUT, serde_names(&hello)),
+        (Advance::LAYOUT, serde_names(&adv)),
+        (Commit::LAYOUT, serde_names(&Commit { header: h })),
+        (Welcome::LAYOUT, serde_names(&Welcome::accept())),
+    ];
+    for (layout, names) in checks {
+        assert_eq!(layout_names(layout), names, "{layout}");
+    }
+    // The shared types too.
+    for (ty, names) in [
+        ("StepHeader", serde_names(&h)),
+        ("Wheel", serde_names(&w.wheels[0])),
+        ("CarAcc", serde_names(&w.cars[0])),
+    ] {
+        let inner = SHARED_LAYOUT
+            .split("; ")
+            .find(|t| t.starts_with(&format!("{ty} ")))
+            .unwrap();
+        let fields = inner.split_once("{ ").unwrap().1.trim_end_matches(" }");
+        assert_eq!(layout_names(fields), names, "{ty}");
+    }
+}

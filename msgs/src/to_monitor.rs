@@ -22,6 +22,7 @@ pub struct Step {
 
 impl Message for Step {
     const NAME: &'static str = "Step";
+    const LAYOUT: &'static str = "header StepHeader, t_s f64, cars Vec<CarAcc>, midspan_deflection_m f64, midspan_acc_ms2 f64, contact_forces_n Vec<f64>, coupling_residual f64, front_x_m f64, front_irregularity_m f64";
     fn protocol(&self) -> u32 {
         self.header.protocol
     }
@@ -63,6 +64,8 @@ pub struct End {
 
 impl Message for End {
     const NAME: &'static str = "End";
+    const LAYOUT: &'static str =
+        "protocol u32, ok bool, steps u64, reason String, summary_json String";
     fn protocol(&self) -> u32 {
         self.protocol
     }

@@ -24,6 +24,7 @@ pub struct Hello {
 
 impl Message for Hello {
     const NAME: &'static str = "Hello";
+    const LAYOUT: &'static str = "protocol u32, scenario_digest String, model String, first_car u32, cars u32, wheelsets u32, static_forces_n Vec<f64>, initial_wheels Vec<Wheel>";
     fn protocol(&self) -> u32 {
         self.protocol
     }
@@ -95,6 +96,7 @@ pub struct Wheels {
 
 impl Message for Wheels {
     const NAME: &'static str = "Wheels";
+    const LAYOUT: &'static str = "header StepHeader, wheels Vec<Wheel>, cars Vec<CarAcc>";
     fn protocol(&self) -> u32 {
         self.header.protocol
     }

@@ -90,7 +90,9 @@ fn several_issues_are_all_reported() {
     // A suspension type is one of three by its type: refused as it is read.
     let m = refused(&["train.suspension=4"]);
     assert!(
-        m.contains("train.suspension = 4: allowed 1 (linear), 2 (rubber secondary), 3 (rubber primary)"),
+        m.contains(
+            "train.suspension = 4: allowed 1 (linear), 2 (rubber secondary), 3 (rubber primary)"
+        ),
         "{m}"
     );
 }

@@ -81,23 +81,26 @@ pub fn message_type(topic: &str) -> &'static str {
 }
 
 fn layout(ty: &str) -> String {
+    use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
+    use railcosim_msgs::to_monitor::{End, Step};
+    use railcosim_msgs::vehicle_to_master::{Hello, Wheels};
+    use railcosim_msgs::Message;
     let body = match ty {
-        "Hello" => "protocol u32, scenario_digest String, model String, first_car u32, cars u32, wheelsets u32, static_forces_n Vec<f64>, initial_wheels Vec<Wheel>",
-        "Welcome" => "protocol u32, accepted bool, reason String",
-        "Advance" => "header StepHeader, contact_forces_n Vec<f64>",
-        "Wheels" => "header StepHeader, wheels Vec<Wheel>, cars Vec<CarAcc>",
-        "Commit" => "header StepHeader",
-        "Step" => "header StepHeader, t_s f64, cars Vec<CarAcc>, midspan_deflection_m f64, midspan_acc_ms2 f64, contact_forces_n Vec<f64>, coupling_residual f64, front_x_m f64, front_irregularity_m f64",
-        "End" => "protocol u32, ok bool, steps u64, reason String, summary_json String",
+        "Hello" => Hello::LAYOUT,
+        "Welcome" => Welcome::LAYOUT,
+        "Advance" => Advance::LAYOUT,
+        "Wheels" => Wheels::LAYOUT,
+        "Commit" => Commit::LAYOUT,
+        "Step" => Step::LAYOUT,
+        "End" => End::LAYOUT,
         _ => "opaque bytes",
     };
     format!(
         "railcosim protocol {} (docs/protocol.md), bincode 2 fixed-width little-endian: \
-         {ty} {{ {body} }}; StepHeader {{ protocol u32, step u64, iteration u32 }}; \
-         Wheel {{ x_m f64, w_m f64, v_ms f64, prescribed_force_n Option<f64>, assumed_force_n f64, \
-         compliance_m_per_n f64 }}; CarAcc {{ centre_ms2 f64, front_ms2 f64, rear_ms2 f64 }}; \
+         {ty} {{ {body} }}; {}; \
          Vec = u64 count + items, String = u64 length + UTF-8, Option = u8 tag + value",
-        railcosim_msgs::PROTOCOL_VERSION
+        railcosim_msgs::PROTOCOL_VERSION,
+        railcosim_msgs::SHARED_LAYOUT
     )
 }
 

@@ -148,12 +148,7 @@ fn modes_from(
             // The mode's kind without the phase pattern (the part before ", "
             // or " (").
             let d = &modes[i].description;
-            let kind = d
-                .split([',', '('])
-                .next()
-                .unwrap_or(d)
-                .trim()
-                .to_string();
+            let kind = d.split([',', '(']).next().unwrap_or(d).trim().to_string();
             for (k, x) in modes[i..i + n].iter_mut().enumerate() {
                 x.description = format!(
                     "{kind}, {} of {n} at one frequency (degenerate: any combination of them is a mode)",

@@ -63,9 +63,8 @@ fn run(a: Args) -> Result<(), CliError> {
         sa.vehicle = Some(m.clone());
     }
     let s = sa.load()?;
-    let cars =
-        CarRange::parse(&a.car_range, s.train.cars)
-            .map_err(|e| CliError::BadInput(anyhow!("--cars {e}")))?;
+    let cars = CarRange::parse(&a.car_range, s.train.cars)
+        .map_err(|e| CliError::BadInput(anyhow!("--cars {e}")))?;
     let mut vehicle = railcosim_vehicle::build_cars(&s, cars)
         .map_err(|e| CliError::BadInput(anyhow!("vehicle: {e}")))?;
     let mut id = VehicleIdentity::new(
