@@ -286,6 +286,63 @@ fn missing_cars_are_named_when_the_handshake_times_out() {
     );
     drop(t);
     // The vehicle is still waiting; stop it by ending the run.
+    end_run(&bus);
+    let e = v.join().unwrap().unwrap_err().to_string();
+    assert_eq!(e, "the run stopped: test over");
+}
+
+/// A vehicle that says hello until welcomed, then answers every advance
+/// with `answer(advance)` (None: stays silent), until `advances` were seen;
+/// then it stays (alive, silent) until the run's end.
+fn fake_vehicle(
+    bus: &MemoryBus,
+    s: &Scenario,
+    advances: usize,
+    answer: impl Fn(&railcosim_msgs::master_to_vehicle::Advance) -> Option<Vec<u8>> + Send + 'static,
+) -> std::thread::JoinHandle<()> {
+    use railcosim_msgs::master_to_vehicle::Advance;
+    let t = bus.session();
+    let s = s.clone();
+    std::thread::spawn(move || {
+        let vehicle = railcosim_vehicle::build(&s).unwrap();
+        let id = VehicleIdentity::new("cars-1-1", 1, s.digest());
+        let inbox = t.subscribe(&keys::to_vehicle("mem", "cars-1-1")).unwrap();
+        let end = t.subscribe(&keys::end("mem")).unwrap();
+        let _token = t
+            .token(&keys::alive("mem", &keys::vehicle_node("cars-1-1")))
+            .unwrap();
+        let hello = t
+            .publisher(&keys::vehicle_hello("mem", "cars-1-1"))
+            .unwrap();
+        let wheels = t.publisher(&keys::wheels("mem", "cars-1-1")).unwrap();
+        let bytes = encode(&wire::hello_of(&id, vehicle.as_ref()));
+        loop {
+            hello.put(bytes.clone()).unwrap();
+            let m = inbox.recv_timeout(Duration::from_millis(100)).unwrap();
+            if m.is_some_and(|m| m.suffix() == "welcome") {
+                break;
+            }
+        }
+        let mut seen = 0;
+        while seen < advances {
+            let Some(m) = inbox.recv_timeout(Duration::from_secs(20)).unwrap() else {
+                return;
+            };
+            if m.suffix() != "advance" {
+                continue;
+            }
+            seen += 1;
+            let adv: Advance = railcosim_msgs::decode(&m.payload).unwrap();
+            if let Some(a) = answer(&adv) {
+                wheels.put(a).unwrap();
+            }
+        }
+        let _ = end.recv_timeout(Duration::from_secs(20));
+    })
+}
+
+/// End the run on `bus` (what the master's End would tell the others).
+fn end_run(bus: &MemoryBus) {
     let end = bus.session().publisher(&keys::end("mem")).unwrap();
     end.put(encode(&railcosim_msgs::to_monitor::End {
         protocol: PROTOCOL_VERSION,
@@ -295,6 +352,80 @@ fn missing_cars_are_named_when_the_handshake_times_out() {
         summary_json: String::new(),
     }))
     .unwrap();
-    let e = v.join().unwrap().unwrap_err().to_string();
-    assert_eq!(e, "the run stopped: test over");
+}
+
+/// A well-formed answer to `adv` with one wheel's position set to `x`.
+fn answer_with_x(adv: &railcosim_msgs::master_to_vehicle::Advance, x: f64) -> Vec<u8> {
+    use railcosim_msgs::vehicle_to_master::{CarAcc, Wheels};
+    let w = Wheel {
+        x_m: x,
+        w_m: 0.0,
+        v_ms: 0.0,
+        prescribed_force_n: None,
+        assumed_force_n: 1.0,
+        compliance_m_per_n: 0.0,
+    };
+    let c = CarAcc {
+        centre_ms2: 0.0,
+        front_ms2: 0.0,
+        rear_ms2: 0.0,
+    };
+    // The wheel count of a one-car train; a NaN is written as the bytes of
+    // one (encode checks nothing, decode refuses it).
+    encode(&Wheels {
+        header: adv.header,
+        wheels: vec![w; 4],
+        cars: vec![c],
+    })
+}
+
+#[test]
+fn an_answer_to_its_own_request_with_a_nan_stops_the_run_at_once() {
+    let s = short(1, &[]);
+    let bus = MemoryBus::new();
+    let v = fake_vehicle(&bus, &s, 1, |adv| Some(answer_with_x(adv, f64::NAN)));
+    let e = master_run(&bus, &s).unwrap_err().to_string();
+    end_run(&bus);
+    v.join().unwrap();
+    assert!(
+        e.contains("vehicle cars-1-1 (vehicle sks300, cars 1-1): answered step 1, iteration 1 wrongly: Wheels: wheels[0].x_m is not finite (NaN)"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_silent_vehicle_is_named_when_its_answer_does_not_come() {
+    let s = short(1, &[]);
+    let bus = MemoryBus::new();
+    // Stale and stray answers are ignored while the wait goes on; then silence.
+    let v = fake_vehicle(&bus, &s, 1, |adv| {
+        let mut stale = adv.clone();
+        stale.header.iteration += 7;
+        let mut a = answer_with_x(&stale, 0.0);
+        a.extend(answer_with_x(adv, 0.0)); // trailing bytes: refused, reported
+        Some(a)
+    });
+    let t = bus.session();
+    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
+    let _token = t.token(&keys::alive("mem", "track-bridge")).unwrap();
+    let mut admission = Admission::new(1, s.digest());
+    let mut vs = master::handshake(
+        &t,
+        "mem",
+        &mut admission,
+        hellos.as_ref(),
+        Duration::from_secs(20),
+        Duration::from_millis(500),
+        false,
+    )
+    .unwrap();
+    let forces = vs[0].static_contact_forces();
+    let e = vs[0].advance(&forces).unwrap_err().to_string();
+    end_run(&bus);
+    v.join().unwrap();
+    assert!(
+        e.starts_with("vehicle cars-1-1 (vehicle sks300, cars 1-1): no answer to step 1, iteration 1 within 0.5 s (last refused message: Wheels: "),
+        "{e}"
+    );
+    assert!(e.contains("bytes after the message"), "{e}");
 }
