@@ -15,11 +15,10 @@ pub use railcosim_protocol::{Transport, TransportError};
 pub use scenario_query::{fetch_scenario, serve_scenario, ScenarioQueryable};
 
 use railcosim_msgs::keys;
-use railcosim_protocol::transport::{Inlet, Outlet, Sample, SampleKind, Token};
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, TryRecvError};
-use std::sync::Mutex;
+use railcosim_protocol::transport::{ChannelInlet, Inlet, Outlet, Sample, SampleKind, Token};
+use std::sync::mpsc::channel;
 use std::time::Duration;
-use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
 
@@ -136,36 +135,6 @@ impl Outlet for ZOutlet {
     }
 }
 
-/// Samples arrive on Zenoh's thread and queue here unbounded: a receiver
-/// that falls behind never blocks the publishers.
-struct ZInlet {
-    what: String,
-    rx: Mutex<Receiver<Sample>>,
-    _sub: Subscriber<()>,
-}
-
-impl Inlet for ZInlet {
-    fn recv_timeout(&self, timeout: Duration) -> Result<Option<Sample>, TransportError> {
-        match self
-            .rx
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .recv_timeout(timeout)
-        {
-            Ok(s) => Ok(Some(s)),
-            Err(RecvTimeoutError::Timeout) => Ok(None),
-            Err(RecvTimeoutError::Disconnected) => Err(TransportError::Closed(self.what.clone())),
-        }
-    }
-    fn try_recv(&self) -> Result<Option<Sample>, TransportError> {
-        match self.rx.lock().unwrap_or_else(|p| p.into_inner()).try_recv() {
-            Ok(s) => Ok(Some(s)),
-            Err(TryRecvError::Empty) => Ok(None),
-            Err(TryRecvError::Disconnected) => Err(TransportError::Closed(self.what.clone())),
-        }
-    }
-}
-
 struct ZToken(#[allow(dead_code)] zenoh::liveliness::LivelinessToken);
 impl Token for ZToken {}
 
@@ -204,11 +173,13 @@ impl Transport for ZenohTransport {
             })
             .wait()
             .map_err(zt)?;
-        Ok(Box::new(ZInlet {
-            what: key_expr.to_string(),
-            rx: Mutex::new(rx),
-            _sub: sub,
-        }))
+        // Samples arrive on Zenoh's thread and queue unbounded: a receiver
+        // that falls behind never blocks the publishers.
+        Ok(Box::new(ChannelInlet::new(
+            key_expr,
+            rx,
+            Some(Box::new(sub)),
+        )))
     }
     fn token(&self, key: &str) -> Result<Box<dyn Token>, TransportError> {
         let t = self
@@ -231,11 +202,11 @@ impl Transport for ZenohTransport {
             })
             .wait()
             .map_err(zt)?;
-        Ok(Box::new(ZInlet {
-            what: format!("liveliness {key_expr}"),
-            rx: Mutex::new(rx),
-            _sub: sub,
-        }))
+        Ok(Box::new(ChannelInlet::new(
+            format!("liveliness {key_expr}"),
+            rx,
+            Some(Box::new(sub)),
+        )))
     }
 }
 

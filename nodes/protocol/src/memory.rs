@@ -3,11 +3,10 @@
 //! channels. For unit tests of the protocol without a network.
 
 use crate::transport::{
-    key_matches, Inlet, Outlet, Sample, SampleKind, Token, Transport, TransportError,
+    key_matches, ChannelInlet, Inlet, Outlet, Sample, SampleKind, Token, Transport, TransportError,
 };
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender, TryRecvError};
+use std::sync::mpsc::{channel, Sender};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 #[derive(Default)]
 struct Hub {
@@ -73,33 +72,6 @@ impl Outlet for MemOutlet {
     }
 }
 
-struct MemInlet {
-    what: String,
-    rx: Mutex<Receiver<Sample>>,
-}
-
-impl Inlet for MemInlet {
-    fn recv_timeout(&self, timeout: Duration) -> Result<Option<Sample>, TransportError> {
-        match self
-            .rx
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .recv_timeout(timeout)
-        {
-            Ok(s) => Ok(Some(s)),
-            Err(RecvTimeoutError::Timeout) => Ok(None),
-            Err(RecvTimeoutError::Disconnected) => Err(TransportError::Closed(self.what.clone())),
-        }
-    }
-    fn try_recv(&self) -> Result<Option<Sample>, TransportError> {
-        match self.rx.lock().unwrap_or_else(|p| p.into_inner()).try_recv() {
-            Ok(s) => Ok(Some(s)),
-            Err(TryRecvError::Empty) => Ok(None),
-            Err(TryRecvError::Disconnected) => Err(TransportError::Closed(self.what.clone())),
-        }
-    }
-}
-
 struct MemToken {
     id: u64,
     hub: Arc<Mutex<Hub>>,
@@ -132,10 +104,7 @@ impl Transport for MemorySession {
     fn subscribe(&self, key_expr: &str) -> Result<Box<dyn Inlet>, TransportError> {
         let (tx, rx) = channel();
         lock(&self.hub).subs.push((key_expr.to_string(), tx));
-        Ok(Box::new(MemInlet {
-            what: key_expr.to_string(),
-            rx: Mutex::new(rx),
-        }))
+        Ok(Box::new(ChannelInlet::new(key_expr, rx, None)))
     }
     fn token(&self, key: &str) -> Result<Box<dyn Token>, TransportError> {
         let mut h = lock(&self.hub);
@@ -164,9 +133,10 @@ impl Transport for MemorySession {
             });
         }
         h.watchers.push((key_expr.to_string(), tx));
-        Ok(Box::new(MemInlet {
-            what: format!("liveliness {key_expr}"),
-            rx: Mutex::new(rx),
-        }))
+        Ok(Box::new(ChannelInlet::new(
+            format!("liveliness {key_expr}"),
+            rx,
+            None,
+        )))
     }
 }

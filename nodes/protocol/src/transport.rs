@@ -6,6 +6,8 @@
 //! Key expressions are Zenoh's: chunks separated by `/`, `*` matches one
 //! chunk, `**` any number of chunks (zero included).
 
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TryRecvError};
+use std::sync::Mutex;
 use std::time::Duration;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -59,6 +61,47 @@ pub trait Inlet: Send {
     fn recv_timeout(&self, timeout: Duration) -> Result<Option<Sample>, TransportError>;
     /// The next sample if one is waiting.
     fn try_recv(&self) -> Result<Option<Sample>, TransportError>;
+}
+
+/// An [`Inlet`] on a channel that a transport's receive side fills (Zenoh's
+/// callback thread, the in-memory hub); `keep` is held as long as the inlet
+/// (a subscriber whose drop would undeclare it).
+pub struct ChannelInlet {
+    what: String,
+    rx: Mutex<Receiver<Sample>>,
+    _keep: Option<Box<dyn Send>>,
+}
+
+impl ChannelInlet {
+    pub fn new(what: impl Into<String>, rx: Receiver<Sample>, keep: Option<Box<dyn Send>>) -> Self {
+        ChannelInlet {
+            what: what.into(),
+            rx: Mutex::new(rx),
+            _keep: keep,
+        }
+    }
+
+    fn rx(&self) -> std::sync::MutexGuard<'_, Receiver<Sample>> {
+        // A panicking reader must not poison the others' view.
+        self.rx.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+impl Inlet for ChannelInlet {
+    fn recv_timeout(&self, timeout: Duration) -> Result<Option<Sample>, TransportError> {
+        match self.rx().recv_timeout(timeout) {
+            Ok(s) => Ok(Some(s)),
+            Err(RecvTimeoutError::Timeout) => Ok(None),
+            Err(RecvTimeoutError::Disconnected) => Err(TransportError::Closed(self.what.clone())),
+        }
+    }
+    fn try_recv(&self) -> Result<Option<Sample>, TransportError> {
+        match self.rx().try_recv() {
+            Ok(s) => Ok(Some(s)),
+            Err(TryRecvError::Empty) => Ok(None),
+            Err(TryRecvError::Disconnected) => Err(TransportError::Closed(self.what.clone())),
+        }
+    }
 }
 
 /// Held while a node is alive; dropping it tells the others it is gone.
