@@ -299,39 +299,35 @@ fn the_handshake_checks_the_cars_cover_the_train_once() {
     assert!(err.contains("each car must be owned once"), "{err}");
 
     // Car 2 of a 2-car train has no vehicle: the master names it and stops.
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let ep = format!("tcp/127.0.0.1:{port}");
     let dir = PathBuf::from(BIN).parent().unwrap().to_path_buf();
-    let master = Command::new(dir.join("track-bridge-node"))
-        .args([
-            "--run-id",
-            "gap",
-            "--listen",
-            &ep,
-            "--startup-timeout-s",
-            "3",
-        ])
-        .args(["--cars", "2", "--set", "run.approach_m=5"])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let vehicle = Command::new(dir.join("vehicle-node"))
-        .args(["--run-id", "gap", "--connect", &ep, "--cars", "1-1"])
-        .args(["--train-cars", "2", "--set", "run.approach_m=5"])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let m = master.wait_with_output().unwrap();
-    let vo = vehicle.wait_with_output().unwrap();
-    let me = text(&m.stderr);
-    assert_eq!(m.status.code(), Some(1), "{me}");
+    let mut mc = Command::new(dir.join("track-bridge-node"));
+    mc.args([
+        "--run-id",
+        "gap",
+        "--listen",
+        "tcp/127.0.0.1:0",
+        "--startup-timeout-s",
+        "3",
+    ])
+    .args(["--cars", "2", "--set", "run.approach_m=5"]);
+    let master = common::Proc::spawn(mc);
+    let mut vc = Command::new(dir.join("vehicle-node"));
+    vc.args([
+        "--run-id",
+        "gap",
+        "--connect",
+        &master.endpoint(),
+        "--cars",
+        "1-1",
+    ])
+    .args(["--train-cars", "2", "--set", "run.approach_m=5"]);
+    let vehicle = common::Proc::spawn(vc);
+    let (ms, me) = master.finish();
+    let (vs, _) = vehicle.finish();
+    assert_eq!(ms.code(), Some(1), "{me}");
     assert!(
         me.contains("vehicle nodes for cars 2 of the 2-car train"),
         "{me}"
     );
-    assert_eq!(vo.status.code(), Some(1), "the vehicle hears the end");
+    assert_eq!(vs.code(), Some(1), "the vehicle hears the end");
 }
