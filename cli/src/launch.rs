@@ -17,10 +17,21 @@ use std::time::{Duration, Instant};
 /// How long the master may take to report the port it listens on.
 const LISTEN_TIMEOUT: Duration = Duration::from_secs(30);
 
+/// Steps between the master's progress reports when the user asked for none
+/// (they drive this process's progress bar).
+const BAR_EVERY: u64 = 64;
+
 /// Forward the master's stderr to ours, line by line, and hand over the
 /// endpoint it reports listening on (it listens on port 0: the kernel picks
-/// a free port, so no one probes for one and races to bind it).
-fn watch_master(stderr: ChildStderr) -> mpsc::Receiver<String> {
+/// a free port, so no one probes for one and races to bind it). Its step
+/// reports drive our progress bar (the master's own would not show: its
+/// stderr is a pipe); they are printed only when the user asked for them
+/// (`--report-every`, `print_every`).
+fn watch_master(
+    stderr: ChildStderr,
+    mut bar: railcosim_args::Progress,
+    print_every: u64,
+) -> mpsc::Receiver<String> {
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
         let mut tx = Some(tx);
@@ -32,8 +43,20 @@ fn watch_master(stderr: ChildStderr) -> mpsc::Receiver<String> {
                 }
                 continue;
             }
+            if let Some(step) = line
+                .strip_prefix("track-bridge-node: step ")
+                .and_then(|r| r.split(' ').next())
+                .and_then(|n| n.parse::<u64>().ok())
+            {
+                bar.update_to(step);
+                if print_every > 0 && step.is_multiple_of(print_every) {
+                    eprintln!("{line}");
+                }
+                continue;
+            }
             eprintln!("{line}");
         }
+        bar.finish();
     });
     rx
 }
@@ -110,12 +133,12 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
     if let Some(c) = &a.csv {
         master_args.extend(["--csv".to_string(), c.clone()]);
     }
-    if !a.quiet {
-        master_args.push("--progress".into());
-    }
-    if a.report_every > 0 {
-        master_args.extend(["--report-every".to_string(), a.report_every.to_string()]);
-    }
+    let report = if a.report_every > 0 {
+        a.report_every
+    } else {
+        BAR_EVERY
+    };
+    master_args.extend(["--report-every".to_string(), report.to_string()]);
     // Everything that can be refused is checked before the first process starts.
     let ranges = split_train(s.train.cars, a.vehicle_nodes)?;
     let mut bins = std::collections::BTreeMap::new();
@@ -149,7 +172,11 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
         .stderr(Stdio::piped())
         .spawn()
         .map_err(|e| CliError::Failed(anyhow!("starting track-bridge-node: {e}")))?;
-    let listening = watch_master(master.stderr.take().expect("piped stderr"));
+    let listening = watch_master(
+        master.stderr.take().expect("piped stderr"),
+        railcosim_args::Progress::new(s.run_steps(), a.quiet),
+        a.report_every,
+    );
     let mut nodes: Vec<Node> = vec![Node {
         name: "track-bridge-node".into(),
         child: master,

@@ -259,6 +259,11 @@ impl Progress {
         if !step.is_multiple_of(64) {
             return;
         }
+        self.update_to(step);
+    }
+
+    /// Show `step` (the caller decides how often).
+    pub fn update_to(&mut self, step: u64) {
         if !self.shown && !self.quiet && self.start.elapsed().as_secs_f64() > 1.0 {
             self.bar
                 .set_draw_target(indicatif::ProgressDrawTarget::stderr());
