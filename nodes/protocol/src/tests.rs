@@ -159,7 +159,7 @@ fn master_run(bus: &MemoryBus, s: &Scenario) -> Result<railcosim_run::Summary, P
         hellos.as_ref(),
         Duration::from_secs(20),
         Duration::from_secs(20),
-        false,
+        true,
     )?;
     let vehicles: Vec<Box<dyn VehicleParticipant>> = vehicles
         .into_iter()
@@ -182,6 +182,10 @@ fn a_split_train_over_the_transport_gives_the_in_process_bits() {
     for extra in [&[][..], &["train.suspension=3"][..]] {
         let s = short(3, extra);
         let bus = MemoryBus::new();
+        // What a logger hears: the master's relay, and (to check it) the wheels themselves.
+        let ear = bus.session();
+        let relayed = ear.subscribe("railcosim/mem/relay/**").unwrap();
+        let sent = ear.subscribe("railcosim/mem/vehicle_to_master/**").unwrap();
         let vs = [
             spawn_vehicle(&bus, &s, CarRange { first: 1, last: 1 }),
             spawn_vehicle(&bus, &s, CarRange { first: 2, last: 3 }),
@@ -195,6 +199,28 @@ fn a_split_train_over_the_transport_gives_the_in_process_bits() {
             .summary;
         assert!(remote.steps > 100);
         assert_eq!(remote.deterministic(), local.deterministic(), "{extra:?}");
+        // The relay carries each vehicle's first hello and every wheels
+        // message it used, byte for byte, in order (nothing is stale here).
+        let drain = |i: &dyn crate::Inlet| {
+            let mut v = Vec::new();
+            while let Some(m) = i.try_recv().unwrap() {
+                v.push(m);
+            }
+            v
+        };
+        let (relayed, sent) = (drain(relayed.as_ref()), drain(sent.as_ref()));
+        for vid in ["cars-1-1", "cars-2-3"] {
+            let of = |v: &[crate::Sample], kind: &str| -> Vec<Vec<u8>> {
+                v.iter()
+                    .filter(|m| m.key.ends_with(&format!("vehicle_to_master/{vid}/{kind}")))
+                    .map(|m| m.payload.clone())
+                    .collect()
+            };
+            let wheels = of(&sent, "wheels");
+            assert!(wheels.len() as u64 >= remote.steps);
+            assert_eq!(of(&relayed, "wheels"), wheels, "{vid}");
+            assert_eq!(of(&relayed, "hello")[..], of(&sent, "hello")[..1], "{vid}");
+        }
     }
 }
 
