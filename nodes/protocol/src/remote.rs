@@ -30,6 +30,10 @@ pub struct RemoteVehicle {
     predicted_cars: Vec<CarAcceleration>,
     /// Relays every accepted wheels message to the logger, byte for byte.
     relay: Option<Box<dyn Outlet>>,
+    /// Its liveliness token went away. (Lost means a token seen to go, not
+    /// one not seen yet: a watcher's history may arrive after the first
+    /// advance, which must not read as a loss.)
+    lost: bool,
 }
 
 impl RemoteVehicle {
@@ -69,6 +73,7 @@ impl RemoteVehicle {
             pending: None,
             predicted_cars: Vec::new(),
             relay,
+            lost: false,
         })
     }
 
@@ -94,7 +99,8 @@ impl RemoteVehicle {
         let t0 = Instant::now();
         let node = keys::vehicle_node(&self.vid);
         loop {
-            if !self.presence.is_alive(&node) {
+            self.lost |= self.presence.poll().contains(&node);
+            if self.lost {
                 return Err(self.fail(format!(
                     "lost (its liveliness token went away) at step {}, iteration {}",
                     header.step, header.iteration

@@ -324,6 +324,7 @@ fn fake_vehicle(
     bus: &MemoryBus,
     s: &Scenario,
     advances: usize,
+    token_late: bool,
     answer: impl Fn(&railcosim_msgs::master_to_vehicle::Advance) -> Option<Vec<u8>> + Send + 'static,
 ) -> std::thread::JoinHandle<()> {
     use railcosim_msgs::master_to_vehicle::Advance;
@@ -334,9 +335,8 @@ fn fake_vehicle(
         let id = VehicleIdentity::new("cars-1-1", 1, s.digest());
         let inbox = t.subscribe(&keys::to_vehicle("mem", "cars-1-1")).unwrap();
         let end = t.subscribe(&keys::end("mem")).unwrap();
-        let _token = t
-            .token(&keys::alive("mem", &keys::vehicle_node("cars-1-1")))
-            .unwrap();
+        let token_key = keys::alive("mem", &keys::vehicle_node("cars-1-1"));
+        let mut token = (!token_late).then(|| t.token(&token_key).unwrap());
         let hello = t
             .publisher(&keys::vehicle_hello("mem", "cars-1-1"))
             .unwrap();
@@ -349,6 +349,9 @@ fn fake_vehicle(
                 break;
             }
         }
+        // A token the master's watcher sees only after the handshake (as
+        // Zenoh may deliver a liveliness history late).
+        token.get_or_insert_with(|| t.token(&token_key).unwrap());
         let mut seen = 0;
         while seen < advances {
             let Some(m) = inbox.recv_timeout(Duration::from_secs(20)).unwrap() else {
@@ -409,7 +412,7 @@ fn answer_with_x(adv: &railcosim_msgs::master_to_vehicle::Advance, x: f64) -> Ve
 fn an_answer_to_its_own_request_with_a_nan_stops_the_run_at_once() {
     let s = short(1, &[]);
     let bus = MemoryBus::new();
-    let v = fake_vehicle(&bus, &s, 1, |adv| Some(answer_with_x(adv, f64::NAN)));
+    let v = fake_vehicle(&bus, &s, 1, false, |adv| Some(answer_with_x(adv, f64::NAN)));
     let e = master_run(&bus, &s).unwrap_err().to_string();
     end_run(&bus);
     v.join().unwrap();
@@ -424,7 +427,7 @@ fn a_silent_vehicle_is_named_when_its_answer_does_not_come() {
     let s = short(1, &[]);
     let bus = MemoryBus::new();
     // Stale and stray answers are ignored while the wait goes on; then silence.
-    let v = fake_vehicle(&bus, &s, 1, |adv| {
+    let v = fake_vehicle(&bus, &s, 1, false, |adv| {
         let mut stale = adv.clone();
         stale.header.iteration += 7;
         let mut a = answer_with_x(&stale, 0.0);
@@ -454,4 +457,33 @@ fn a_silent_vehicle_is_named_when_its_answer_does_not_come() {
         "{e}"
     );
     assert!(e.contains("bytes after the message"), "{e}");
+}
+
+#[test]
+fn a_token_seen_late_is_not_a_lost_vehicle() {
+    // The vehicle's liveliness token reaches the master's watcher after the
+    // handshake: the first advance must wait for the answer, not report the
+    // vehicle lost (the start-up race of a busy machine).
+    let s = short(1, &[]);
+    let bus = MemoryBus::new();
+    let v = fake_vehicle(&bus, &s, 1, true, |adv| Some(answer_with_x(adv, 0.0)));
+    let t = bus.session();
+    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
+    let _token = t.token(&keys::alive("mem", "track-bridge")).unwrap();
+    let mut admission = Admission::new(1, s.digest());
+    let mut vs = master::handshake(
+        &t,
+        "mem",
+        &mut admission,
+        hellos.as_ref(),
+        Duration::from_secs(20),
+        Duration::from_secs(20),
+        false,
+    )
+    .unwrap();
+    let forces = vs[0].static_contact_forces();
+    let w = vs[0].advance(&forces).unwrap();
+    assert_eq!(w.len(), 4);
+    end_run(&bus);
+    v.join().unwrap();
 }
