@@ -422,6 +422,31 @@ fn an_answer_to_its_own_request_with_a_nan_stops_the_run_at_once() {
     );
 }
 
+/// Admit the one-car train's vehicle and ask it for step 1 (a vehicle
+/// answering within `step_timeout`).
+fn first_advance(
+    bus: &MemoryBus,
+    s: &Scenario,
+    step_timeout: Duration,
+) -> Result<Vec<railcosim_coupling::WheelState>, railcosim_coupling::ParticipantError> {
+    let t = bus.session();
+    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
+    let _token = t.token(&keys::alive("mem", "track-bridge")).unwrap();
+    let mut admission = Admission::new(1, s.digest());
+    let mut vs = master::handshake(
+        &t,
+        "mem",
+        &mut admission,
+        hellos.as_ref(),
+        Duration::from_secs(20),
+        step_timeout,
+        false,
+    )
+    .unwrap();
+    let forces = vs[0].static_contact_forces();
+    vs[0].advance(&forces)
+}
+
 #[test]
 fn a_silent_vehicle_is_named_when_its_answer_does_not_come() {
     let s = short(1, &[]);
@@ -434,22 +459,9 @@ fn a_silent_vehicle_is_named_when_its_answer_does_not_come() {
         a.extend(answer_with_x(adv, 0.0)); // trailing bytes: refused, reported
         Some(a)
     });
-    let t = bus.session();
-    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
-    let _token = t.token(&keys::alive("mem", "track-bridge")).unwrap();
-    let mut admission = Admission::new(1, s.digest());
-    let mut vs = master::handshake(
-        &t,
-        "mem",
-        &mut admission,
-        hellos.as_ref(),
-        Duration::from_secs(20),
-        Duration::from_millis(500),
-        false,
-    )
-    .unwrap();
-    let forces = vs[0].static_contact_forces();
-    let e = vs[0].advance(&forces).unwrap_err().to_string();
+    let e = first_advance(&bus, &s, Duration::from_millis(500))
+        .unwrap_err()
+        .to_string();
     end_run(&bus);
     v.join().unwrap();
     assert!(
@@ -467,22 +479,7 @@ fn a_token_seen_late_is_not_a_lost_vehicle() {
     let s = short(1, &[]);
     let bus = MemoryBus::new();
     let v = fake_vehicle(&bus, &s, 1, true, |adv| Some(answer_with_x(adv, 0.0)));
-    let t = bus.session();
-    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
-    let _token = t.token(&keys::alive("mem", "track-bridge")).unwrap();
-    let mut admission = Admission::new(1, s.digest());
-    let mut vs = master::handshake(
-        &t,
-        "mem",
-        &mut admission,
-        hellos.as_ref(),
-        Duration::from_secs(20),
-        Duration::from_secs(20),
-        false,
-    )
-    .unwrap();
-    let forces = vs[0].static_contact_forces();
-    let w = vs[0].advance(&forces).unwrap();
+    let w = first_advance(&bus, &s, Duration::from_secs(20)).unwrap();
     assert_eq!(w.len(), 4);
     end_run(&bus);
     v.join().unwrap();
