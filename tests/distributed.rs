@@ -272,6 +272,8 @@ fn handshake_refused(vehicle_extra: &[&str], expect: &str) {
     let id = format!("hs-{}", vehicle_extra.join("").replace(['.', '=', '-'], ""));
     let mut t = node_args(&id, "--listen", ANY_PORT);
     t.extend(short());
+    // The master refuses the vehicle and waits on for the train's cars.
+    t.extend(["--startup-timeout-s".into(), "3".into()]);
     let master = spawn("track-bridge-node", &t);
     let mut v = node_args(&id, "--connect", &master.endpoint());
     v.extend(for_vehicle(short()));

@@ -14,8 +14,10 @@ use std::time::{Duration, Instant};
 
 /// Wait for hellos (on `hellos`, subscribed to `keys::vehicle_hello_all`)
 /// until the vehicles' cars cover the train exactly once; welcome each that
-/// fits, refuse (and stop) on the first that does not. Returns the vehicles
-/// in train order.
+/// fits. One that does not is refused (told why, and reported) and the wait
+/// goes on: a stranger's hello must not end a run. Returns the vehicles in
+/// train order; at the timeout, the error names the cars nobody owns and the
+/// refusals.
 pub fn handshake(
     t: &dyn Transport,
     run_id: &str,
@@ -26,6 +28,7 @@ pub fn handshake(
     relay: bool,
 ) -> Result<Vec<RemoteVehicle>, ProtocolError> {
     let mut joined: Vec<RemoteVehicle> = Vec::new();
+    let mut refused: Vec<String> = Vec::new();
     let t0 = Instant::now();
     while !admission.complete() {
         let left = timeout.saturating_sub(t0.elapsed());
@@ -35,9 +38,13 @@ pub fn handshake(
                 .iter()
                 .map(|c| c.to_string())
                 .collect();
+            let also = match refused.as_slice() {
+                [] => String::new(),
+                r => format!(" (refused meanwhile: {})", r.join("; ")),
+            };
             return Err(ProtocolError::Timeout {
                 what: format!(
-                    "vehicle nodes for cars {} of the {}-car train",
+                    "vehicle nodes for cars {} of the {}-car train{also}",
                     missing.join(","),
                     admission.train_cars()
                 ),
@@ -53,9 +60,12 @@ pub fn handshake(
             Decision::Repeat => welcome.put(encode(&Welcome::accept()))?,
             Decision::Refuse { who, reason } => {
                 let _ = welcome.put(encode(&Welcome::refuse(reason.clone())));
-                // Let the refusal leave before the session closes.
-                std::thread::sleep(Duration::from_millis(100));
-                return Err(ProtocolError::Refused(format!("refused {who}: {reason}")));
+                let line = format!("refused {who}: {reason}");
+                eprintln!("track-bridge-node: {line}");
+                // Bounded: a flood of bad hellos must not grow the message.
+                if refused.len() < 8 && !refused.contains(&line) {
+                    refused.push(line);
+                }
             }
             Decision::Admit(hello) => {
                 let who = crate::wire::describe_vehicle(&vid, &hello);
@@ -81,9 +91,14 @@ pub fn wait_logger(
     let t0 = Instant::now();
     loop {
         if let Some(s) = done.recv_timeout(Duration::from_millis(100))? {
-            let d = LoggerDone::from_json(&s.payload).map_err(|e| {
-                ProtocolError::Refused(format!("malformed logger confirmation: {e}"))
-            })?;
+            let d = match LoggerDone::from_json(&s.payload) {
+                Ok(d) => d,
+                Err(e) => {
+                    // Not the logger's (or not well-formed): reported, and the wait goes on.
+                    eprintln!("track-bridge-node: refused a malformed logger confirmation: {e}");
+                    continue;
+                }
+            };
             if d.steps != steps {
                 return Err(ProtocolError::Refused(format!(
                     "the logger wrote {} steps of {steps}",

@@ -66,7 +66,10 @@ pub fn serve_vehicle(
 
     let n = vehicle.wheel_count();
     let mut committed_step = 0u64;
-    let mut predicted: Option<StepHeader> = None;
+    // The last advance answered, with its answer: a repeat of it is answered
+    // again without recomputing, an older one (a duplicate that arrives late)
+    // is refused, so the prediction a commit commits is always the latest.
+    let mut predicted: Option<(StepHeader, Vec<u8>)> = None;
     loop {
         if let Some(sample) = end.try_recv()? {
             match decode::<End>(&sample.payload) {
@@ -112,11 +115,26 @@ pub fn serve_vehicle(
                     );
                     continue;
                 }
+                match &predicted {
+                    Some((h, answer)) if *h == m.header => {
+                        wheels_pub.put(answer.clone())?;
+                        continue;
+                    }
+                    Some((h, _)) if h.iteration >= m.header.iteration => {
+                        eprintln!(
+                            "vehicle-node: refused a stale advance of step {}, iteration {} (answered iteration {})",
+                            m.header.step, m.header.iteration, h.iteration
+                        );
+                        continue;
+                    }
+                    _ => {}
+                }
                 let wheels = vehicle
                     .advance(&m.contact_forces_n)
                     .map_err(|e| ProtocolError::Model(e.to_string()))?;
-                predicted = Some(m.header);
-                wheels_pub.put(encode(&wheels_of(m.header, &wheels, vehicle)))?;
+                let answer = encode(&wheels_of(m.header, &wheels, vehicle));
+                wheels_pub.put(answer.clone())?;
+                predicted = Some((m.header, answer));
             }
             "commit" => {
                 let m: Commit = match decode(bytes) {
@@ -127,7 +145,7 @@ pub fn serve_vehicle(
                     }
                 };
                 if m.header.step != committed_step + 1
-                    || predicted.map(|p| p.step) != Some(m.header.step)
+                    || predicted.as_ref().map(|p| p.0.step) != Some(m.header.step)
                 {
                     eprintln!(
                         "vehicle-node: refused a commit of step {} (committed: {committed_step})",

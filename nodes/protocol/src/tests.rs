@@ -9,7 +9,7 @@ use crate::transport::Transport;
 use crate::{master, serve_vehicle, wire, ProtocolError, VehicleIdentity};
 use railcosim_coupling::VehicleParticipant;
 use railcosim_msgs::vehicle_to_master::{Hello, Wheel};
-use railcosim_msgs::{encode, keys, PROTOCOL_VERSION};
+use railcosim_msgs::{encode, keys, StepHeader, PROTOCOL_VERSION};
 use railcosim_scenario::{CarRange, Scenario};
 use std::time::Duration;
 
@@ -230,9 +230,25 @@ fn a_vehicle_with_another_scenario_is_refused_and_told_why() {
     let other = short(1, &["track.seed=99"]);
     let bus = MemoryBus::new();
     let v = spawn_vehicle(&bus, &other, CarRange { first: 1, last: 1 });
-    let e = master_run(&bus, &s).unwrap_err().to_string();
+    // The master refuses it, says why, and keeps waiting for the train's
+    // cars until its start-up timeout, which names both.
+    let t = bus.session();
+    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
+    let mut admission = Admission::new(1, s.digest());
+    let e = master::handshake(
+        &t,
+        "mem",
+        &mut admission,
+        hellos.as_ref(),
+        Duration::from_secs(1),
+        Duration::from_secs(1),
+        false,
+    )
+    .err()
+    .unwrap()
+    .to_string();
     assert!(
-        e.starts_with("refused vehicle cars-1-1 (vehicle sks300, cars 1-1): scenario digest"),
+        e.starts_with("timed out after 1 s waiting for vehicle nodes for cars 1 of the 1-car train (refused meanwhile: refused vehicle cars-1-1 (vehicle sks300, cars 1-1): scenario digest"),
         "{e}"
     );
     let e = v.join().unwrap().unwrap_err().to_string();
@@ -240,6 +256,116 @@ fn a_vehicle_with_another_scenario_is_refused_and_told_why() {
         e.starts_with("refused by the track-bridge node: scenario digest"),
         "{e}"
     );
+}
+
+#[test]
+fn a_strangers_hello_does_not_end_the_run() {
+    // Garbage, a wrong digest and an oversized hello arrive before the real
+    // vehicle: each is refused, and the run goes on to the in-process bits.
+    let s = short(1, &[]);
+    let bus = MemoryBus::new();
+    let stranger = bus.session();
+    let master = {
+        let bus = bus.clone();
+        let s = s.clone();
+        std::thread::spawn(move || master_run(&bus, &s))
+    };
+    // Once the master listens (its token is up), the stranger speaks first.
+    let mut live = crate::Presence::new(&stranger, "mem").unwrap();
+    live.wait_for("track-bridge", Duration::from_secs(20))
+        .unwrap();
+    let evil = stranger
+        .publisher(&keys::vehicle_hello("mem", "evil"))
+        .unwrap();
+    evil.put(vec![0x5a; 50]).unwrap();
+    evil.put(encode(&hello(1, 1, "0000000000000000"))).unwrap();
+    evil.put(
+        vec![2, 0, 0, 0]
+            .into_iter()
+            .chain(vec![0; 2 << 20])
+            .collect(),
+    )
+    .unwrap();
+    let v = spawn_vehicle(&bus, &s, CarRange { first: 1, last: 1 });
+    let remote = master.join().unwrap().unwrap();
+    v.join().unwrap().unwrap();
+    let local = railcosim_run::run_in_process(&s, false, &mut |_, _| {}, &|| 0.0)
+        .unwrap()
+        .summary;
+    assert_eq!(remote.deterministic(), local.deterministic());
+}
+
+#[test]
+fn a_late_duplicate_advance_is_not_answered_and_changes_nothing() {
+    use railcosim_msgs::master_to_vehicle::{Advance, Commit};
+    use railcosim_msgs::vehicle_to_master::Wheels;
+    let s = short(1, &[]);
+    let bus = MemoryBus::new();
+    let v = spawn_vehicle(&bus, &s, CarRange { first: 1, last: 1 });
+    let t = bus.session();
+    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
+    let wheels = t.subscribe(&keys::wheels("mem", "cars-1-1")).unwrap();
+    let _token = t.token(&keys::alive("mem", "track-bridge")).unwrap();
+    let mut admission = Admission::new(1, s.digest());
+    master::handshake(
+        &t,
+        "mem",
+        &mut admission,
+        hellos.as_ref(),
+        Duration::from_secs(20),
+        Duration::from_secs(20),
+        false,
+    )
+    .unwrap();
+    let adv = t.publisher(&keys::advance("mem", "cars-1-1")).unwrap();
+    let commit = t.publisher(&keys::commit("mem", "cars-1-1")).unwrap();
+    let answer = || {
+        let m = wheels
+            .recv_timeout(Duration::from_secs(20))
+            .unwrap()
+            .expect("an answer");
+        m.payload
+    };
+    let advance = |step: u64, iteration: u32, f: f64| {
+        encode(&Advance {
+            header: StepHeader::new(step, iteration),
+            contact_forces_n: vec![f; 4],
+        })
+    };
+    let (f1, f2) = (1.2e5, 1.4e5);
+    adv.put(advance(1, 1, f1)).unwrap();
+    answer();
+    adv.put(advance(1, 2, f2)).unwrap();
+    let second = answer();
+    // A late duplicate of iteration 1: refused, not answered; a repeat of
+    // iteration 2: its answer again, the same bytes.
+    adv.put(advance(1, 1, f1)).unwrap();
+    adv.put(advance(1, 2, f2)).unwrap();
+    assert_eq!(answer(), second);
+    assert!(wheels
+        .recv_timeout(Duration::from_millis(200))
+        .unwrap()
+        .is_none());
+    commit
+        .put(encode(&Commit {
+            header: StepHeader::new(1, 0),
+        }))
+        .unwrap();
+    // Step 2 starts from the commit of iteration 2's prediction.
+    adv.put(advance(2, 1, f2)).unwrap();
+    let got: Wheels = railcosim_msgs::decode(&answer()).unwrap();
+    let mut reference = railcosim_vehicle::build(&s).unwrap();
+    reference.advance(&[f1; 4]).unwrap();
+    reference.advance(&[f2; 4]).unwrap();
+    reference.commit().unwrap();
+    let want = reference.advance(&[f2; 4]).unwrap();
+    let bits = |x: f64| x.to_bits();
+    for (g, w) in got.wheels.iter().zip(&want) {
+        assert_eq!(bits(g.w_m), bits(w.w_m));
+        assert_eq!(bits(g.v_ms), bits(w.v_ms));
+    }
+    end_run(&bus);
+    let _ = v.join().unwrap();
 }
 
 #[test]
