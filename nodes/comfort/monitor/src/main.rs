@@ -34,6 +34,9 @@ struct Args {
     /// Write the final per-car indicators as JSON here (default: stdout).
     #[arg(long)]
     out: Option<String>,
+    /// Give up if the track-bridge node has not appeared within this (s).
+    #[arg(long, default_value_t = 30.0)]
+    startup_timeout_s: f64,
 }
 
 fn main() -> std::process::ExitCode {
@@ -56,8 +59,15 @@ fn run(a: Args) -> Result<(), CliError> {
             a.dt
         )));
     }
+    let startup = std::time::Duration::try_from_secs_f64(a.startup_timeout_s).map_err(|_| {
+        CliError::BadInput(anyhow!(
+            "--startup-timeout-s {}: must be a finite number of seconds >= 0",
+            a.startup_timeout_s
+        ))
+    })?;
     let run_id = a.bus.run_id.clone();
     let bus = a.bus.open("comfort-monitor")?;
+    let started = std::time::Instant::now();
     let steps = bus.subscribe(&keys::step(&run_id)).map_err(failed)?;
     let end = bus.subscribe(&keys::end(&run_id)).map_err(failed)?;
     let mut live = Presence::new(&bus, &run_id).map_err(failed)?;
@@ -119,6 +129,12 @@ fn run(a: Args) -> Result<(), CliError> {
             return Ok(());
         }
         master_seen |= live.is_alive("track-bridge");
+        if !master_seen && started.elapsed() > startup {
+            return Err(failed(anyhow!(
+                "timed out after {} s waiting for the track-bridge node to join",
+                startup.as_secs_f64()
+            )));
+        }
         if master_seen && !live.is_alive("track-bridge") {
             return Err(failed(anyhow!(
                 "track-bridge node lost (its liveliness token went away) after step {last}"

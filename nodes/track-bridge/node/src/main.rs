@@ -87,6 +87,8 @@ fn run(a: Args) -> Result<(), CliError> {
         .map_err(failed)?;
 
     let mut vehicle_nodes: Vec<String> = Vec::new();
+    // The last committed step: what a failed run's End reports.
+    let mut reached = 0u64;
     let result = (|| -> Result<railcosim_run::Outcome, CliError> {
         // The others first, so that a logger sees the handshake too.
         for node in &a.wait_for {
@@ -124,6 +126,7 @@ fn run(a: Args) -> Result<(), CliError> {
             vehicles,
             a.csv.is_some(),
             &mut |r, total| {
+                reached = r.step;
                 if publish_error.is_none() {
                     if let Err(e) = step_pub.put(encode(&step_message(r, dt))) {
                         publish_error = Some(e);
@@ -187,7 +190,7 @@ fn run(a: Args) -> Result<(), CliError> {
             let _ = end_pub.put(encode(&End {
                 protocol: PROTOCOL_VERSION,
                 ok: false,
-                steps: 0,
+                steps: reached,
                 reason: format!("{m:#}"),
                 summary_json: String::new(),
             }));
