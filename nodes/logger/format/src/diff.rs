@@ -212,7 +212,12 @@ pub fn compare_logs(a: &LogContents, b: &LogContents) -> Result<Comparison, LogE
             match (ga.get(i), gb.get(i)) {
                 (Some((ta, xa)), Some((tb, xb))) if ta == tb && xa == xb => continue,
                 (Some((ta, xa)), Some((tb, xb))) if ta == tb => {
-                    let (ja, jb) = (to_json(ta, xa, true), to_json(tb, xb, true));
+                    // The canonical bytes of an End are its JSON already.
+                    let json = |t: &str, x: &[u8]| match message_type(t) {
+                        "End" => serde_json::from_slice(x).unwrap_or_default(),
+                        _ => to_json(t, x, true),
+                    };
+                    let (ja, jb) = (json(ta, xa), json(tb, xb));
                     let iteration = railcosim_msgs::peek_header(xa)
                         .filter(|_| matches!(message_type(ta), "Advance" | "Wheels"))
                         .map(|h| h.iteration);
