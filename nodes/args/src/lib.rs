@@ -129,6 +129,16 @@ impl ScenarioFileArgs {
     }
 }
 
+/// A duration flag (`--flag S`, seconds) checked: finite and ≥ 0, or exit 2
+/// naming the flag and the value.
+pub fn seconds(flag: &str, s: f64) -> Result<std::time::Duration, CliError> {
+    std::time::Duration::try_from_secs_f64(s).map_err(|_| {
+        CliError::BadInput(anyhow::anyhow!(
+            "--{flag} {s}: must be a finite number of seconds >= 0"
+        ))
+    })
+}
+
 /// An error with its exit code.
 #[derive(Debug)]
 pub enum CliError {

@@ -145,22 +145,45 @@ fn spawn_vehicle(
     })
 }
 
-/// The master's part: handshake, then the coupling loop over the remote vehicles.
-fn master_run(bus: &MemoryBus, s: &Scenario) -> Result<railcosim_run::Summary, ProtocolError> {
+/// The master's handshake for the train of `s` on `bus`; its liveliness
+/// token (held by the caller as long as the master should seem alive).
+fn admit(
+    bus: &MemoryBus,
+    s: &Scenario,
+    startup: Duration,
+    step_timeout: Duration,
+    relay: bool,
+) -> (
+    Box<dyn crate::Token>,
+    Result<Vec<crate::RemoteVehicle>, ProtocolError>,
+) {
     let t = bus.session();
-    let hellos = t.subscribe(&keys::vehicle_hello_all("mem"))?;
-    let end = t.publisher(&keys::end("mem"))?;
-    let _token = t.token(&keys::alive("mem", "track-bridge"))?;
+    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
+    let token = t.token(&keys::alive("mem", "track-bridge")).unwrap();
     let mut admission = Admission::new(s.train.cars as u32, s.digest());
-    let vehicles = master::handshake(
+    let r = master::handshake(
         &t,
         "mem",
         &mut admission,
         hellos.as_ref(),
+        startup,
+        step_timeout,
+        relay,
+    );
+    (token, r)
+}
+
+/// The master's part: handshake, then the coupling loop over the remote vehicles.
+fn master_run(bus: &MemoryBus, s: &Scenario) -> Result<railcosim_run::Summary, ProtocolError> {
+    let end = bus.session().publisher(&keys::end("mem"))?;
+    let (_token, vehicles) = admit(
+        bus,
+        s,
         Duration::from_secs(20),
         Duration::from_secs(20),
         true,
-    )?;
+    );
+    let vehicles = vehicles?;
     let vehicles: Vec<Box<dyn VehicleParticipant>> = vehicles
         .into_iter()
         .map(|v| Box::new(v) as Box<dyn VehicleParticipant>)
@@ -232,21 +255,14 @@ fn a_vehicle_with_another_scenario_is_refused_and_told_why() {
     let v = spawn_vehicle(&bus, &other, CarRange { first: 1, last: 1 });
     // The master refuses it, says why, and keeps waiting for the train's
     // cars until its start-up timeout, which names both.
-    let t = bus.session();
-    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
-    let mut admission = Admission::new(1, s.digest());
-    let e = master::handshake(
-        &t,
-        "mem",
-        &mut admission,
-        hellos.as_ref(),
+    let (_token, r) = admit(
+        &bus,
+        &s,
         Duration::from_secs(1),
         Duration::from_secs(1),
         false,
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    );
+    let e = r.err().unwrap().to_string();
     assert!(
         e.starts_with("timed out after 1 s waiting for vehicle nodes for cars 1 of the 1-car train (refused meanwhile: refused vehicle cars-1-1 (vehicle sks300, cars 1-1): scenario digest"),
         "{e}"
@@ -303,20 +319,15 @@ fn a_late_duplicate_advance_is_not_answered_and_changes_nothing() {
     let bus = MemoryBus::new();
     let v = spawn_vehicle(&bus, &s, CarRange { first: 1, last: 1 });
     let t = bus.session();
-    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
     let wheels = t.subscribe(&keys::wheels("mem", "cars-1-1")).unwrap();
-    let _token = t.token(&keys::alive("mem", "track-bridge")).unwrap();
-    let mut admission = Admission::new(1, s.digest());
-    master::handshake(
-        &t,
-        "mem",
-        &mut admission,
-        hellos.as_ref(),
+    let (_token, vs) = admit(
+        &bus,
+        &s,
         Duration::from_secs(20),
         Duration::from_secs(20),
         false,
-    )
-    .unwrap();
+    );
+    vs.unwrap();
     let adv = t.publisher(&keys::advance("mem", "cars-1-1")).unwrap();
     let commit = t.publisher(&keys::commit("mem", "cars-1-1")).unwrap();
     let answer = || {
@@ -417,26 +428,18 @@ fn missing_cars_are_named_when_the_handshake_times_out() {
     let s = short(3, &[]);
     let bus = MemoryBus::new();
     let v = spawn_vehicle(&bus, &s, CarRange { first: 2, last: 2 });
-    let t = bus.session();
-    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
-    let mut admission = Admission::new(3, s.digest());
-    let e = master::handshake(
-        &t,
-        "mem",
-        &mut admission,
-        hellos.as_ref(),
+    let (_token, r) = admit(
+        &bus,
+        &s,
         Duration::from_millis(600),
         Duration::from_secs(1),
         false,
-    )
-    .err()
-    .unwrap()
-    .to_string();
+    );
+    let e = r.err().unwrap().to_string();
     assert_eq!(
         e,
         "timed out after 0.6 s waiting for vehicle nodes for cars 1,3 of the 3-car train"
     );
-    drop(t);
     // The vehicle is still waiting; stop it by ending the run.
     end_run(&bus);
     let e = v.join().unwrap().unwrap_err().to_string();
@@ -555,20 +558,8 @@ fn first_advance(
     s: &Scenario,
     step_timeout: Duration,
 ) -> Result<Vec<railcosim_coupling::WheelState>, railcosim_coupling::ParticipantError> {
-    let t = bus.session();
-    let hellos = t.subscribe(&keys::vehicle_hello_all("mem")).unwrap();
-    let _token = t.token(&keys::alive("mem", "track-bridge")).unwrap();
-    let mut admission = Admission::new(1, s.digest());
-    let mut vs = master::handshake(
-        &t,
-        "mem",
-        &mut admission,
-        hellos.as_ref(),
-        Duration::from_secs(20),
-        step_timeout,
-        false,
-    )
-    .unwrap();
+    let (_token, vs) = admit(bus, s, Duration::from_secs(20), step_timeout, false);
+    let mut vs = vs.unwrap();
     let forces = vs[0].static_contact_forces();
     vs[0].advance(&forces)
 }

@@ -59,12 +59,7 @@ fn run(a: Args) -> Result<(), CliError> {
             a.dt
         )));
     }
-    let startup = std::time::Duration::try_from_secs_f64(a.startup_timeout_s).map_err(|_| {
-        CliError::BadInput(anyhow!(
-            "--startup-timeout-s {}: must be a finite number of seconds >= 0",
-            a.startup_timeout_s
-        ))
-    })?;
+    let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
     let run_id = a.bus.run_id.clone();
     let bus = a.bus.open("comfort-monitor")?;
     let started = std::time::Instant::now();

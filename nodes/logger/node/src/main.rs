@@ -44,12 +44,7 @@ fn run(a: Args) -> Result<(), CliError> {
             .clone()
             .unwrap_or_else(|| format!("logs/{run_id}.mcap")),
     );
-    let startup = Duration::try_from_secs_f64(a.startup_timeout_s).map_err(|_| {
-        CliError::BadInput(anyhow!(
-            "--startup-timeout-s {}: must be a finite number of seconds >= 0",
-            a.startup_timeout_s
-        ))
-    })?;
+    let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
     let bus = a.bus.open("mcap-logger")?;
     let root = keys::root(&run_id);
     let inbox = bus.subscribe(&format!("{root}/**")).map_err(failed)?;

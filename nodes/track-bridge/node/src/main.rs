@@ -54,18 +54,10 @@ fn main() -> std::process::ExitCode {
     railcosim_args::exit_with(run(Args::parse()))
 }
 
-fn seconds(what: &str, s: f64) -> Result<Duration, CliError> {
-    Duration::try_from_secs_f64(s).map_err(|_| {
-        CliError::BadInput(anyhow!(
-            "--{what} {s}: must be a finite number of seconds >= 0"
-        ))
-    })
-}
-
 fn run(a: Args) -> Result<(), CliError> {
     let s = a.scenario.load()?;
-    let startup = seconds("startup-timeout-s", a.startup_timeout_s)?;
-    let step_timeout = seconds("step-timeout-s", a.step_timeout_s)?;
+    let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
+    let step_timeout = railcosim_args::seconds("step-timeout-s", a.step_timeout_s)?;
     let run_id = a.bus.run_id.clone();
     let bus = a.bus.open("track-bridge-node")?;
     let hellos = bus
