@@ -95,11 +95,7 @@ pub fn in_process(a: RunArgs) -> Result<(), CliError> {
             RunLog::create(
                 Path::new(&p),
                 &run_id,
-                &railcosim_run::scenario_reply(
-                    &s,
-                    a.scenario.scenario.as_deref(),
-                    &a.scenario.overrides(),
-                ),
+                &railcosim_run::scenario_reply(&s, a.scenario.given()),
             )
             .map_err(railcosim_args::failed)?,
         ))),

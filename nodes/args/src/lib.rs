@@ -108,6 +108,19 @@ impl ScenarioArgs {
         Scenario::load(self.scenario.as_deref(), &self.overrides())
             .map_err(|e| CliError::BadInput(e.into()))
     }
+
+    /// How the scenario was given (for the scenario reply and the log): the
+    /// file, its text, the overrides.
+    pub fn given(&self) -> railcosim_msgs::master_to_nodes::Given {
+        railcosim_msgs::master_to_nodes::Given {
+            file: self.scenario.clone(),
+            file_text: self
+                .scenario
+                .as_deref()
+                .and_then(|p| std::fs::read_to_string(p).ok()),
+            overrides: self.overrides(),
+        }
+    }
 }
 
 /// Only a scenario file and `--set`: for commands that read the train's

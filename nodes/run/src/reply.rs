@@ -4,23 +4,15 @@
 use railcosim_msgs::master_to_nodes::{Derived, Given, ScenarioReply};
 use railcosim_scenario::Scenario;
 
-/// The reply for `s`, given as `given_file` (None: the embedded default)
-/// with `overrides` applied; the file's text is included when it reads.
-pub fn scenario_reply(
-    s: &Scenario,
-    given_file: Option<&str>,
-    overrides: &[String],
-) -> ScenarioReply {
+/// The reply for `s`, given as `given` (the file, its text and the
+/// overrides: the binary that read them says so).
+pub fn scenario_reply(s: &Scenario, given: Given) -> ScenarioReply {
     ScenarioReply {
         protocol: railcosim_msgs::PROTOCOL_VERSION,
         digest: s.digest(),
         scenario: serde_json::to_value(s).expect("a scenario serialises"),
         resolved_toml: s.to_toml_string(),
-        given: Given {
-            file: given_file.map(str::to_string),
-            file_text: given_file.and_then(|p| std::fs::read_to_string(p).ok()),
-            overrides: overrides.to_vec(),
-        },
+        given,
         derived: Derived {
             cars: s.train.cars,
             wheelsets: 4 * s.train.cars,

@@ -63,8 +63,7 @@ fn run(a: Args) -> Result<(), CliError> {
     let hellos = bus
         .subscribe(&keys::vehicle_hello_all(&run_id))
         .map_err(failed)?;
-    let reply =
-        railcosim_run::scenario_reply(&s, a.scenario.scenario.as_deref(), &a.scenario.overrides());
+    let reply = railcosim_run::scenario_reply(&s, a.scenario.given());
     let _scenario_q = railcosim_bus::serve_scenario(&bus, &run_id, &reply).map_err(failed)?;
     // A logger hears the master only (peers do not forward): the master
     // relays what it accepted from the vehicles, in the order it used it.
