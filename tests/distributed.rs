@@ -357,7 +357,7 @@ fn malformed_payloads_are_refused_without_a_crash() {
         live.wait_for(n, Duration::from_secs(20)).unwrap();
     }
     // Wait until the run is under way (the first committed step is out).
-    let steps = bus.subscribe(&railcosim_msgs::keys::step(id)).unwrap();
+    let steps = bus.subscribe(&railcosim_msgs::keys::steps(id)).unwrap();
     assert!(
         steps
             .recv_timeout(Duration::from_secs(20))
@@ -369,6 +369,7 @@ fn malformed_payloads_are_refused_without_a_crash() {
     let keys = railcosim_msgs::keys::root(id);
     let advance = railcosim_msgs::encode(&railcosim_msgs::master_to_vehicle::Advance {
         header: railcosim_msgs::StepHeader::new(1, 1),
+        steps: 1,
         contact_forces_n: vec![f64::NAN; 40],
     });
     let mut wrong_version = advance.clone();
@@ -398,7 +399,11 @@ fn malformed_payloads_are_refused_without_a_crash() {
             format!("{keys}/vehicle_to_master/cars-1-3/committed"),
             vec![],
         ),
-        (format!("{keys}/to_monitor/step"), vec![1, 0, 0, 0, 1, 2]),
+        (format!("{keys}/to_monitor/steps"), vec![1, 0, 0, 0, 1, 2]),
+        (
+            format!("{keys}/master_to_logger/journal"),
+            vec![3, 0, 0, 0, 7],
+        ),
         (format!("{keys}/control/end"), vec![9, 9, 9]),
     ];
     for (k, p) in &payloads {
@@ -414,10 +419,11 @@ fn malformed_payloads_are_refused_without_a_crash() {
     assert!(mons.success(), "monitor: {mne}");
     assert!(logs.success(), "logger: {lge}");
     assert!(
-        mne.contains("refused a malformed step") && mne.contains("refused a malformed end"),
+        mne.contains("refused a malformed batch of steps")
+            && mne.contains("refused a malformed end"),
         "monitor: {mne}"
     );
-    assert!(lge.contains("refused a malformed end"), "logger: {lge}");
+    assert!(lge.contains("refused a malformed journal"), "logger: {lge}");
     assert!(ve.contains("refused a malformed advance"), "vehicle: {ve}");
     assert!(me.contains("refused a malformed"), "master: {me}");
     assert!(!me.contains("panicked") && !ve.contains("panicked"));

@@ -268,7 +268,7 @@ fn a_wrong_external_model_is_named_with_its_fault() {
         "protocol",
         &[
             "vehicle cars-1-2",
-            "protocol version 99, the track-bridge node speaks 2",
+            "protocol version 99; the track-bridge node speaks protocol 3 only",
         ],
     );
 }

@@ -270,8 +270,8 @@ fn replay_names_the_first_difference() {
         railcosim_log::rewrite(c, &t, meta).unwrap();
         t
     };
-    // Wheels: header (16), count (8), then wheel 0: x_m (8), w_m (8) …
-    c.messages[k].data[16 + 8 + 8] ^= 1;
+    // Wheels: header (16), steps (4), count (8), then wheel 0: x_m (8), w_m (8) …
+    c.messages[k].data[16 + 4 + 8 + 8] ^= 1;
     let t = write(&c, "tampered.mcap");
     let o = railcosim(&["replay", &t.to_string_lossy(), "--node", "vehicle"]);
     assert_eq!(o.status.code(), Some(1));
@@ -284,8 +284,8 @@ fn replay_names_the_first_difference() {
     // step. One ulp of w (~2e-19 m) moves a contact force by ~1 ulp, which the
     // coupling's relaxation may round away within the step, so this change is
     // 2^24 ulps (~4e-12 m): still far below any physical scale.
-    c.messages[k].data[16 + 8 + 8] ^= 1;
-    c.messages[k].data[16 + 8 + 8 + 3] ^= 1;
+    c.messages[k].data[16 + 4 + 8 + 8] ^= 1;
+    c.messages[k].data[16 + 4 + 8 + 8 + 3] ^= 1;
     let t = write(&c, "tampered-more.mcap");
     let o = railcosim(&["replay", &t.to_string_lossy(), "--node", "track-bridge"]);
     assert_eq!(o.status.code(), Some(1));

@@ -7,8 +7,8 @@ use crate::{CliError, ScenarioArgs};
 use anyhow::Context;
 use clap::Args;
 use railcosim_coupling::{
-    CarAcceleration, Master, ParticipantError, TrackParticipant, TrackReport, VehicleParticipant,
-    WheelState,
+    AffineResponse, CarAcceleration, Master, ParticipantError, TrackParticipant, TrackReport,
+    VehicleParticipant, WheelState,
 };
 use railcosim_protocol::Transport;
 use railcosim_scenario::Scenario;
@@ -87,17 +87,26 @@ impl VehicleParticipant for TimedVehicle {
     fn committed_wheels(&self) -> Vec<WheelState> {
         self.inner.committed_wheels()
     }
-    fn advance(&mut self, f: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
+    fn response(&self) -> Option<AffineResponse> {
+        self.inner.response()
+    }
+    fn begin_advance(
+        &mut self,
+        f: &[Vec<f64>],
+    ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError> {
         let t = Instant::now();
         let r = self.inner.advance(f);
         self.spent.set(self.spent.get() + t.elapsed().as_secs_f64());
-        r
+        r.map(Some)
     }
-    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
+    fn begin_commit(&mut self, f: Option<&[Vec<f64>]>) -> Result<(), ParticipantError> {
         let t = Instant::now();
-        let r = self.inner.commit();
+        let r = self.inner.begin_commit(f);
         self.spent.set(self.spent.get() + t.elapsed().as_secs_f64());
         r
+    }
+    fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError> {
+        self.inner.finish_commit()
     }
 }
 
@@ -122,6 +131,12 @@ impl TrackParticipant for TimedTrack {
         self.spent.set(self.spent.get() + t.elapsed().as_secs_f64());
         r
     }
+    fn mark(&mut self) {
+        self.inner.mark()
+    }
+    fn rewind(&mut self) {
+        self.inner.rewind()
+    }
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -136,6 +151,8 @@ pub struct Case {
     pub vehicle_share: f64,
     pub track_share: f64,
     pub coupling_iterations_mean: f64,
+    /// Exchanges with the vehicle per step.
+    pub round_trips_per_step: f64,
     pub newton_iterations_per_solve: f64,
     pub coupling_residual_max: f64,
     pub real_time_factor: f64,
@@ -172,14 +189,25 @@ fn time_case(label: &str, s: &Scenario, steps: u64) -> anyhow::Result<Case> {
         vehicles,
         railcosim_run::coupling_settings(s),
         initial,
-    );
+    )?;
     let t0 = Instant::now();
     let mut iters = 0u64;
+    let mut exchanges = 0u64;
     let mut residual_max: f64 = 0.0;
-    for _ in 0..steps {
-        let r = master.step().context("bench step")?;
-        iters += r.iterations as u64;
-        residual_max = residual_max.max(r.residual);
+    let k = s.coupling.window_steps.max(1) as u64;
+    let mut done = 0;
+    while done < steps {
+        let this = k.min(steps - done);
+        let next = k.min(steps - done - this);
+        for r in master
+            .window(this as usize, next as usize)
+            .context("bench step")?
+        {
+            iters += r.iterations as u64;
+            exchanges += r.exchanges as u64;
+            residual_max = residual_max.max(r.residual);
+        }
+        done += this;
     }
     let wall = t0.elapsed().as_secs_f64();
     let per = wall / steps as f64;
@@ -194,6 +222,7 @@ fn time_case(label: &str, s: &Scenario, steps: u64) -> anyhow::Result<Case> {
         vehicle_share: v_spent.get() / wall,
         track_share: t_spent.get() / wall,
         coupling_iterations_mean: iters as f64 / steps as f64,
+        round_trips_per_step: exchanges as f64 / steps as f64,
         coupling_residual_max: residual_max,
         newton_iterations_per_solve: master.track.inner.newton_iterations_total as f64
             / master.track.inner.solves.max(1) as f64,

@@ -4,8 +4,10 @@ built-in `sprung-mass` model), written from docs/protocol.md only.
 
 It joins a run like any vehicle node: reads the resolved scenario from the
 master's queryable, declares its liveliness token after its subscriptions,
-says hello until welcomed, answers every Advance with Wheels (and the
-predicted car-body accelerations) and commits on Commit, until the End.
+says hello (with its affine response: the master then needs one exchange per
+coupling window) until welcomed, answers every Advance with the window's
+Wheels and every Commit with the window's car-body accelerations, until the
+End.
 
     python3 railcosim_vehicle.py --run-id RUN --connect tcp/127.0.0.1:7447 [--cars 1-10]
 
@@ -21,7 +23,10 @@ import time
 
 import zenoh
 
-PROTOCOL = 2
+PROTOCOL = 3
+
+# Force increment of the impulse responses (N): the Markov parameters.
+IMPULSE_N = 1000.0
 
 
 # --- Encoding (docs/protocol.md "Encoding": packed little-endian) ----------
@@ -73,20 +78,39 @@ def header(step: int, iteration: int, protocol=PROTOCOL) -> bytes:
     return struct.pack("<IQI", protocol, step, iteration)
 
 
-def wheel(x, w, v, assumed, compliance) -> bytes:
-    # x_m, w_m, v_ms, prescribed_force_n: Option<f64> = None, assumed_force_n, compliance_m_per_n
-    return struct.pack("<dddBdd", x, w, v, 0, assumed, compliance)
+def wheel(x, w, v, assumed) -> bytes:
+    # x_m, w_m, v_ms, prescribed_force_n: Option<f64> = None, assumed_force_n
+    return struct.pack("<dddBd", x, w, v, 0, assumed)
 
 
-def hello(protocol, digest, model, first_car, cars, static, wheels) -> bytes:
+def f64s(xs) -> bytes:
+    return struct.pack("<Q", len(xs)) + struct.pack(f"<{len(xs)}d", *xs)
+
+
+def response(markov, wheelsets) -> bytes:
+    # Option<Response> = Some: exact (linear model), lags, one block per axle
+    # (axles do not respond to each other), each block's H_0 … H_{lags-1}.
+    out = struct.pack("<BBI", 1, 1, len(markov)) + struct.pack("<Q", wheelsets)
+    for j in range(wheelsets):
+        out += struct.pack("<II", j, 1) + f64s(markov)
+    return out
+
+
+def hello(protocol, digest, model, first_car, cars, static, wheels, markov) -> bytes:
     return (struct.pack("<I", protocol) + string(digest) + string(model)
             + struct.pack("<III", first_car, cars, 4 * cars)
-            + struct.pack("<Q", len(static)) + struct.pack(f"<{len(static)}d", *static)
+            + f64s(static)
+            + struct.pack("<Q", len(wheels)) + b"".join(wheels)
+            + response(markov, 4 * cars))
+
+
+def wheels_msg(step, iteration, steps, wheels) -> bytes:
+    return (header(step, iteration) + struct.pack("<I", steps)
             + struct.pack("<Q", len(wheels)) + b"".join(wheels))
 
 
-def wheels_msg(step, iteration, wheels, cars) -> bytes:
-    return (header(step, iteration) + struct.pack("<Q", len(wheels)) + b"".join(wheels)
+def committed_msg(step, steps, cars) -> bytes:
+    return (header(step, 0) + struct.pack("<I", steps)
             + struct.pack("<Q", len(cars)) + b"".join(struct.pack("<ddd", *c) for c in cars))
 
 
@@ -116,8 +140,6 @@ class SprungMasses:
         e11, e12, e22 = kc + self.a0 * self.ms, -kc, kc + self.a0 * self.mw
         det = e11 * e22 - e12 * e12
         self.inv = (e22 / det, -e12 / det, e11 / det)
-        # More contact force lifts the wheelset: dw/dF = -(K_eff^-1)[1][1].
-        self.compliance = -self.inv[2]
         self.static_n = derived["static_axle_load_n"]
         first = 4 * (first_car - 1)
         self.offsets = derived["axle_offsets_m"][first:first + 4 * cars]
@@ -148,9 +170,28 @@ class SprungMasses:
                         vw + aw * self.a6 + a_w * self.a7, a_s, a_w))
         return {"step": state["step"] + 1, "forces": list(forces), "axles": out}
 
+    def window(self, state, forces):
+        """The states of a window's steps from `state`, one per force vector."""
+        out = []
+        for f in forces:
+            state = self.advance(state, f)
+            out.append(state)
+        return out
+
+    def markov(self, lags):
+        """The wheelset's displacement l steps after a unit change of its
+        contact force (m/N, l = 0 … lags-1), from rest: the model is linear,
+        so this is its exact affine response (docs/protocol.md)."""
+        n = len(self.offsets)
+        rest = [self.static_n] * n
+        kick = [f + IMPULSE_N for f in rest]
+        states = self.window(self.initial(), [kick] + [rest] * (lags - 1))
+        du = kick[0] - rest[0]
+        return [st["axles"][0][1] / du for st in states]
+
     def wheels(self, state):
         t = state["step"] * self.dt
-        return [wheel(self.x0 + self.speed * t - off, ax[1], ax[3], f, self.compliance)
+        return [wheel(self.x0 + self.speed * t - off, ax[1], ax[3], f)
                 for off, ax, f in zip(self.offsets, state["axles"], state["forces"])]
 
     def car_accelerations(self, state):
@@ -211,13 +252,17 @@ def main():
     hello_pub = session.declare_publisher(f"{root}/vehicle_to_master/{vid}/hello", congestion_control=block)
     wheels_pub = session.declare_publisher(f"{root}/vehicle_to_master/{vid}/wheels",
                                            congestion_control=block, express=True)
+    committed_pub = session.declare_publisher(f"{root}/vehicle_to_master/{vid}/committed",
+                                              congestion_control=block, express=True)
     # Token last: whoever sees it already knows our subscriptions.
     token = session.liveliness().declare_token(f"{root}/alive/vehicle-{vid}")
 
     committed = model.initial()
     name = "python sprung-mass"
+    lags = reply["scenario"]["coupling"]["window_steps"]
     h = hello(99 if a.fault == "protocol" else PROTOCOL, reply["digest"], name, first,
-              model.cars, [model.static_n] * len(model.offsets), model.wheels(committed))
+              model.cars, [model.static_n] * len(model.offsets), model.wheels(committed),
+              model.markov(lags))
     t0 = time.monotonic()
     welcomed = False
     while not welcomed:
@@ -257,31 +302,47 @@ def main():
             if ok:
                 return
             sys.exit(f"python-vehicle: the run stopped: {reason}")
+        n = len(model.offsets)
         if key.endswith("/advance"):
             r = Reader(b)
             (_, step, iteration) = r.header()
-            forces = r.f64s()
+            steps = r.u32()
+            flat = r.f64s()
             r.done()
-            if step != committed["step"] + 1 or len(forces) != len(model.offsets):
+            if step != committed["step"] + 1 or steps < 1 or len(flat) != steps * n:
                 print(f"python-vehicle: refused an advance of step {step}", file=sys.stderr)
                 continue
-            pending = model.advance(committed, forces)
-            wheels = model.wheels(pending)
-            cars = model.car_accelerations(pending)
-            if a.fault and step >= a.fault_step:
-                if a.fault == "silent":
-                    continue  # alive, but no answer
-                if a.fault == "wrong-wheel-count":
-                    wheels = wheels[:-1]
-                if a.fault == "nan":
-                    w0 = pending["axles"][0]
-                    wheels[0] = wheel(0.0, w0[1], w0[3], float("nan"), model.compliance)
-            wheels_pub.put(wheels_msg(step, iteration, wheels, cars))
+            forces = [flat[k * n:(k + 1) * n] for k in range(steps)]
+            pending = model.window(committed, forces)
+            wheels = []
+            for st in pending:
+                w = model.wheels(st)
+                if a.fault and st["step"] >= a.fault_step:
+                    if a.fault == "wrong-wheel-count":
+                        w = w[:-1]
+                    if a.fault == "nan":
+                        w0 = st["axles"][0]
+                        w[0] = wheel(0.0, w0[1], w0[3], float("nan"))
+                wheels += w
+            if a.fault == "silent" and pending[-1]["step"] >= a.fault_step:
+                continue  # alive, but no answer
+            wheels_pub.put(wheels_msg(step, iteration, steps, wheels))
         elif key.endswith("/commit"):
             r = Reader(b)
             (_, step, _) = r.header()
-            if pending is not None and step == pending["step"]:
-                committed, pending = pending, None
+            steps = r.u32()
+            flat = r.f64s() if r.take("B") == 1 else None
+            r.done()
+            if pending is None or step != committed["step"] + 1 or steps != len(pending):
+                print(f"python-vehicle: refused a commit of step {step}", file=sys.stderr)
+                continue
+            if flat is not None:
+                # The master converged these forces against our response: the
+                # window advanced under them is what it committed.
+                pending = model.window(committed, [flat[k * n:(k + 1) * n] for k in range(steps)])
+            cars = [c for st in pending for c in model.car_accelerations(st)]
+            committed, pending = pending[-1], None
+            committed_pub.put(committed_msg(step, steps, cars))
     del token
 
 

@@ -39,10 +39,13 @@ pub fn to_vehicle(run_id: &str, vid: &str) -> String {
 pub fn scenario(run_id: &str) -> String {
     format!("railcosim/{run_id}/master/scenario")
 }
-/// Master → logger: a message the master accepted from a vehicle, relayed
-/// byte for byte (`relay/vehicle_to_master/<vid>/<kind>`).
-pub fn relay(run_id: &str, key_below_root: &str) -> String {
-    format!("railcosim/{run_id}/relay/{key_below_root}")
+/// Master → logger: the journal of the master's messages (`Journal`).
+pub fn journal(run_id: &str) -> String {
+    format!("railcosim/{run_id}/master_to_logger/journal")
+}
+/// Vehicle `vid` → master: the committed window's car-body accelerations.
+pub fn committed(run_id: &str, vid: &str) -> String {
+    format!("railcosim/{run_id}/vehicle_to_master/{vid}/committed")
 }
 /// Logger → master: the log is written and closed (UTF-8 JSON `{"steps": n, …}`).
 pub fn logger_done(run_id: &str) -> String {
@@ -56,9 +59,9 @@ pub fn vehicle_node(vid: &str) -> String {
 pub fn vehicle_id(first_car: usize, last_car: usize) -> String {
     format!("cars-{first_car}-{last_car}")
 }
-/// Master → monitor and logger: one committed step.
-pub fn step(run_id: &str) -> String {
-    format!("railcosim/{run_id}/to_monitor/step")
+/// Master → monitor: committed steps (`Steps`, per window or a few).
+pub fn steps(run_id: &str) -> String {
+    format!("railcosim/{run_id}/to_monitor/steps")
 }
 /// Master → everyone: the run is over (or stopped, with the reason).
 pub fn end(run_id: &str) -> String {

@@ -12,6 +12,7 @@
 pub mod json_shapes;
 pub mod keys;
 pub mod logger_to_master;
+pub mod master_to_logger;
 pub mod master_to_nodes;
 pub mod master_to_vehicle;
 pub mod monitor_to_nodes;
@@ -20,11 +21,15 @@ pub mod vehicle_to_master;
 
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
-/// Version of this contract; a node that speaks another is refused at handshake.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// Version of this contract; a node that speaks another is refused at
+/// handshake. 3: coupling windows, the affine response, commits that carry
+/// the converged forces and are answered.
+pub const PROTOCOL_VERSION: u32 = 3;
 
-/// Largest payload any message may have (bytes): 64 cars × 4 wheelsets is far below.
-pub const MAX_PAYLOAD_BYTES: usize = 1 << 20;
+/// Largest payload any message may have (bytes): a window of 1000 steps of
+/// 64 cars is 6 MB of wheel states; the journal of a window carries all of a
+/// window's messages.
+pub const MAX_PAYLOAD_BYTES: usize = 16 << 20;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum WireError {
@@ -81,16 +86,19 @@ pub trait Message: Serialize + DeserializeOwned {
 /// The layout of the types the messages share, in the same notation as
 /// [`Message::LAYOUT`].
 pub const SHARED_LAYOUT: &str = "StepHeader { protocol u32, step u64, iteration u32 }; \
-Wheel { x_m f64, w_m f64, v_ms f64, prescribed_force_n Option<f64>, assumed_force_n f64, \
-compliance_m_per_n f64 }; CarAcc { centre_ms2 f64, front_ms2 f64, rear_ms2 f64 }";
+Wheel { x_m f64, w_m f64, v_ms f64, prescribed_force_n Option<f64>, assumed_force_n f64 }; \
+CarAcc { centre_ms2 f64, front_ms2 f64, rear_ms2 f64 }; \
+Response { exact bool, lags u32, blocks Vec<ResponseBlock> }; \
+ResponseBlock { first u32, wheels u32, compliance_m_per_n Vec<f64> }";
 
 /// Header of every per-step message: who, which step, which iteration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StepHeader {
     pub protocol: u32,
-    /// The step being computed (1 = the first step after the initial state).
+    /// The step being computed (1 = the first step after the initial
+    /// state); the first step of a window.
     pub step: u64,
-    /// Coupling iteration within the step, from 1; 0 for a commit.
+    /// Exchange within the window, from 1; 0 for a commit.
     pub iteration: u32,
 }
 

@@ -5,6 +5,7 @@ use super::*;
 fn wheels() -> Wheels {
     Wheels {
         header: StepHeader::new(7, 2),
+        steps: 2,
         wheels: vec![
             Wheel {
                 x_m: -12.5,
@@ -12,18 +13,17 @@ fn wheels() -> Wheels {
                 v_ms: -2e-3,
                 prescribed_force_n: None,
                 assumed_force_n: 134_760.0,
-                compliance_m_per_n: -2.2e-11,
             };
-            4
+            8
         ],
-        cars: vec![
-            CarAcc {
-                centre_ms2: 0.1,
-                front_ms2: 0.2,
-                rear_ms2: -0.1
-            };
-            1
-        ],
+    }
+}
+
+fn car() -> CarAcc {
+    CarAcc {
+        centre_ms2: 0.1,
+        front_ms2: 0.2,
+        rear_ms2: -0.1,
     }
 }
 
@@ -31,22 +31,45 @@ fn wheels() -> Wheels {
 fn round_trip_and_fixed_layout() {
     let a = Advance {
         header: StepHeader::new(3, 1),
+        steps: 1,
         contact_forces_n: vec![1.0, 2.0],
     };
     let b = encode(&a);
-    // protocol u32, step u64, iteration u32, length u64, two f64 (docs/protocol.md).
-    assert_eq!(b.len(), 4 + 8 + 4 + 8 + 16);
+    // protocol u32, step u64, iteration u32, steps u32, length u64, two f64 (docs/protocol.md).
+    assert_eq!(b.len(), 4 + 8 + 4 + 4 + 8 + 16);
     assert_eq!(&b[0..4], &PROTOCOL_VERSION.to_le_bytes());
     assert_eq!(&b[4..12], &3u64.to_le_bytes());
     assert_eq!(&b[12..16], &1u32.to_le_bytes());
-    assert_eq!(&b[16..24], &2u64.to_le_bytes());
-    assert_eq!(&b[24..32], &1.0f64.to_le_bytes());
+    assert_eq!(&b[16..20], &1u32.to_le_bytes());
+    assert_eq!(&b[20..28], &2u64.to_le_bytes());
+    assert_eq!(&b[28..36], &1.0f64.to_le_bytes());
     assert_eq!(decode::<Advance>(&b).unwrap(), a);
     let w = wheels();
     let bytes = encode(&w);
-    // Wheel: 3 f64, Option tag u8 (+ f64 if Some), 2 f64; then one CarAcc (3 f64).
-    assert_eq!(bytes.len(), 16 + 8 + 4 * (3 * 8 + 1 + 2 * 8) + 8 + 24);
+    // Header, steps u32, then 8 wheels: 3 f64, Option tag u8 (+ f64 if Some), 1 f64.
+    assert_eq!(bytes.len(), 16 + 4 + 8 + 8 * (3 * 8 + 1 + 8));
     assert_eq!(decode::<Wheels>(&bytes).unwrap(), w);
+    // A commit: header, steps, Option tag (+ the forces).
+    let c = Commit {
+        header: StepHeader::new(3, 0),
+        steps: 2,
+        contact_forces_n: Some(vec![1.0; 4]),
+    };
+    assert_eq!(encode(&c).len(), 16 + 4 + 1 + 8 + 32);
+    assert_eq!(decode::<Commit>(&encode(&c)).unwrap(), c);
+    let done = Committed {
+        header: c.header,
+        steps: 2,
+        cars: vec![car(); 2],
+    };
+    assert_eq!(decode::<Committed>(&encode(&done)).unwrap(), done);
+    // A window's sequence must hold `steps` equal parts.
+    let odd = Advance {
+        steps: 3,
+        ..a.clone()
+    };
+    let e = decode::<Advance>(&encode(&odd)).unwrap_err().to_string();
+    assert!(e.contains("2 entries for 3 steps"), "{e}");
 }
 
 #[test]
@@ -72,9 +95,10 @@ fn truncated_oversized_and_trailing_payloads_are_refused() {
     // A length prefix that claims more than the limit is refused, not allocated.
     let mut lie = encode(&Advance {
         header: StepHeader::new(1, 1),
+        steps: 1,
         contact_forces_n: vec![],
     });
-    lie[16..24].copy_from_slice(&(u64::MAX / 2).to_le_bytes());
+    lie[20..28].copy_from_slice(&(u64::MAX / 2).to_le_bytes());
     assert!(decode::<Advance>(&lie).is_err());
 }
 
@@ -93,6 +117,7 @@ fn wrong_version_and_non_finite_numbers_are_refused() {
     assert_eq!(e.to_string(), "Wheels: wheels[2].w_m is not finite (NaN)");
     let a = Advance {
         header: StepHeader::new(1, 1),
+        steps: 1,
         contact_forces_n: vec![1.0, f64::INFINITY],
     };
     assert!(decode::<Advance>(&encode(&a))
@@ -128,7 +153,6 @@ fn hello_names_its_cars_and_refuses_car_zero() {
         v_ms: 0.0,
         prescribed_force_n: None,
         assumed_force_n: 1e5,
-        compliance_m_per_n: -1e-9,
     };
     let mut h = Hello {
         protocol: PROTOCOL_VERSION,
@@ -139,8 +163,37 @@ fn hello_names_its_cars_and_refuses_car_zero() {
         wheelsets: 4,
         static_forces_n: vec![1e5; 4],
         initial_wheels: vec![w; 4],
+        response: Some(Response {
+            exact: true,
+            lags: 2,
+            blocks: vec![ResponseBlock {
+                first: 0,
+                wheels: 4,
+                compliance_m_per_n: vec![-1e-9; 32],
+            }],
+        }),
     };
     assert_eq!(decode::<Hello>(&encode(&h)).unwrap(), h);
+    // A response that does not fit its wheelsets is refused, naming the field.
+    let mut bad = h.clone();
+    bad.response.as_mut().unwrap().blocks[0]
+        .compliance_m_per_n
+        .pop();
+    let e = decode::<Hello>(&encode(&bad)).unwrap_err().to_string();
+    assert!(
+        e.contains("compliance_m_per_n has 31 entries, expected lags × wheels² = 32"),
+        "{e}"
+    );
+    let mut bad = h.clone();
+    bad.response.as_mut().unwrap().blocks[0].first = 1;
+    let e = decode::<Hello>(&encode(&bad)).unwrap_err().to_string();
+    assert!(
+        e.contains("response.blocks[0] covers wheelsets 1..5"),
+        "{e}"
+    );
+    let mut bad = h.clone();
+    bad.response.as_mut().unwrap().lags = MAX_LAGS + 1;
+    assert!(decode::<Hello>(&encode(&bad)).is_err());
     // Layout of docs/protocol.md: u32 version, String digest (u64 len + 16
     // bytes), String model (u64 + 4), then u32 first_car, u32 cars, u32 wheelsets.
     let b = encode(&h);
@@ -187,7 +240,7 @@ fn each_layout_names_the_fields_of_its_type() {
     let step = Step {
         header: h,
         t_s: 0.0,
-        cars: w.cars.clone(),
+        cars: vec![car()],
         midspan_deflection_m: 0.0,
         midspan_acc_ms2: 0.0,
         contact_forces_n: vec![],
@@ -211,10 +264,30 @@ fn each_layout_names_the_fields_of_its_type() {
         wheelsets: 4,
         static_forces_n: vec![],
         initial_wheels: vec![],
+        response: None,
     };
     let adv = Advance {
         header: h,
+        steps: 1,
         contact_forces_n: vec![],
+    };
+    let commit = Commit {
+        header: h,
+        steps: 1,
+        contact_forces_n: None,
+    };
+    let committed = Committed {
+        header: h,
+        steps: 1,
+        cars: vec![],
+    };
+    let batch = super::to_monitor::Steps {
+        protocol: PROTOCOL_VERSION,
+        steps: vec![],
+    };
+    let journal = super::master_to_logger::Journal {
+        protocol: PROTOCOL_VERSION,
+        records: vec![],
     };
     let checks = [
         (Wheels::LAYOUT, serde_names(&w)),
@@ -222,17 +295,41 @@ fn each_layout_names_the_fields_of_its_type() {
         (End::LAYOUT, serde_names(&end)),
         (Hello::LAYOUT, serde_names(&hello)),
         (Advance::LAYOUT, serde_names(&adv)),
-        (Commit::LAYOUT, serde_names(&Commit { header: h })),
+        (Commit::LAYOUT, serde_names(&commit)),
+        (Committed::LAYOUT, serde_names(&committed)),
+        (super::to_monitor::Steps::LAYOUT, serde_names(&batch)),
         (Welcome::LAYOUT, serde_names(&Welcome::accept())),
     ];
     for (layout, names) in checks {
         assert_eq!(layout_names(layout), names, "{layout}");
     }
+    let j = super::master_to_logger::Journal::LAYOUT;
+    assert_eq!(
+        layout_names(j.split_once(" {").unwrap().0),
+        vec!["protocol", "records"]
+    );
+    assert_eq!(serde_names(&journal), vec!["protocol", "records"]);
     // The shared types too.
     for (ty, names) in [
         ("StepHeader", serde_names(&h)),
         ("Wheel", serde_names(&w.wheels[0])),
-        ("CarAcc", serde_names(&w.cars[0])),
+        ("CarAcc", serde_names(&car())),
+        (
+            "Response",
+            serde_names(&Response {
+                exact: true,
+                lags: 1,
+                blocks: vec![],
+            }),
+        ),
+        (
+            "ResponseBlock",
+            serde_names(&ResponseBlock {
+                first: 0,
+                wheels: 1,
+                compliance_m_per_n: vec![],
+            }),
+        ),
     ] {
         let inner = SHARED_LAYOUT
             .split("; ")

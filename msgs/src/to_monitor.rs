@@ -52,6 +52,34 @@ impl Message for Step {
     }
 }
 
+/// Committed steps in order, sent per coupling window (or every few steps):
+/// the monitor's stream, off the coupling's critical path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Steps {
+    pub protocol: u32,
+    pub steps: Vec<Step>,
+}
+
+impl Message for Steps {
+    const NAME: &'static str = "Steps";
+    const LAYOUT: &'static str = "protocol u32, steps Vec<Step>";
+    fn protocol(&self) -> u32 {
+        self.protocol
+    }
+    fn check(&self) -> Result<(), WireError> {
+        for s in &self.steps {
+            if s.header.protocol != self.protocol {
+                return Err(WireError::Malformed {
+                    what: Self::NAME,
+                    detail: format!("step {} has protocol {}", s.header.step, s.header.protocol),
+                });
+            }
+            s.check()?;
+        }
+        Ok(())
+    }
+}
+
 /// The run is over: `ok` with the summary as JSON, or stopped with the reason.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct End {

@@ -1,8 +1,8 @@
 //! Template of a vehicle node in Rust: depends only on `railcosim-msgs` (the
 //! wire contract), `railcosim-protocol` (the vehicle's protocol loop) and
 //! `railcosim-bus` (Zenoh), not on railcosim's own vehicle models. Replace
-//! `MyVehicle`'s physics with yours; the rest (handshake, advance/commit,
-//! end) is done by `railcosim_protocol::serve_vehicle`.
+//! `MyVehicle`'s physics with yours; the rest (handshake, windows of
+//! advance/commit, end) is done by `railcosim_protocol::serve_vehicle`.
 //!
 //! The model here is the simplest there is: constant forces (the static axle
 //! loads) moving at the train speed, i.e. the built-in `moving-force`
@@ -14,8 +14,8 @@ use anyhow::{anyhow, Context};
 use clap::Parser;
 use railcosim_bus::{self as bus, BusOptions};
 use railcosim_protocol::{
-    serve_vehicle, CarAcceleration, ParticipantError, VehicleIdentity, VehicleParticipant,
-    WheelState,
+    serve_vehicle, AffineResponse, CarAcceleration, ParticipantError, VehicleIdentity,
+    VehicleParticipant, WheelState,
 };
 use std::time::Duration;
 
@@ -34,7 +34,7 @@ struct Args {
 }
 
 /// Your model's state and parameters. Everything the master needs to know
-/// about it goes through the five methods of `VehicleParticipant`.
+/// about it goes through the methods of `VehicleParticipant`.
 struct MyVehicle {
     /// Where each of this vehicle's wheelsets is at step n: x0 + v·n·dt − offset (m).
     x_front0_m: f64,
@@ -43,9 +43,11 @@ struct MyVehicle {
     offsets_m: Vec<f64>,
     cars: usize,
     axle_load_n: f64,
-    /// Committed step, and the step of the last prediction.
+    /// Committed step, and the last step of the last prediction.
     committed: u64,
     predicted: Option<u64>,
+    /// Steps of the last commit.
+    committed_steps: usize,
 }
 
 impl MyVehicle {
@@ -79,24 +81,59 @@ impl VehicleParticipant for MyVehicle {
     fn committed_wheels(&self) -> Vec<WheelState> {
         self.wheels_at(self.committed)
     }
-    /// Predict step n+1 under these contact forces; must not change the
-    /// committed state (the master may ask again with other forces).
-    fn advance(&mut self, contact_forces_n: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
-        if contact_forces_n.len() != self.wheel_count() {
+    /// The affine response: a prescribed force does not respond to the
+    /// contact forces at all, so the response is exact and has no blocks;
+    /// the master then needs one exchange per coupling window. (A linear
+    /// spring-mass model would give its Markov parameters here: see
+    /// docs/protocol.md, "The affine response".)
+    fn response(&self) -> Option<AffineResponse> {
+        Some(AffineResponse {
+            exact: true,
+            lags: 1,
+            blocks: Vec::new(),
+        })
+    }
+    /// Predict the window's steps n+1 … n+K under these contact forces (one
+    /// vector per step); must not change the committed state (the master may
+    /// ask again with other forces).
+    fn begin_advance(
+        &mut self,
+        contact_forces_n: &[Vec<f64>],
+    ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError> {
+        if contact_forces_n
+            .iter()
+            .any(|f| f.len() != self.wheel_count())
+        {
             return Err(ParticipantError::new(self.name(), "wrong force count"));
         }
-        self.predicted = Some(self.committed + 1);
-        Ok(self.wheels_at(self.committed + 1))
+        let k = contact_forces_n.len() as u64;
+        self.predicted = Some(self.committed + k);
+        Ok(Some(
+            (1..=k)
+                .map(|i| self.wheels_at(self.committed + i))
+                .collect(),
+        ))
     }
-    fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {
-        vec![CarAcceleration::default(); self.cars]
-    }
-    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
-        self.committed = self
+    /// Commit the window predicted last (with `final_forces_n` the master
+    /// asks for it again under those forces first: a moving force does not care).
+    fn begin_commit(
+        &mut self,
+        _final_forces_n: Option<&[Vec<f64>]>,
+    ) -> Result<(), ParticipantError> {
+        let to = self
             .predicted
             .take()
             .ok_or_else(|| ParticipantError::new(self.name(), "commit without an advance"))?;
-        Ok(self.predicted_car_accelerations())
+        self.committed_steps = (to - self.committed) as usize;
+        self.committed = to;
+        Ok(())
+    }
+    /// The car-body accelerations of every committed step of the window.
+    fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError> {
+        Ok(vec![
+            vec![CarAcceleration::default(); self.cars];
+            self.committed_steps
+        ])
     }
 }
 
@@ -136,6 +173,7 @@ fn main() -> anyhow::Result<()> {
         axle_load_n: d.static_axle_load_n,
         committed: 0,
         predicted: None,
+        committed_steps: 0,
     };
     let id = VehicleIdentity::new(
         railcosim_msgs::keys::vehicle_id(first, last),

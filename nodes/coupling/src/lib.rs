@@ -11,7 +11,9 @@
 #![allow(clippy::needless_range_loop)]
 
 mod master;
-pub use master::{CouplingError, CouplingSettings, Master, RelaxationKind, StepReport};
+pub use master::{
+    CouplingError, CouplingSettings, Master, RelaxationKind, StepReport, WindowStats,
+};
 
 /// State of one wheelset's contact point at the end of a step, as the vehicle
 /// predicts it.
@@ -28,10 +30,9 @@ pub struct WheelState {
     /// The contact force this prediction was made with (N).
     pub assumed_force_n: f64,
     /// ∂w/∂F of this wheelset over the step (m/N; negative: more contact force
-    /// lifts the wheel), or 0 when the model does not say. The track uses it
-    /// to answer forces consistent with the wheel's own response, which makes
-    /// the coupling converge in a few iterations; the converged answer does
-    /// not depend on it.
+    /// lifts the wheel), or 0. The master sets it from the vehicle's affine
+    /// response (lag 0, diagonal): the track answers forces consistent with
+    /// the wheel's own response; the converged answer does not depend on it.
     pub compliance_m_per_n: f64,
 }
 
@@ -64,7 +65,83 @@ impl ParticipantError {
     }
 }
 
-/// A vehicle model as the coupling master sees it.
+/// One group of wheelsets whose displacements respond to each other's
+/// contact forces (one car: its bogies couple its four wheelsets); groups
+/// do not respond to each other.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResponseBlock {
+    /// First wheelset of the group, counted within the vehicle.
+    pub first: usize,
+    pub wheels: usize,
+    /// Markov parameters, lag-major then row-major: entry
+    /// `[l][r][c]` (at `l·w² + r·w + c`) is ∂w_{n+l}[r] / ∂F_n[c] (m/N; the
+    /// displacement of wheelset r, l steps after a change of the contact force
+    /// of wheelset c; negative on the diagonal at lag 0: more force lifts).
+    pub compliance_m_per_n: Vec<f64>,
+}
+
+/// How a vehicle's wheelset displacements respond to changes of its contact
+/// forces over a coupling window: w(F) = w(F⁰) + Σ H_l (F − F⁰) shifted by l
+/// steps. With it the master converges the contact against this response
+/// locally, and needs one exchange per window from a vehicle whose response
+/// is `exact`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AffineResponse {
+    /// The vehicle's steps are exactly linear in its contact forces (up to
+    /// rounding): the master commits under the forces it converged, without
+    /// asking again. Otherwise the response preconditions the iteration.
+    pub exact: bool,
+    /// Lags given (H_0 … H_{lags−1}): at least the window's steps for an exact response.
+    pub lags: usize,
+    /// Groups covering some or all wheelsets; a wheelset in none does not
+    /// respond (a prescribed force).
+    pub blocks: Vec<ResponseBlock>,
+}
+
+impl AffineResponse {
+    /// H_l[r][c] of `block`.
+    pub fn at(&self, block: &ResponseBlock, lag: usize, r: usize, c: usize) -> f64 {
+        let w = block.wheels;
+        block.compliance_m_per_n[lag * w * w + r * w + c]
+    }
+
+    /// Check that every block lies within `wheels` wheelsets, has `lags`
+    /// matrices and finite entries.
+    pub fn check(&self, wheels: usize) -> Result<(), String> {
+        let mut next = 0;
+        for (i, b) in self.blocks.iter().enumerate() {
+            if b.first < next || b.first + b.wheels > wheels || b.wheels == 0 {
+                return Err(format!(
+                    "response block {i} (wheelsets {}..{}) overlaps another or lies outside the {wheels} wheelsets",
+                    b.first,
+                    b.first + b.wheels
+                ));
+            }
+            next = b.first + b.wheels;
+            let want = self.lags * b.wheels * b.wheels;
+            if b.compliance_m_per_n.len() != want {
+                return Err(format!(
+                    "response block {i} has {} entries, expected lags × wheels² = {want}",
+                    b.compliance_m_per_n.len()
+                ));
+            }
+            if let Some(x) = b.compliance_m_per_n.iter().position(|x| !x.is_finite()) {
+                return Err(format!("response block {i}: entry {x} is not finite"));
+            }
+        }
+        if self.lags == 0 && !self.blocks.is_empty() {
+            return Err("a response with blocks needs at least one lag".into());
+        }
+        Ok(())
+    }
+}
+
+/// A vehicle model as the coupling master sees it. A window of K steps is
+/// one exchange: `begin_advance` predicts steps n+1 … n+K from the committed
+/// step n under K force vectors; `begin_commit` makes a window committed.
+/// The `begin_`/`finish_` pairs let the master ask every vehicle before it
+/// waits for any (vehicles in several processes compute at once) and send a
+/// commit and the next window's advance before waiting for either answer.
 pub trait VehicleParticipant {
     /// Name used in error messages and logs.
     fn name(&self) -> String;
@@ -74,35 +151,42 @@ pub trait VehicleParticipant {
     fn static_contact_forces(&self) -> Vec<f64>;
     /// Contact-point states of the committed step.
     fn committed_wheels(&self) -> Vec<WheelState>;
-    /// Predict the contact-point states at step n+1 from the committed step n
-    /// under `contact_forces_n` (one per wheelset). Does not commit: the same
-    /// request always gives the same answer.
-    fn advance(&mut self, contact_forces_n: &[f64]) -> Result<Vec<WheelState>, ParticipantError>;
-    /// Start an advance and return without its answer when the answer comes
-    /// from elsewhere (`None`), so the master can ask every vehicle before it
-    /// waits for any: vehicles in several processes then compute at once.
-    /// The default answers at once; the result is the same either way.
+    /// The vehicle's affine response, if it offers one (asked once).
+    fn response(&self) -> Option<AffineResponse> {
+        None
+    }
+    /// Start predicting steps n+1 … n+K from the committed step n, under
+    /// `contact_forces_n[k]` at step n+1+k (one per wheelset). Does not
+    /// commit: the same request always gives the same answer. `Some` when the
+    /// answer is at hand, `None` when it comes from elsewhere.
     fn begin_advance(
         &mut self,
-        contact_forces_n: &[f64],
-    ) -> Result<Option<Vec<WheelState>>, ParticipantError> {
-        self.advance(contact_forces_n).map(Some)
-    }
+        contact_forces_n: &[Vec<f64>],
+    ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError>;
     /// The answer to the advance that `begin_advance` started with `None`.
-    fn finish_advance(&mut self) -> Result<Vec<WheelState>, ParticipantError> {
+    fn finish_advance(&mut self) -> Result<Vec<Vec<WheelState>>, ParticipantError> {
         Err(ParticipantError::new(
             self.name(),
             "finish_advance without a pending advance",
         ))
     }
-    /// Car-body accelerations of the last prediction (what `commit` will
-    /// return); empty when there is none.
-    fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {
-        Vec::new()
+    /// Both halves at once.
+    fn advance(
+        &mut self,
+        contact_forces_n: &[Vec<f64>],
+    ) -> Result<Vec<Vec<WheelState>>, ParticipantError> {
+        match self.begin_advance(contact_forces_n)? {
+            Some(w) => Ok(w),
+            None => self.finish_advance(),
+        }
     }
-    /// Make the last prediction the committed state; returns the car-body
-    /// accelerations of the new step.
-    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError>;
+    /// Commit the last prediction's window; with `final_forces_n` (an exact
+    /// affine response), first advance the window again under those forces,
+    /// which the master converged against the response.
+    fn begin_commit(&mut self, final_forces_n: Option<&[Vec<f64>]>)
+        -> Result<(), ParticipantError>;
+    /// Car-body accelerations of every step the last commit committed.
+    fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError>;
 }
 
 /// What the track-bridge side reports at a committed step.
@@ -125,4 +209,9 @@ pub trait TrackParticipant {
     fn solve(&mut self, wheels: &[WheelState]) -> Result<Vec<f64>, ParticipantError>;
     /// Make the last solve the committed state.
     fn commit(&mut self) -> Result<TrackReport, ParticipantError>;
+    /// Remember the committed state: a coupling window starts here.
+    fn mark(&mut self);
+    /// Back to the marked state (a window is iterated again). Nothing
+    /// changes when no step was committed since the mark.
+    fn rewind(&mut self);
 }

@@ -1,11 +1,20 @@
-//! Serial-implicit Dirichlet-Neumann coupling (what preCICE calls
-//! serial-implicit): per step, the vehicle advances under the current contact
-//! forces, the track answers new forces for those wheel states, and the
-//! forces are relaxed until their relative change is below a tolerance.
+//! Serial-implicit Dirichlet-Neumann coupling over windows of K steps (a
+//! waveform iteration; K = 1 is per-step coupling). Per window, the vehicles
+//! advance K steps under a force trajectory (one exchange); the track then
+//! solves the window's steps one after the other against the vehicles'
+//! affine response — the wheels' free trajectory plus their compliance to
+//! force changes, lagged over the window and coupled within a car — so the
+//! contact converges with the track locally, without the network. A vehicle
+//! whose response is exact commits under those forces: one exchange per
+//! window. Otherwise (a nonlinear vehicle; the response is its equivalent
+//! linear one) the window is exchanged again under the forces the track
+//! answered until they change by less than the tolerance — with no response
+//! at all, relaxed (constant or Aitken) as in preCICE's serial-implicit
+//! coupling.
 
 use crate::{
-    CarAcceleration, ParticipantError, TrackParticipant, TrackReport, VehicleParticipant,
-    WheelState,
+    AffineResponse, CarAcceleration, ParticipantError, TrackParticipant, TrackReport,
+    VehicleParticipant, WheelState,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -16,13 +25,18 @@ pub enum RelaxationKind {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CouplingSettings {
-    /// At most this many iterations per step; 1 is the explicit staggered scheme.
+    /// At most this many exchanges per window (and track solves per step
+    /// against the response); 1 is the explicit staggered scheme.
     pub max_iterations: usize,
     /// Converged when ‖F̃ − F‖₂ / ‖F̃‖₂ is below this.
     pub tolerance: f64,
     pub relaxation: RelaxationKind,
     /// Constant factor, or Aitken's starting factor.
     pub relaxation_factor: f64,
+    /// Steps per coupling window (K ≥ 1).
+    pub window_steps: usize,
+    /// Use the vehicles' affine responses (coupling.wheel_compliance).
+    pub use_response: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -46,6 +60,8 @@ pub enum CouplingError {
         iteration: usize,
         wheel: usize,
     },
+    #[error("vehicle {vehicle}: its affine response is unusable: {reason}")]
+    Response { vehicle: String, reason: String },
 }
 
 /// What one coupled step did.
@@ -53,17 +69,45 @@ pub enum CouplingError {
 pub struct StepReport {
     /// Step index reached (1 after the first step).
     pub step: u64,
+    /// Track solves this step took (coupling iterations of the contact).
     pub iterations: usize,
+    /// Exchanges with the vehicles (network round trips when they are
+    /// remote) of the window this step opens; 0 on the window's other steps.
+    pub exchanges: usize,
     /// Final relative residual of the contact forces.
     pub residual: f64,
     pub converged: bool,
     /// Converged contact forces (N), one per wheelset over all vehicles.
     pub contact_forces_n: Vec<f64>,
-    /// Wheel states the vehicles committed.
+    /// Wheel states the track was solved for.
     pub wheels: Vec<WheelState>,
     /// Car-body accelerations, all cars of all vehicles in train order.
     pub cars: Vec<CarAcceleration>,
     pub track: TrackReport,
+}
+
+/// Totals of one window, for benchmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WindowStats {
+    pub windows: u64,
+    pub exchanges: u64,
+    pub solves: u64,
+}
+
+/// One response block in the master's wheel numbering.
+struct Block {
+    first: usize,
+    wheels: usize,
+    lags: usize,
+    /// As `ResponseBlock::compliance_m_per_n`.
+    h: Vec<f64>,
+}
+
+impl Block {
+    fn h(&self, lag: usize, r: usize, c: usize) -> f64 {
+        let w = self.wheels;
+        self.h[lag * w * w + r * w + c]
+    }
 }
 
 /// The coupling master: owns the participants and the committed contact forces.
@@ -71,10 +115,35 @@ pub struct Master<T: TrackParticipant> {
     pub track: T,
     pub vehicles: Vec<Box<dyn VehicleParticipant>>,
     pub settings: CouplingSettings,
+    blocks: Vec<Block>,
+    /// Every vehicle's response is exact (lags: the fewest any gives).
+    exact: Option<usize>,
+    /// Some block couples wheelsets at lag 0: the track's per-wheel
+    /// compliance leaves a remainder that the master iterates.
+    coupled: bool,
     forces: Vec<f64>,
     /// Forces of the step before `forces`, for the predictor.
     previous: Option<Vec<f64>>,
     step: u64,
+    /// The next window's advance, sent before the last commit's answer.
+    in_flight: Option<Vec<Vec<f64>>>,
+    answers: Vec<Option<Vec<Vec<WheelState>>>>,
+    pub stats: WindowStats,
+}
+
+fn relative(a: &[f64], b: &[f64]) -> f64 {
+    let norm_r = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt();
+    let norm_f = a.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if norm_f > 0.0 {
+        norm_r / norm_f
+    } else {
+        norm_r
+    }
 }
 
 impl<T: TrackParticipant> Master<T> {
@@ -85,15 +154,58 @@ impl<T: TrackParticipant> Master<T> {
         vehicles: Vec<Box<dyn VehicleParticipant>>,
         settings: CouplingSettings,
         initial_forces_n: Vec<f64>,
-    ) -> Self {
-        Master {
+    ) -> Result<Self, CouplingError> {
+        let mut blocks = Vec::new();
+        let mut exact = Some(usize::MAX);
+        let mut off = 0;
+        for v in &vehicles {
+            let response: Option<AffineResponse> = v.response().filter(|_| settings.use_response);
+            match response {
+                Some(r) => {
+                    r.check(v.wheel_count())
+                        .map_err(|reason| CouplingError::Response {
+                            vehicle: v.name(),
+                            reason,
+                        })?;
+                    exact = match (exact, r.exact) {
+                        (Some(l), true) if r.blocks.is_empty() => Some(l),
+                        (Some(l), true) => Some(l.min(r.lags)),
+                        _ => None,
+                    };
+                    for b in r.blocks {
+                        blocks.push(Block {
+                            first: off + b.first,
+                            wheels: b.wheels,
+                            lags: r.lags,
+                            h: b.compliance_m_per_n,
+                        });
+                    }
+                }
+                None => exact = None,
+            }
+            off += v.wheel_count();
+        }
+        let coupled = blocks
+            .iter()
+            .any(|b| (0..b.wheels).any(|r| (0..b.wheels).any(|c| r != c && b.h(0, r, c) != 0.0)));
+        let answers = vehicles.iter().map(|_| None).collect();
+        Ok(Master {
             track,
             vehicles,
-            settings,
+            settings: CouplingSettings {
+                window_steps: settings.window_steps.max(1),
+                ..settings
+            },
+            blocks,
+            exact,
+            coupled,
             forces: initial_forces_n,
             previous: None,
             step: 0,
-        }
+            in_flight: None,
+            answers,
+            stats: WindowStats::default(),
+        })
     }
 
     pub fn step_index(&self) -> u64 {
@@ -104,180 +216,336 @@ impl<T: TrackParticipant> Master<T> {
         &self.forces
     }
 
-    fn advance_all(
-        &mut self,
-        forces: &[f64],
-        iteration: usize,
-    ) -> Result<Vec<WheelState>, CouplingError> {
+    /// First guess for the next `k` steps: linear extrapolation of the last
+    /// two steps' forces (implicit coupling only; the explicit scheme holds
+    /// the last forces).
+    fn predict(&self, k: usize) -> Vec<Vec<f64>> {
+        (1..=k)
+            .map(
+                |i| match (&self.previous, self.settings.max_iterations > 1) {
+                    (Some(p), true) => self
+                        .forces
+                        .iter()
+                        .zip(p)
+                        .map(|(a, b)| a + i as f64 * (a - b))
+                        .collect(),
+                    _ => self.forces.clone(),
+                },
+            )
+            .collect()
+    }
+
+    fn err(&self, iteration: usize) -> impl Fn(ParticipantError) -> CouplingError {
         let step = self.step + 1;
-        let err = |source| CouplingError::Participant {
+        move |source| CouplingError::Participant {
             step,
             iteration,
             source,
-        };
-        // Ask every vehicle first, then collect: remote vehicles work in parallel.
-        let mut answers = Vec::with_capacity(self.vehicles.len());
+        }
+    }
+
+    /// Ask every vehicle for the window under `forces` (K × all wheelsets).
+    fn begin_all(&mut self, forces: &[Vec<f64>], iteration: usize) -> Result<(), CouplingError> {
+        let err = self.err(iteration);
         let mut off = 0;
-        for v in self.vehicles.iter_mut() {
+        for (v, answer) in self.vehicles.iter_mut().zip(self.answers.iter_mut()) {
             let n = v.wheel_count();
-            let part = forces.get(off..off + n).ok_or(CouplingError::Shape {
-                step,
-                what: "the vehicles".into(),
-                got: forces.len(),
-                expected: off + n,
-            })?;
-            answers.push(v.begin_advance(part).map_err(err)?);
+            let part: Vec<Vec<f64>> = forces.iter().map(|f| f[off..off + n].to_vec()).collect();
+            *answer = v.begin_advance(&part).map_err(&err)?;
             off += n;
         }
-        let mut wheels = Vec::with_capacity(forces.len());
-        for (v, a) in self.vehicles.iter_mut().zip(answers) {
-            let n = v.wheel_count();
-            let w = match a {
+        Ok(())
+    }
+
+    /// Collect the answers: K × all wheelsets.
+    fn finish_all(
+        &mut self,
+        k: usize,
+        iteration: usize,
+    ) -> Result<Vec<Vec<WheelState>>, CouplingError> {
+        let err = self.err(iteration);
+        let step = self.step + 1;
+        let mut wheels: Vec<Vec<WheelState>> = vec![Vec::new(); k];
+        for (v, answer) in self.vehicles.iter_mut().zip(self.answers.iter_mut()) {
+            let w = match answer.take() {
                 Some(w) => w,
-                None => v.finish_advance().map_err(err)?,
+                None => v.finish_advance().map_err(&err)?,
             };
-            if w.len() != n {
+            let n = v.wheel_count();
+            if w.len() != k || w.iter().any(|s| s.len() != n) {
                 return Err(CouplingError::Shape {
                     step,
                     what: format!("vehicle {}", v.name()),
-                    got: w.len(),
-                    expected: n,
+                    got: w.iter().map(Vec::len).sum(),
+                    expected: k * n,
                 });
             }
-            wheels.extend(w);
+            for (all, mine) in wheels.iter_mut().zip(w) {
+                all.extend(mine);
+            }
         }
         Ok(wheels)
     }
 
-    /// Advance the coupled system by one step and commit it.
-    pub fn step(&mut self) -> Result<StepReport, CouplingError> {
-        let step = self.step + 1;
+    /// Solve the window's steps for the vehicles' answer `free` (made under
+    /// `f`) against their response; commits all but the last step in the
+    /// track. Returns the forces, the wheels solved for, the reports of the
+    /// committed steps and the contact's residual against the response.
+    #[allow(clippy::type_complexity)]
+    fn pass(
+        &mut self,
+        f: &[Vec<f64>],
+        free: &[Vec<WheelState>],
+        solves: &mut [usize],
+        iteration: usize,
+    ) -> Result<(Vec<Vec<f64>>, Vec<Vec<WheelState>>, Vec<TrackReport>, f64), CouplingError> {
+        let k = f.len();
         let s = self.settings;
-        let n = self.forces.len();
-        // First guess: linear extrapolation of the last two steps' forces
-        // (implicit coupling only; the explicit scheme uses the last forces).
-        let mut f = match (&self.previous, s.max_iterations > 1) {
-            (Some(p), true) => self
-                .forces
-                .iter()
-                .zip(p)
-                .map(|(a, b)| 2.0 * a - b)
-                .collect(),
-            _ => self.forces.clone(),
-        };
-        let mut prev_r: Option<Vec<f64>> = None;
-        let mut omega = s.relaxation_factor;
-        let mut iterations = 0;
-        let mut residual;
-        let mut wheels;
-        let mut f_track;
-        loop {
-            iterations += 1;
-            wheels = self.advance_all(&f, iterations)?;
-            let f_new = self
-                .track
-                .solve(&wheels)
-                .map_err(|source| CouplingError::Participant {
-                    step,
-                    iteration: iterations,
-                    source,
-                })?;
-            if f_new.len() != n {
-                return Err(CouplingError::Shape {
-                    step,
-                    what: format!("track {}", self.track.name()),
-                    got: f_new.len(),
-                    expected: n,
-                });
+        let mut ft: Vec<Vec<f64>> = Vec::with_capacity(k);
+        let mut used = Vec::with_capacity(k);
+        let mut reports = Vec::with_capacity(k);
+        let mut residual: f64 = 0.0;
+        for i in 0..k {
+            let step = self.step + 1 + i as u64;
+            let mut base = free[i].clone();
+            for w in base.iter_mut() {
+                w.compliance_m_per_n = 0.0;
             }
-            if let Some(wheel) = f_new.iter().position(|x| !x.is_finite()) {
-                return Err(CouplingError::NonFinite {
-                    step,
-                    iteration: iterations,
-                    wheel,
-                });
-            }
-            f_track = f_new;
-            let f_new = &f_track;
-            let r: Vec<f64> = f_new.iter().zip(&f).map(|(a, b)| a - b).collect();
-            let norm_r = r.iter().map(|x| x * x).sum::<f64>().sqrt();
-            let norm_f = f_new.iter().map(|x| x * x).sum::<f64>().sqrt();
-            residual = if norm_f > 0.0 {
-                norm_r / norm_f
-            } else {
-                norm_r
-            };
-            tracing::trace!(
-                step,
-                iteration = iterations,
-                residual,
-                omega,
-                "coupling iteration"
-            );
-            if residual <= s.tolerance || iterations >= s.max_iterations {
-                break;
-            }
-            if s.relaxation == RelaxationKind::Aitken {
-                if let Some(pr) = &prev_r {
-                    let mut num = 0.0;
-                    let mut den = 0.0;
-                    for i in 0..n {
-                        let d = r[i] - pr[i];
-                        num += pr[i] * d;
-                        den += d * d;
+            for b in &self.blocks {
+                for r in 0..b.wheels {
+                    let mut shift = 0.0;
+                    for l in 1..=i.min(b.lags.saturating_sub(1)) {
+                        for c in 0..b.wheels {
+                            let j = b.first + c;
+                            shift += b.h(l, r, c) * (ft[i - l][j] - f[i - l][j]);
+                        }
                     }
-                    if den > 0.0 {
-                        omega = -omega * num / den;
-                    }
+                    let w = &mut base[b.first + r];
+                    w.w_m += shift;
+                    w.compliance_m_per_n = b.h(0, r, r);
+                    w.assumed_force_n = f[i][b.first + r];
                 }
             }
-            for i in 0..n {
-                f[i] += omega * r[i];
+            // The lag-0 coupling is evaluated at a guess of this step's
+            // forces: extrapolated from the window's solved steps.
+            let mut guess: Vec<f64> = match i {
+                0 => f[0].clone(),
+                1 => (0..f[1].len())
+                    .map(|j| ft[0][j] + f[1][j] - f[0][j])
+                    .collect(),
+                _ => (0..f[i].len())
+                    .map(|j| 2.0 * ft[i - 1][j] - ft[i - 2][j])
+                    .collect(),
+            };
+            let mut wheels;
+            let mut inner = 0;
+            loop {
+                inner += 1;
+                wheels = base.clone();
+                if self.coupled {
+                    for b in &self.blocks {
+                        for r in 0..b.wheels {
+                            let mut shift = 0.0;
+                            for c in (0..b.wheels).filter(|&c| c != r) {
+                                let j = b.first + c;
+                                shift += b.h(0, r, c) * (guess[j] - f[i][j]);
+                            }
+                            wheels[b.first + r].w_m += shift;
+                        }
+                    }
+                }
+                let answer =
+                    self.track
+                        .solve(&wheels)
+                        .map_err(|source| CouplingError::Participant {
+                            step,
+                            iteration,
+                            source,
+                        })?;
+                solves[i] += 1;
+                if answer.len() != guess.len() {
+                    return Err(CouplingError::Shape {
+                        step,
+                        what: format!("track {}", self.track.name()),
+                        got: answer.len(),
+                        expected: guess.len(),
+                    });
+                }
+                if let Some(wheel) = answer.iter().position(|x| !x.is_finite()) {
+                    return Err(CouplingError::NonFinite {
+                        step,
+                        iteration,
+                        wheel,
+                    });
+                }
+                let change = relative(&answer, &guess);
+                guess = answer;
+                if !self.coupled || change <= s.tolerance || inner >= s.max_iterations {
+                    if self.coupled {
+                        residual = residual.max(change);
+                    }
+                    break;
+                }
             }
-            prev_r = Some(r);
+            ft.push(guess);
+            used.push(wheels);
+            if i + 1 < k {
+                reports.push(
+                    self.track
+                        .commit()
+                        .map_err(|source| CouplingError::Participant {
+                            step,
+                            iteration,
+                            source,
+                        })?,
+                );
+            }
         }
-        // Commit: the vehicle's last prediction (made under `f`) and the
-        // track's last solve (made for those wheels).
-        let mut cars = Vec::new();
+        Ok((ft, used, reports, residual))
+    }
+
+    /// Couple the next `k` steps (one window) and commit them; `next`: the
+    /// steps of the window after this one (0 at the end of the run), whose
+    /// advance goes out with this window's commit.
+    pub fn window(&mut self, k: usize, next: usize) -> Result<Vec<StepReport>, CouplingError> {
+        let k = k.max(1);
+        let s = self.settings;
+        let first = self.step + 1;
+        // One exchange suffices when every response is exact over the window.
+        let exact = self.exact.is_some_and(|l| self.blocks.is_empty() || l >= k);
+        let mut f = match self.in_flight.take() {
+            Some(f) if f.len() == k => f,
+            _ => {
+                let f = self.predict(k);
+                self.begin_all(&f, 1)?;
+                f
+            }
+        };
+        self.track.mark();
+        let mut solves = vec![0usize; k];
+        let mut exchanges = 0;
+        let mut prev_r: Option<Vec<f64>> = None;
+        let mut omega = s.relaxation_factor;
+        let (ft, used, mut reports, residual) = loop {
+            exchanges += 1;
+            let free = self.finish_all(k, exchanges)?;
+            let (ft, used, reports, inner) = self.pass(&f, &free, &mut solves, exchanges)?;
+            let flat_t: Vec<f64> = ft.iter().flatten().copied().collect();
+            let flat_f: Vec<f64> = f.iter().flatten().copied().collect();
+            let residual = if exact {
+                inner
+            } else {
+                relative(&flat_t, &flat_f)
+            };
+            tracing::trace!(step = first, exchanges, residual, omega, "coupling window");
+            if exact || residual <= s.tolerance || exchanges >= s.max_iterations {
+                break (ft, used, reports, residual);
+            }
+            if self.blocks.is_empty() {
+                // No response: relax the fixed-point iteration.
+                let r: Vec<f64> = flat_t.iter().zip(&flat_f).map(|(a, b)| a - b).collect();
+                if s.relaxation == RelaxationKind::Aitken {
+                    if let Some(pr) = &prev_r {
+                        let (mut num, mut den) = (0.0, 0.0);
+                        for (a, b) in r.iter().zip(pr) {
+                            let d = a - b;
+                            num += b * d;
+                            den += d * d;
+                        }
+                        if den > 0.0 {
+                            omega = -omega * num / den;
+                        }
+                    }
+                }
+                let n = self.forces.len();
+                for (i, fi) in f.iter_mut().enumerate() {
+                    for (j, x) in fi.iter_mut().enumerate() {
+                        *x += omega * r[i * n + j];
+                    }
+                }
+                prev_r = Some(r);
+            } else {
+                // The response is the Jacobian's model: the track's answer is
+                // the next iterate (a quasi-Newton step).
+                f = ft;
+            }
+            self.track.rewind();
+            self.begin_all(&f, exchanges + 1)?;
+        };
+        let last = first + k as u64 - 1;
+        reports.push(
+            self.track
+                .commit()
+                .map_err(|source| CouplingError::Participant {
+                    step: last,
+                    iteration: exchanges,
+                    source,
+                })?,
+        );
+        // Commit the vehicles: under the converged forces when their
+        // response is exact, else their last prediction.
+        let err = self.err(exchanges);
+        let mut off = 0;
         for v in self.vehicles.iter_mut() {
-            let c = v.commit().map_err(|source| CouplingError::Participant {
-                step,
-                iteration: iterations,
-                source,
-            })?;
-            if c.len() != v.car_count() {
+            let n = v.wheel_count();
+            let mine: Vec<Vec<f64>> = ft.iter().map(|x| x[off..off + n].to_vec()).collect();
+            v.begin_commit(exact.then_some(&mine[..])).map_err(&err)?;
+            off += n;
+        }
+        self.previous = Some(if k >= 2 {
+            ft[k - 2].clone()
+        } else {
+            self.forces.clone()
+        });
+        self.forces = ft[k - 1].clone();
+        self.step = last;
+        self.stats.windows += 1;
+        self.stats.exchanges += exchanges as u64;
+        self.stats.solves += solves.iter().sum::<usize>() as u64;
+        if next > 0 {
+            let f_next = self.predict(next);
+            self.begin_all(&f_next, 1)?;
+            self.in_flight = Some(f_next);
+        }
+        let mut cars: Vec<Vec<CarAcceleration>> = vec![Vec::new(); k];
+        for v in self.vehicles.iter_mut() {
+            let c = v.finish_commit().map_err(&err)?;
+            if c.len() != k || c.iter().any(|x| x.len() != v.car_count()) {
                 return Err(CouplingError::Shape {
-                    step,
+                    step: first,
                     what: format!("the commit of {}", v.name()),
-                    got: c.len(),
-                    expected: v.car_count(),
+                    got: c.iter().map(Vec::len).sum(),
+                    expected: k * v.car_count(),
                 });
             }
-            cars.extend(c);
+            for (all, mine) in cars.iter_mut().zip(c) {
+                all.extend(mine);
+            }
         }
-        let track = self
-            .track
-            .commit()
-            .map_err(|source| CouplingError::Participant {
-                step,
-                iteration: iterations,
-                source,
-            })?;
-        // The next step starts from the track's last answer: for
-        // max_iterations = 1 this is the explicit staggered scheme, and when
-        // converged it equals the forces the vehicle was advanced with.
-        let forces = f_track;
-        self.previous = Some(std::mem::replace(&mut self.forces, forces.clone()));
-        self.step = step;
-        Ok(StepReport {
-            step,
-            iterations,
-            residual,
-            converged: residual <= s.tolerance,
-            contact_forces_n: forces,
-            wheels,
-            cars,
-            track,
-        })
+        let converged = residual <= s.tolerance;
+        Ok(ft
+            .into_iter()
+            .zip(used)
+            .zip(cars)
+            .zip(reports)
+            .enumerate()
+            .map(|(i, (((forces, wheels), cars), track))| StepReport {
+                step: first + i as u64,
+                iterations: solves[i],
+                exchanges: if i == 0 { exchanges } else { 0 },
+                residual,
+                converged,
+                contact_forces_n: forces,
+                wheels,
+                cars,
+                track,
+            })
+            .collect())
+    }
+
+    /// Couple and commit one step (a window of one).
+    pub fn step(&mut self) -> Result<StepReport, CouplingError> {
+        let mut r = self.window(1, 0)?;
+        Ok(r.remove(0))
     }
 }

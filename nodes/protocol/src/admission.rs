@@ -46,7 +46,7 @@ impl Admission {
             Err(WireError::Version { got, expected, .. }) => {
                 return refuse(
                     format!("vehicle {vid}"),
-                    format!("protocol version {got}, the track-bridge node speaks {expected}"),
+                    format!("protocol version {got}; the track-bridge node speaks protocol {expected} only (coupling windows and affine responses, docs/protocol.md)"),
                 )
             }
             Err(e) => return refuse(format!("vehicle {vid}"), format!("malformed hello: {e}")),

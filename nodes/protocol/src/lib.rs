@@ -1,7 +1,7 @@
 //! railcosim's protocol without I/O (docs/protocol.md): who may join a run
 //! ([`Admission`]), the master's handshake and its view of a remote vehicle
 //! ([`RemoteVehicle`]), the vehicle's serve loop ([`serve_vehicle`]), the
-//! relay of accepted messages to the logger, the recorded participant of the
+//! recorded participant of the
 //! in-process run ([`Recorded`]), and the conversions between the coupling's
 //! types and the wire's. Everything talks through the [`Transport`] trait:
 //! Zenoh implements it in `railcosim-bus`, [`memory`] in process for tests.
@@ -23,13 +23,17 @@ pub use remote::RemoteVehicle;
 pub use serve::serve_vehicle;
 pub use transport::{Inlet, Outlet, Sample, SampleKind, Token, Transport, TransportError};
 pub use wire::{
-    car_from_wire, car_to_wire, describe_vehicle, hello_of, step_message, wheel_from_wire,
-    wheel_to_wire, wheels_of, VehicleIdentity,
+    car_from_wire, car_to_wire, committed_of, describe_vehicle, hello_of, per_step,
+    response_from_wire, response_to_wire, step_message, wheel_from_wire, wheel_to_wire, wheels_of,
+    VehicleIdentity,
 };
 
 /// The interface a vehicle model implements, re-exported so that a vehicle
 /// node needs only this crate, `railcosim-bus` and `railcosim-msgs`.
-pub use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
+pub use railcosim_coupling::{
+    AffineResponse, CarAcceleration, ParticipantError, ResponseBlock, VehicleParticipant,
+    WheelState,
+};
 
 use railcosim_msgs::WireError;
 

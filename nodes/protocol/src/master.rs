@@ -25,7 +25,6 @@ pub fn handshake(
     hellos: &dyn Inlet,
     timeout: Duration,
     step_timeout: Duration,
-    relay: bool,
 ) -> Result<Vec<RemoteVehicle>, ProtocolError> {
     let mut joined: Vec<RemoteVehicle> = Vec::new();
     let mut refused: Vec<String> = Vec::new();
@@ -70,7 +69,7 @@ pub fn handshake(
             Decision::Admit(hello) => {
                 let who = crate::wire::describe_vehicle(&vid, &hello);
                 // Our subscription to its answers first, then the welcome.
-                let v = RemoteVehicle::new(t, run_id, &vid, hello, step_timeout, relay)?;
+                let v = RemoteVehicle::new(t, run_id, &vid, hello, step_timeout)?;
                 welcome.put(encode(&Welcome::accept()))?;
                 tracing::info!("{who} joined");
                 joined.push(v);

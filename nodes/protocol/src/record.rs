@@ -2,8 +2,10 @@
 //! order, as if it were on the bus: the in-process run's log is then the
 //! same as the logger node's, and `railcosim diff` finds the two identical.
 
-use crate::wire::{hello_of, wheels_of, VehicleIdentity};
-use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
+use crate::wire::{committed_of, hello_of, wheels_of, VehicleIdentity};
+use railcosim_coupling::{
+    AffineResponse, CarAcceleration, ParticipantError, VehicleParticipant, WheelState,
+};
 use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
 use railcosim_msgs::{encode, StepHeader};
 use std::cell::RefCell;
@@ -22,7 +24,12 @@ pub struct Recorded {
     sink: SharedSink,
     committed_step: u64,
     iteration: u32,
-    pending: Option<(StepHeader, Vec<WheelState>)>,
+    /// The advance written and its answer if the vehicle gave it at once.
+    pending: Option<(StepHeader, Option<Vec<Vec<WheelState>>>)>,
+    /// The commit written, with its window's steps.
+    committing: Option<(StepHeader, usize)>,
+    /// Steps of the last answered advance.
+    answered: usize,
 }
 
 impl Recorded {
@@ -39,6 +46,8 @@ impl Recorded {
             committed_step: 0,
             iteration: 0,
             pending: None,
+            committing: None,
+            answered: 0,
         };
         r.write(
             "vehicle_to_master",
@@ -73,41 +82,69 @@ impl VehicleParticipant for Recorded {
     fn committed_wheels(&self) -> Vec<WheelState> {
         self.inner.committed_wheels()
     }
-    fn advance(&mut self, f: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
-        self.begin_advance(f)?;
-        self.finish_advance()
+    fn response(&self) -> Option<AffineResponse> {
+        self.inner.response()
     }
-    fn begin_advance(&mut self, f: &[f64]) -> Result<Option<Vec<WheelState>>, ParticipantError> {
+    fn begin_advance(
+        &mut self,
+        f: &[Vec<f64>],
+    ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError> {
         self.iteration += 1;
         let header = StepHeader::new(self.committed_step + 1, self.iteration);
         let m = Advance {
             header,
-            contact_forces_n: f.to_vec(),
+            steps: f.len() as u32,
+            contact_forces_n: f.iter().flatten().copied().collect(),
         };
         self.write("master_to_vehicle", "advance", encode(&m))?;
-        let w = self.inner.advance(f)?;
+        let w = self.inner.begin_advance(f)?;
         self.pending = Some((header, w));
         // Answer in finish_advance, as a remote vehicle would: the log then
         // has every vehicle's advance before any vehicle's wheels.
         Ok(None)
     }
-    fn finish_advance(&mut self) -> Result<Vec<WheelState>, ParticipantError> {
+    fn finish_advance(&mut self) -> Result<Vec<Vec<WheelState>>, ParticipantError> {
         let (header, w) = self
             .pending
             .take()
             .ok_or_else(|| ParticipantError::new(self.inner.name(), "nothing pending"))?;
-        let m = wheels_of(header, &w, &*self.inner);
-        self.write("vehicle_to_master", "wheels", encode(&m))?;
+        let w = match w {
+            Some(w) => w,
+            None => self.inner.finish_advance()?,
+        };
+        self.write(
+            "vehicle_to_master",
+            "wheels",
+            encode(&wheels_of(header, &w)),
+        )?;
+        self.answered = w.len();
         Ok(w)
     }
-    fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {
-        self.inner.predicted_car_accelerations()
-    }
-    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
+    fn begin_commit(&mut self, f: Option<&[Vec<f64>]>) -> Result<(), ParticipantError> {
         let header = StepHeader::new(self.committed_step + 1, 0);
-        self.write("master_to_vehicle", "commit", encode(&Commit { header }))?;
-        self.committed_step += 1;
+        let m = Commit {
+            header,
+            steps: self.answered as u32,
+            contact_forces_n: f.map(|f| f.iter().flatten().copied().collect()),
+        };
+        self.write("master_to_vehicle", "commit", encode(&m))?;
+        self.inner.begin_commit(f)?;
+        self.committing = Some((header, self.answered));
+        self.committed_step += self.answered as u64;
         self.iteration = 0;
-        self.inner.commit()
+        Ok(())
+    }
+    fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError> {
+        let (header, _) = self
+            .committing
+            .take()
+            .ok_or_else(|| ParticipantError::new(self.inner.name(), "no commit pending"))?;
+        let cars = self.inner.finish_commit()?;
+        self.write(
+            "vehicle_to_master",
+            "committed",
+            encode(&committed_of(header, &cars)),
+        )?;
+        Ok(cars)
     }
 }

@@ -3,11 +3,13 @@
 
 use crate::presence::Presence;
 use crate::transport::{Inlet, Outlet, Transport};
-use crate::wire::{car_from_wire, describe_vehicle, wheel_from_wire};
+use crate::wire::{car_from_wire, describe_vehicle, per_step, response_from_wire, wheel_from_wire};
 use crate::ProtocolError;
-use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
+use railcosim_coupling::{
+    AffineResponse, CarAcceleration, ParticipantError, VehicleParticipant, WheelState,
+};
 use railcosim_msgs::master_to_vehicle::{Advance, Commit};
-use railcosim_msgs::vehicle_to_master::{expect_count, Hello, Wheels};
+use railcosim_msgs::vehicle_to_master::{expect_count, Committed, Hello, Wheels};
 use railcosim_msgs::{decode, encode, keys, peek_header, Message, StepHeader, WireError};
 use std::time::{Duration, Instant};
 
@@ -24,39 +26,35 @@ pub struct RemoteVehicle {
     timeout: Duration,
     committed_wheels: Vec<WheelState>,
     last_refusal: Option<String>,
-    /// The advance sent and not yet answered.
-    pending: Option<StepHeader>,
-    /// Car-body accelerations that came with the last wheels.
-    predicted_cars: Vec<CarAcceleration>,
-    /// Relays every accepted wheels message to the logger, byte for byte.
-    relay: Option<Box<dyn Outlet>>,
+    /// The advance sent and not yet answered (header, steps).
+    pending: Option<(StepHeader, usize)>,
+    /// Steps of the last answered advance: what a commit commits.
+    answered: Option<usize>,
+    /// The commit sent and not yet answered (header, steps).
+    committing: Option<(StepHeader, usize)>,
+    /// Answers that came while we waited for another (a window's wheels
+    /// before the last commit's answer): (kind, bytes).
+    early: Vec<(String, Vec<u8>)>,
     /// Its liveliness token went away. (Lost means a token seen to go, not
     /// one not seen yet: a watcher's history may arrive after the first
     /// advance, which must not read as a loss.)
     lost: bool,
 }
 
+/// Answers held for later at most (one per outstanding request is enough).
+const EARLY_MAX: usize = 4;
+
 impl RemoteVehicle {
     /// Declare the publishers and the inbox of vehicle `vid`, whose hello was
     /// accepted (call before sending the welcome, so that our subscription
-    /// is known to the vehicle before it can answer). With `relay`, the hello
-    /// and every accepted wheels message are relayed to the logger.
+    /// is known to the vehicle before it can answer).
     pub fn new(
         t: &dyn Transport,
         run_id: &str,
         vid: &str,
         hello: Hello,
         timeout: Duration,
-        relay: bool,
     ) -> Result<Self, ProtocolError> {
-        let relay = if relay {
-            let below = format!("vehicle_to_master/{vid}");
-            let hp = t.publisher(&keys::relay(run_id, &format!("{below}/hello")))?;
-            hp.put(encode(&hello))?;
-            Some(t.publisher(&keys::relay(run_id, &format!("{below}/wheels")))?)
-        } else {
-            None
-        };
         let committed_wheels = hello.initial_wheels.iter().map(wheel_from_wire).collect();
         Ok(RemoteVehicle {
             vid: vid.to_string(),
@@ -71,8 +69,9 @@ impl RemoteVehicle {
             committed_wheels,
             last_refusal: None,
             pending: None,
-            predicted_cars: Vec::new(),
-            relay,
+            answered: None,
+            committing: None,
+            early: Vec::new(),
             lost: false,
         })
     }
@@ -94,43 +93,68 @@ impl RemoteVehicle {
         ParticipantError::new(self.who(), m.into())
     }
 
-    /// Wait for the wheels answering `header`, watching the vehicle's liveliness.
-    fn await_wheels(&mut self, header: StepHeader) -> Result<Wheels, ParticipantError> {
+    /// Wait for the answer of `kind` (`wheels`, `committed`) to `header`,
+    /// watching the vehicle's liveliness; decoded and checked as `M`.
+    fn await_answer<M: Message>(
+        &mut self,
+        kind: &str,
+        header: StepHeader,
+        what: &str,
+    ) -> Result<M, ParticipantError> {
         let t0 = Instant::now();
         let node = keys::vehicle_node(&self.vid);
+        let mut held = std::mem::take(&mut self.early);
+        let when = match what {
+            "commit" => format!("the commit of step {}", header.step),
+            _ => format!("step {}, iteration {}", header.step, header.iteration),
+        };
         loop {
-            self.lost |= self.presence.poll().contains(&node);
-            if self.lost {
-                return Err(self.fail(format!(
-                    "lost (its liveliness token went away) at step {}, iteration {}",
-                    header.step, header.iteration
-                )));
-            }
-            let left = self.timeout.saturating_sub(t0.elapsed());
-            if left.is_zero() {
-                let refused = self
-                    .last_refusal
-                    .as_ref()
-                    .map(|r| format!(" (last refused message: {r})"))
-                    .unwrap_or_default();
-                return Err(self.fail(format!(
-                    "no answer to step {}, iteration {} within {} s{refused}",
-                    header.step,
-                    header.iteration,
-                    self.timeout.as_secs_f64()
-                )));
-            }
-            let sample = match self
-                .inbox
-                .recv_timeout(left.min(Duration::from_millis(100)))
-            {
-                Ok(Some(s)) => s,
-                Ok(None) => continue,
-                Err(e) => return Err(self.fail(e.to_string())),
+            let (got, bytes) = if let Some(i) = held.iter().position(|(k, _)| k == kind) {
+                held.remove(i)
+            } else {
+                self.lost |= self.presence.poll().contains(&node);
+                if self.lost {
+                    self.early = held;
+                    return Err(
+                        self.fail(format!("lost (its liveliness token went away) at {when}"))
+                    );
+                }
+                let left = self.timeout.saturating_sub(t0.elapsed());
+                if left.is_zero() {
+                    self.early = held;
+                    let refused = self
+                        .last_refusal
+                        .as_ref()
+                        .map(|r| format!(" (last refused message: {r})"))
+                        .unwrap_or_default();
+                    return Err(self.fail(format!(
+                        "no answer to {when} within {} s{refused}",
+                        self.timeout.as_secs_f64()
+                    )));
+                }
+                let sample = match self
+                    .inbox
+                    .recv_timeout(left.min(Duration::from_millis(100)))
+                {
+                    Ok(Some(s)) => s,
+                    Ok(None) => continue,
+                    Err(e) => return Err(self.fail(e.to_string())),
+                };
+                (sample.suffix().to_string(), sample.payload)
             };
-            let bytes = sample.payload;
-            match sample.key.rsplit('/').next().unwrap_or("") {
-                "wheels" => {}
+            match got.as_str() {
+                k if k == kind => {}
+                "wheels" | "committed" => {
+                    // The answer to our other outstanding request: keep it.
+                    let ours = match got.as_str() {
+                        "wheels" => self.pending.map(|p| p.0),
+                        _ => self.committing.map(|p| p.0),
+                    };
+                    if ours.is_some() && peek_header(&bytes) == ours && held.len() < EARLY_MAX {
+                        held.push((got, bytes));
+                    }
+                    continue;
+                }
                 "hello" => {
                     // A repeated hello is harmless; a malformed one is reported.
                     if let Err(e) = decode::<Hello>(&bytes) {
@@ -140,42 +164,45 @@ impl RemoteVehicle {
                 }
                 _ => continue,
             }
-            let w: Wheels = match decode(&bytes) {
+            let m: M = match decode(&bytes) {
                 Ok(m) => m,
                 // A well-formed answer to this very request with a NaN or a
                 // wrong count: the model is wrong, waiting will not help.
                 Err(e @ (WireError::NonFinite { .. } | WireError::Count { .. }))
                     if peek_header(&bytes) == Some(header) =>
                 {
-                    return Err(self.fail(format!(
-                        "answered step {}, iteration {} wrongly: {e}",
-                        header.step, header.iteration
-                    )));
+                    self.early = held;
+                    return Err(self.fail(format!("answered {when} wrongly: {e}")));
                 }
                 Err(e) => {
                     // Refused, reported, and the wait goes on: a valid answer may still come.
-                    self.refused("wheels", header, e.to_string());
+                    self.refused(kind, header, e.to_string());
                     continue;
                 }
             };
-            if w.header != header {
+            if peek_header(&bytes) != Some(header) {
                 continue; // a stale answer (an earlier iteration)
             }
-            // Wrong counts are the model's fault, not noise on the bus: stop.
-            let wrong = |e: WireError| {
-                self.fail(format!(
-                    "answered step {}, iteration {} wrongly: {e}",
-                    header.step, header.iteration
-                ))
-            };
-            expect_count(Wheels::NAME, "wheels", w.wheels.len(), self.wheel_count())
-                .map_err(wrong)?;
-            expect_count(Wheels::NAME, "cars", w.cars.len(), self.car_count()).map_err(wrong)?;
-            if let Some(r) = &self.relay {
-                r.put(bytes).map_err(|e| self.fail(e.to_string()))?;
-            }
-            return Ok(w);
+            self.early = held;
+            return Ok(m);
         }
+    }
+
+    /// Wrong counts are the model's fault, not noise on the bus.
+    fn expect(
+        &self,
+        what: &'static str,
+        field: &'static str,
+        got: usize,
+        want: usize,
+        header: StepHeader,
+    ) -> Result<(), ParticipantError> {
+        expect_count(what, field, got, want).map_err(|e| {
+            self.fail(format!(
+                "answered step {}, iteration {} wrongly: {e}",
+                header.step, header.iteration
+            ))
+        })
     }
 
     fn refused(&mut self, what: &str, header: StepHeader, e: String) {
@@ -205,49 +232,84 @@ impl VehicleParticipant for RemoteVehicle {
     fn committed_wheels(&self) -> Vec<WheelState> {
         self.committed_wheels.clone()
     }
-    fn advance(&mut self, forces: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
-        match self.begin_advance(forces)? {
-            Some(w) => Ok(w),
-            None => self.finish_advance(),
-        }
+    fn response(&self) -> Option<AffineResponse> {
+        self.hello.response.as_ref().map(response_from_wire)
     }
     fn begin_advance(
         &mut self,
-        forces: &[f64],
-    ) -> Result<Option<Vec<WheelState>>, ParticipantError> {
+        forces: &[Vec<f64>],
+    ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError> {
         self.iteration += 1;
+        // A commit sent and not yet answered counts: this advance follows it.
         let header = StepHeader::new(self.committed_step + 1, self.iteration);
         let m = Advance {
             header,
-            contact_forces_n: forces.to_vec(),
+            steps: forces.len() as u32,
+            contact_forces_n: forces.iter().flatten().copied().collect(),
         };
         self.advance
             .put(encode(&m))
             .map_err(|e| self.fail(e.to_string()))?;
-        self.pending = Some(header);
+        self.pending = Some((header, forces.len()));
         Ok(None)
     }
-    fn finish_advance(&mut self) -> Result<Vec<WheelState>, ParticipantError> {
-        let header = self
+    fn finish_advance(&mut self) -> Result<Vec<Vec<WheelState>>, ParticipantError> {
+        let (header, steps) = self
             .pending
-            .take()
             .ok_or_else(|| self.fail("finish_advance without a pending advance"))?;
-        let w = self.await_wheels(header)?;
-        self.predicted_cars = w.cars.iter().map(car_from_wire).collect();
-        Ok(w.wheels.iter().map(wheel_from_wire).collect())
+        let w: Wheels = self.await_answer("wheels", header, "advance")?;
+        self.pending = None;
+        self.answered = Some(steps);
+        self.expect(
+            Wheels::NAME,
+            "wheels",
+            w.wheels.len(),
+            steps * self.wheel_count(),
+            header,
+        )?;
+        let states: Vec<WheelState> = w.wheels.iter().map(wheel_from_wire).collect();
+        Ok(per_step(&states, steps))
     }
-    /// One-way: the vehicle commits on receipt (links are ordered, so it does
-    /// so before the next advance); the accelerations came with the wheels.
-    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
+    /// The vehicle commits on receipt (links are ordered, so it does so
+    /// before the next advance) and answers with the accelerations.
+    fn begin_commit(
+        &mut self,
+        final_forces_n: Option<&[Vec<f64>]>,
+    ) -> Result<(), ParticipantError> {
+        let Some(steps) = self.answered.take() else {
+            return Err(self.fail(format!(
+                "commit of step {} without an answered advance",
+                self.committed_step + 1
+            )));
+        };
         let header = StepHeader::new(self.committed_step + 1, 0);
-        if self.iteration == 0 {
-            return Err(self.fail(format!("commit of step {} without an advance", header.step)));
-        }
+        let m = Commit {
+            header,
+            steps: steps as u32,
+            contact_forces_n: final_forces_n.map(|f| f.iter().flatten().copied().collect()),
+        };
         self.commit
-            .put(encode(&Commit { header }))
+            .put(encode(&m))
             .map_err(|e| self.fail(e.to_string()))?;
-        self.committed_step += 1;
+        self.committing = Some((header, steps));
+        self.committed_step += steps as u64;
         self.iteration = 0;
-        Ok(std::mem::take(&mut self.predicted_cars))
+        Ok(())
+    }
+    fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError> {
+        let (header, steps) = self
+            .committing
+            .ok_or_else(|| self.fail("finish_commit without a commit"))?;
+        let c: Committed = self.await_answer("committed", header, "commit")?;
+        self.committing = None;
+        self.expect(
+            Committed::NAME,
+            "cars",
+            c.cars.len(),
+            steps * self.car_count(),
+            header,
+        )?;
+        let cars: Vec<CarAcceleration> = c.cars.iter().map(car_from_wire).collect();
+        Ok(per_step(&cars, steps))
     }
 }

@@ -1,11 +1,11 @@
 //! The vehicle side of the protocol: hello until welcomed, then answer every
-//! advance with wheels (and the predicted car-body accelerations), commit on
-//! commit, until the master ends the run. Any `VehicleParticipant` can be
+//! advance with a window's wheels and every commit with its car-body
+//! accelerations, until the master ends the run. Any `VehicleParticipant` can be
 //! served; vehicle-node and examples/rust-vehicle both use this loop.
 
 use crate::presence::Presence;
 use crate::transport::Transport;
-use crate::wire::{hello_of, wheels_of, VehicleIdentity};
+use crate::wire::{committed_of, hello_of, per_step, wheels_of, VehicleIdentity};
 use crate::ProtocolError;
 use railcosim_coupling::VehicleParticipant;
 use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
@@ -32,6 +32,7 @@ pub fn serve_vehicle(
     let end = t.subscribe(&keys::end(run_id))?;
     let hello_pub = t.publisher(&keys::vehicle_hello(run_id, &id.vid))?;
     let wheels_pub = t.publisher(&keys::wheels(run_id, &id.vid))?;
+    let committed_pub = t.publisher(&keys::committed(run_id, &id.vid))?;
     let mut live = Presence::new(t, run_id)?;
     // The token last: a peer that sees it already knows our subscriptions.
     let _token = t.token(&keys::alive(run_id, &keys::vehicle_node(&id.vid)))?;
@@ -69,7 +70,9 @@ pub fn serve_vehicle(
     // The last advance answered, with its answer: a repeat of it is answered
     // again without recomputing, an older one (a duplicate that arrives late)
     // is refused, so the prediction a commit commits is always the latest.
-    let mut predicted: Option<(StepHeader, Vec<u8>)> = None;
+    let mut predicted: Option<(StepHeader, u32, Vec<u8>)> = None;
+    // The last commit's answer: a repeat of that commit is answered again.
+    let mut last_commit: Option<(StepHeader, Vec<u8>)> = None;
     loop {
         if let Some(sample) = end.try_recv()? {
             match decode::<End>(&sample.payload) {
@@ -102,9 +105,13 @@ pub fn serve_vehicle(
                         continue;
                     }
                 };
-                if let Err(e) =
-                    expect_count("Advance", "contact_forces_n", m.contact_forces_n.len(), n)
-                {
+                let steps = m.steps as usize;
+                if let Err(e) = expect_count(
+                    "Advance",
+                    "contact_forces_n",
+                    m.contact_forces_n.len(),
+                    steps * n,
+                ) {
                     eprintln!("vehicle-node: refused an advance: {e}");
                     continue;
                 }
@@ -116,11 +123,11 @@ pub fn serve_vehicle(
                     continue;
                 }
                 match &predicted {
-                    Some((h, answer)) if *h == m.header => {
+                    Some((h, _, answer)) if *h == m.header => {
                         wheels_pub.put(answer.clone())?;
                         continue;
                     }
-                    Some((h, _)) if h.iteration >= m.header.iteration => {
+                    Some((h, _, _)) if h.iteration >= m.header.iteration => {
                         eprintln!(
                             "vehicle-node: refused a stale advance of step {}, iteration {} (answered iteration {})",
                             m.header.step, m.header.iteration, h.iteration
@@ -130,11 +137,11 @@ pub fn serve_vehicle(
                     _ => {}
                 }
                 let wheels = vehicle
-                    .advance(&m.contact_forces_n)
+                    .advance(&per_step(&m.contact_forces_n, steps))
                     .map_err(|e| ProtocolError::Model(e.to_string()))?;
-                let answer = encode(&wheels_of(m.header, &wheels, vehicle));
+                let answer = encode(&wheels_of(m.header, &wheels));
                 wheels_pub.put(answer.clone())?;
-                predicted = Some((m.header, answer));
+                predicted = Some((m.header, m.steps, answer));
             }
             "commit" => {
                 let m: Commit = match decode(bytes) {
@@ -144,22 +151,44 @@ pub fn serve_vehicle(
                         continue;
                     }
                 };
-                if m.header.step != committed_step + 1
-                    || predicted.as_ref().map(|p| p.0.step) != Some(m.header.step)
-                {
+                if let Some((h, answer)) = &last_commit {
+                    if *h == m.header {
+                        committed_pub.put(answer.clone())?;
+                        continue;
+                    }
+                }
+                let fits = match &predicted {
+                    Some((h, steps, _)) => {
+                        h.step == m.header.step
+                            && *steps == m.steps
+                            && m.contact_forces_n
+                                .as_ref()
+                                .is_none_or(|f| f.len() == m.steps as usize * n)
+                    }
+                    None => false,
+                };
+                if m.header.step != committed_step + 1 || !fits {
                     eprintln!(
-                        "vehicle-node: refused a commit of step {} (committed: {committed_step})",
-                        m.header.step
+                        "vehicle-node: refused a commit of step {} ({} steps; committed: {committed_step})",
+                        m.header.step, m.steps
                     );
                     continue;
                 }
-                // No answer: the master already has this step's car-body
-                // accelerations (they came with the wheels).
+                let forces = m
+                    .contact_forces_n
+                    .as_ref()
+                    .map(|f| per_step(f, m.steps as usize));
                 vehicle
-                    .commit()
+                    .begin_commit(forces.as_deref())
                     .map_err(|e| ProtocolError::Model(e.to_string()))?;
-                committed_step += 1;
+                let cars = vehicle
+                    .finish_commit()
+                    .map_err(|e| ProtocolError::Model(e.to_string()))?;
+                let answer = encode(&committed_of(m.header, &cars));
+                committed_pub.put(answer.clone())?;
+                committed_step += m.steps as u64;
                 predicted = None;
+                last_commit = Some((m.header, answer));
             }
             _ => {}
         }

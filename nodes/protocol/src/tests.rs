@@ -20,7 +20,6 @@ fn hello(first_car: u32, cars: u32, digest: &str) -> Hello {
         v_ms: 0.0,
         prescribed_force_n: None,
         assumed_force_n: 1.0,
-        compliance_m_per_n: 0.0,
     };
     Hello {
         protocol: PROTOCOL_VERSION,
@@ -31,6 +30,7 @@ fn hello(first_car: u32, cars: u32, digest: &str) -> Hello {
         wheelsets: 4 * cars,
         static_forces_n: vec![1.0; 4 * cars as usize],
         initial_wheels: vec![w; 4 * cars as usize],
+        response: None,
     }
 }
 
@@ -74,10 +74,10 @@ fn admission_refuses_what_docs_protocol_lists() {
     assert_eq!(who, "vehicle v");
     assert_eq!(
         why,
-        format!("protocol version 99, the track-bridge node speaks {PROTOCOL_VERSION}")
+        format!("protocol version 99; the track-bridge node speaks protocol {PROTOCOL_VERSION} only (coupling windows and affine responses, docs/protocol.md)")
     );
     // Bytes that are not a hello.
-    let (_, why) = refusal(a.offer("v", &[2, 0, 0, 0, 1]));
+    let (_, why) = refusal(a.offer("v", &[3, 0, 0, 0, 1]));
     assert!(
         why.starts_with("malformed hello: Hello: cannot decode"),
         "{why}"
@@ -152,7 +152,6 @@ fn admit(
     s: &Scenario,
     startup: Duration,
     step_timeout: Duration,
-    relay: bool,
 ) -> (
     Box<dyn crate::Token>,
     Result<Vec<crate::RemoteVehicle>, ProtocolError>,
@@ -168,26 +167,51 @@ fn admit(
         hellos.as_ref(),
         startup,
         step_timeout,
-        relay,
     );
     (token, r)
 }
 
+/// What the master journals for the logger: (topic, bytes) in its order.
+#[derive(Default)]
+struct Journal(Vec<(String, Vec<u8>)>);
+
+impl crate::Sink for Journal {
+    fn push(&mut self, topic: &str, data: Vec<u8>) -> Result<(), String> {
+        self.0.push((topic.to_string(), data));
+        Ok(())
+    }
+}
+
 /// The master's part: handshake, then the coupling loop over the remote vehicles.
 fn master_run(bus: &MemoryBus, s: &Scenario) -> Result<railcosim_run::Summary, ProtocolError> {
+    master_run_journaled(bus, s, None)
+}
+
+/// The same, each remote vehicle recorded into `journal` as the master node does.
+fn master_run_journaled(
+    bus: &MemoryBus,
+    s: &Scenario,
+    journal: Option<std::rc::Rc<std::cell::RefCell<Journal>>>,
+) -> Result<railcosim_run::Summary, ProtocolError> {
     let end = bus.session().publisher(&keys::end("mem"))?;
-    let (_token, vehicles) = admit(
-        bus,
-        s,
-        Duration::from_secs(20),
-        Duration::from_secs(20),
-        true,
-    );
+    let (_token, vehicles) = admit(bus, s, Duration::from_secs(20), Duration::from_secs(20));
     let vehicles = vehicles?;
-    let vehicles: Vec<Box<dyn VehicleParticipant>> = vehicles
-        .into_iter()
-        .map(|v| Box::new(v) as Box<dyn VehicleParticipant>)
-        .collect();
+    let mut all: Vec<Box<dyn VehicleParticipant>> = Vec::new();
+    for v in vehicles {
+        match &journal {
+            Some(j) => {
+                let h = v.hello().clone();
+                let id = VehicleIdentity::new(v.id(), h.first_car, h.scenario_digest);
+                let sink: crate::SharedSink = j.clone();
+                all.push(Box::new(
+                    crate::Recorded::new(Box::new(v), &id, sink)
+                        .map_err(|e| ProtocolError::Stopped(e.to_string()))?,
+                ));
+            }
+            None => all.push(Box::new(v)),
+        }
+    }
+    let vehicles = all;
     let outcome = railcosim_run::drive(s, vehicles, false, &mut |_, _| {}, &|| 0.0)
         .map_err(|e| ProtocolError::Stopped(e.to_string()))?;
     end.put(encode(&railcosim_msgs::to_monitor::End {
@@ -205,15 +229,15 @@ fn a_split_train_over_the_transport_gives_the_in_process_bits() {
     for extra in [&[][..], &["train.suspension=3"][..]] {
         let s = short(3, extra);
         let bus = MemoryBus::new();
-        // What a logger hears: the master's relay, and (to check it) the wheels themselves.
+        // What the vehicles sent, to check the master's journal against.
         let ear = bus.session();
-        let relayed = ear.subscribe("railcosim/mem/relay/**").unwrap();
         let sent = ear.subscribe("railcosim/mem/vehicle_to_master/**").unwrap();
+        let journal = std::rc::Rc::new(std::cell::RefCell::new(Journal::default()));
         let vs = [
             spawn_vehicle(&bus, &s, CarRange { first: 1, last: 1 }),
             spawn_vehicle(&bus, &s, CarRange { first: 2, last: 3 }),
         ];
-        let remote = master_run(&bus, &s).unwrap();
+        let remote = master_run_journaled(&bus, &s, Some(journal.clone())).unwrap();
         for v in vs {
             assert_eq!(v.join().unwrap().unwrap(), remote.steps);
         }
@@ -222,27 +246,34 @@ fn a_split_train_over_the_transport_gives_the_in_process_bits() {
             .summary;
         assert!(remote.steps > 100);
         assert_eq!(remote.deterministic(), local.deterministic(), "{extra:?}");
-        // The relay carries each vehicle's first hello and every wheels
-        // message it used, byte for byte, in order (nothing is stale here).
-        let drain = |i: &dyn crate::Inlet| {
-            let mut v = Vec::new();
-            while let Some(m) = i.try_recv().unwrap() {
-                v.push(m);
-            }
-            v
-        };
-        let (relayed, sent) = (drain(relayed.as_ref()), drain(sent.as_ref()));
+        // The journal carries each vehicle's hello and every wheels and
+        // committed message it used, byte for byte, in order (nothing is stale here).
+        let mut sent_msgs = Vec::new();
+        while let Some(m) = sent.try_recv().unwrap() {
+            sent_msgs.push(m);
+        }
+        let journal = journal.borrow();
         for vid in ["cars-1-1", "cars-2-3"] {
-            let of = |v: &[crate::Sample], kind: &str| -> Vec<Vec<u8>> {
-                v.iter()
-                    .filter(|m| m.key.ends_with(&format!("vehicle_to_master/{vid}/{kind}")))
-                    .map(|m| m.payload.clone())
-                    .collect()
-            };
-            let wheels = of(&sent, "wheels");
-            assert!(wheels.len() as u64 >= remote.steps);
-            assert_eq!(of(&relayed, "wheels"), wheels, "{vid}");
-            assert_eq!(of(&relayed, "hello")[..], of(&sent, "hello")[..1], "{vid}");
+            for kind in ["wheels", "committed", "hello"] {
+                let end = format!("vehicle_to_master/{vid}/{kind}");
+                let on_bus: Vec<&Vec<u8>> = sent_msgs
+                    .iter()
+                    .filter(|m| m.key.ends_with(&end))
+                    .map(|m| &m.payload)
+                    .collect();
+                let journaled: Vec<&Vec<u8>> = journal
+                    .0
+                    .iter()
+                    .filter(|(t, _)| *t == end)
+                    .map(|(_, d)| d)
+                    .collect();
+                if kind == "hello" {
+                    assert_eq!(journaled[..], on_bus[..1], "{vid}");
+                } else {
+                    assert!(on_bus.len() as u64 >= remote.steps, "{vid} {kind}");
+                    assert_eq!(journaled, on_bus, "{vid} {kind}");
+                }
+            }
         }
     }
 }
@@ -255,13 +286,7 @@ fn a_vehicle_with_another_scenario_is_refused_and_told_why() {
     let v = spawn_vehicle(&bus, &other, CarRange { first: 1, last: 1 });
     // The master refuses it, says why, and keeps waiting for the train's
     // cars until its start-up timeout, which names both.
-    let (_token, r) = admit(
-        &bus,
-        &s,
-        Duration::from_secs(1),
-        Duration::from_secs(1),
-        false,
-    );
+    let (_token, r) = admit(&bus, &s, Duration::from_secs(1), Duration::from_secs(1));
     let e = r.err().unwrap().to_string();
     assert!(
         e.starts_with("timed out after 1 s waiting for vehicle nodes for cars 1 of the 1-car train (refused meanwhile: refused vehicle cars-1-1 (vehicle sks300, cars 1-1): scenario digest"),
@@ -320,13 +345,7 @@ fn a_late_duplicate_advance_is_not_answered_and_changes_nothing() {
     let v = spawn_vehicle(&bus, &s, CarRange { first: 1, last: 1 });
     let t = bus.session();
     let wheels = t.subscribe(&keys::wheels("mem", "cars-1-1")).unwrap();
-    let (_token, vs) = admit(
-        &bus,
-        &s,
-        Duration::from_secs(20),
-        Duration::from_secs(20),
-        false,
-    );
+    let (_token, vs) = admit(&bus, &s, Duration::from_secs(20), Duration::from_secs(20));
     vs.unwrap();
     let adv = t.publisher(&keys::advance("mem", "cars-1-1")).unwrap();
     let commit = t.publisher(&keys::commit("mem", "cars-1-1")).unwrap();
@@ -340,6 +359,7 @@ fn a_late_duplicate_advance_is_not_answered_and_changes_nothing() {
     let advance = |step: u64, iteration: u32, f: f64| {
         encode(&Advance {
             header: StepHeader::new(step, iteration),
+            steps: 1,
             contact_forces_n: vec![f; 4],
         })
     };
@@ -360,16 +380,18 @@ fn a_late_duplicate_advance_is_not_answered_and_changes_nothing() {
     commit
         .put(encode(&Commit {
             header: StepHeader::new(1, 0),
+            steps: 1,
+            contact_forces_n: None,
         }))
         .unwrap();
     // Step 2 starts from the commit of iteration 2's prediction.
     adv.put(advance(2, 1, f2)).unwrap();
     let got: Wheels = railcosim_msgs::decode(&answer()).unwrap();
     let mut reference = railcosim_vehicle::build(&s).unwrap();
-    reference.advance(&[f1; 4]).unwrap();
-    reference.advance(&[f2; 4]).unwrap();
-    reference.commit().unwrap();
-    let want = reference.advance(&[f2; 4]).unwrap();
+    reference.advance(&[vec![f1; 4]]).unwrap();
+    reference.advance(&[vec![f2; 4]]).unwrap();
+    reference.begin_commit(None).unwrap();
+    let want = reference.advance(&[vec![f2; 4]]).unwrap().remove(0);
     let bits = |x: f64| x.to_bits();
     for (g, w) in got.wheels.iter().zip(&want) {
         assert_eq!(bits(g.w_m), bits(w.w_m));
@@ -428,13 +450,7 @@ fn missing_cars_are_named_when_the_handshake_times_out() {
     let s = short(3, &[]);
     let bus = MemoryBus::new();
     let v = spawn_vehicle(&bus, &s, CarRange { first: 2, last: 2 });
-    let (_token, r) = admit(
-        &bus,
-        &s,
-        Duration::from_millis(600),
-        Duration::from_secs(1),
-        false,
-    );
+    let (_token, r) = admit(&bus, &s, Duration::from_millis(600), Duration::from_secs(1));
     let e = r.err().unwrap().to_string();
     assert_eq!(
         e,
@@ -514,26 +530,20 @@ fn end_run(bus: &MemoryBus) {
 
 /// A well-formed answer to `adv` with one wheel's position set to `x`.
 fn answer_with_x(adv: &railcosim_msgs::master_to_vehicle::Advance, x: f64) -> Vec<u8> {
-    use railcosim_msgs::vehicle_to_master::{CarAcc, Wheels};
+    use railcosim_msgs::vehicle_to_master::Wheels;
     let w = Wheel {
         x_m: x,
         w_m: 0.0,
         v_ms: 0.0,
         prescribed_force_n: None,
         assumed_force_n: 1.0,
-        compliance_m_per_n: 0.0,
-    };
-    let c = CarAcc {
-        centre_ms2: 0.0,
-        front_ms2: 0.0,
-        rear_ms2: 0.0,
     };
     // The wheel count of a one-car train; a NaN is written as the bytes of
     // one (encode checks nothing, decode refuses it).
     encode(&Wheels {
         header: adv.header,
-        wheels: vec![w; 4],
-        cars: vec![c],
+        steps: adv.steps,
+        wheels: vec![w; 4 * adv.steps as usize],
     })
 }
 
@@ -558,10 +568,10 @@ fn first_advance(
     s: &Scenario,
     step_timeout: Duration,
 ) -> Result<Vec<railcosim_coupling::WheelState>, railcosim_coupling::ParticipantError> {
-    let (_token, vs) = admit(bus, s, Duration::from_secs(20), step_timeout, false);
+    let (_token, vs) = admit(bus, s, Duration::from_secs(20), step_timeout);
     let mut vs = vs.unwrap();
     let forces = vs[0].static_contact_forces();
-    vs[0].advance(&forces)
+    vs[0].advance(&[forces]).map(|mut w| w.remove(0))
 }
 
 #[test]

@@ -1,9 +1,13 @@
 //! The coupling's types to and from the wire's, and the messages built from
 //! a participant's state: one place for each conversion.
 
-use railcosim_coupling::{CarAcceleration, StepReport, VehicleParticipant, WheelState};
+use railcosim_coupling::{
+    AffineResponse, CarAcceleration, ResponseBlock, StepReport, VehicleParticipant, WheelState,
+};
 use railcosim_msgs::to_monitor::Step;
-use railcosim_msgs::vehicle_to_master::{CarAcc, Hello, Wheel, Wheels};
+use railcosim_msgs::vehicle_to_master::{
+    self as v2m, CarAcc, Committed, Hello, Response, Wheel, Wheels,
+};
 use railcosim_msgs::StepHeader;
 
 pub fn wheel_to_wire(w: &WheelState) -> Wheel {
@@ -13,10 +17,10 @@ pub fn wheel_to_wire(w: &WheelState) -> Wheel {
         v_ms: w.v_ms,
         prescribed_force_n: w.prescribed_force_n,
         assumed_force_n: w.assumed_force_n,
-        compliance_m_per_n: w.compliance_m_per_n,
     }
 }
 
+/// The wire carries no compliance: the master takes it from the response.
 pub fn wheel_from_wire(w: &Wheel) -> WheelState {
     WheelState {
         x_m: w.x_m,
@@ -24,8 +28,49 @@ pub fn wheel_from_wire(w: &Wheel) -> WheelState {
         v_ms: w.v_ms,
         prescribed_force_n: w.prescribed_force_n,
         assumed_force_n: w.assumed_force_n,
-        compliance_m_per_n: w.compliance_m_per_n,
+        compliance_m_per_n: 0.0,
     }
+}
+
+pub fn response_to_wire(r: &AffineResponse) -> Response {
+    Response {
+        exact: r.exact,
+        lags: r.lags as u32,
+        blocks: r
+            .blocks
+            .iter()
+            .map(|b| v2m::ResponseBlock {
+                first: b.first as u32,
+                wheels: b.wheels as u32,
+                compliance_m_per_n: b.compliance_m_per_n.clone(),
+            })
+            .collect(),
+    }
+}
+
+pub fn response_from_wire(r: &Response) -> AffineResponse {
+    AffineResponse {
+        exact: r.exact,
+        lags: r.lags as usize,
+        blocks: r
+            .blocks
+            .iter()
+            .map(|b| ResponseBlock {
+                first: b.first as usize,
+                wheels: b.wheels as usize,
+                compliance_m_per_n: b.compliance_m_per_n.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// A window's step-major sequence cut into its steps.
+pub fn per_step<T: Clone>(flat: &[T], steps: usize) -> Vec<Vec<T>> {
+    let n = flat.len() / steps.max(1);
+    flat.chunks(n.max(1))
+        .map(<[T]>::to_vec)
+        .take(steps)
+        .collect()
 }
 
 pub fn car_to_wire(c: &CarAcceleration) -> CarAcc {
@@ -86,23 +131,25 @@ pub fn hello_of(id: &VehicleIdentity, vehicle: &dyn VehicleParticipant) -> Hello
             .iter()
             .map(wheel_to_wire)
             .collect(),
+        response: vehicle.response().as_ref().map(response_to_wire),
     }
 }
 
-/// The wheels message answering an advance (`header`) with a prediction.
-pub fn wheels_of(
-    header: StepHeader,
-    wheels: &[WheelState],
-    vehicle: &dyn VehicleParticipant,
-) -> Wheels {
+/// The wheels message answering an advance (`header`) with a window's prediction.
+pub fn wheels_of(header: StepHeader, wheels: &[Vec<WheelState>]) -> Wheels {
     Wheels {
         header,
-        wheels: wheels.iter().map(wheel_to_wire).collect(),
-        cars: vehicle
-            .predicted_car_accelerations()
-            .iter()
-            .map(car_to_wire)
-            .collect(),
+        steps: wheels.len() as u32,
+        wheels: wheels.iter().flatten().map(wheel_to_wire).collect(),
+    }
+}
+
+/// The answer to a commit (`header`): the window's car-body accelerations.
+pub fn committed_of(header: StepHeader, cars: &[Vec<CarAcceleration>]) -> Committed {
+    Committed {
+        header,
+        steps: cars.len() as u32,
+        cars: cars.iter().flatten().map(car_to_wire).collect(),
     }
 }
 

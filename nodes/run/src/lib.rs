@@ -58,8 +58,13 @@ pub struct Summary {
     pub contact_losses: u64,
     /// Wheelset-steps out of contact.
     pub contact_loss_steps: u64,
+    /// Track solves per step: the contact's coupling iterations.
     pub coupling_iterations_mean: f64,
     pub coupling_iterations_max: usize,
+    /// Exchanges with the vehicles per step (network round trips when they are remote).
+    pub round_trips_per_step: f64,
+    /// Steps per coupling window.
+    pub coupling_window_steps: usize,
     pub coupling_residual_max: f64,
     /// Steps where the coupling stopped at max_iterations above tolerance.
     pub coupling_unconverged_steps: u64,
@@ -106,6 +111,7 @@ pub struct Accumulator {
     dt_s: f64,
     iterations_sum: u64,
     iterations_max: usize,
+    exchanges: u64,
     residual_max: f64,
     unconverged: u64,
     defl_max: f64,
@@ -123,6 +129,7 @@ impl Accumulator {
             dt_s: s.run.dt_s,
             iterations_sum: 0,
             iterations_max: 0,
+            exchanges: 0,
             residual_max: 0.0,
             unconverged: 0,
             defl_max: 0.0,
@@ -142,6 +149,7 @@ impl Accumulator {
         self.steps += 1;
         self.iterations_sum += r.iterations as u64;
         self.iterations_max = self.iterations_max.max(r.iterations);
+        self.exchanges += r.exchanges as u64;
         self.residual_max = self.residual_max.max(r.residual);
         if !r.converged {
             self.unconverged += 1;
@@ -215,6 +223,12 @@ impl Accumulator {
                 0.0
             },
             coupling_iterations_max: self.iterations_max,
+            round_trips_per_step: if self.steps > 0 {
+                self.exchanges as f64 / self.steps as f64
+            } else {
+                0.0
+            },
+            coupling_window_steps: s.coupling.window_steps,
             coupling_residual_max: self.residual_max,
             coupling_unconverged_steps: self.unconverged,
             steps: self.steps,
@@ -257,6 +271,8 @@ pub fn coupling_settings(s: &Scenario) -> CouplingSettings {
             Relaxation::Aitken => RelaxationKind::Aitken,
         },
         relaxation_factor: s.coupling.relaxation_factor,
+        window_steps: s.coupling.window_steps,
+        use_response: s.coupling.wheel_compliance,
     }
 }
 
@@ -320,13 +336,19 @@ pub fn drive(
         .flat_map(|v| v.static_contact_forces())
         .collect();
     let cars = vehicles.iter().map(|v| v.car_count()).sum();
-    let mut master = Master::new(track, vehicles, coupling_settings(s), initial);
+    let mut master = Master::new(track, vehicles, coupling_settings(s), initial)?;
     let mut acc = Accumulator::new(s, cars, keep_history);
     let total = s.run_steps();
-    for _ in 1..=total {
-        let r = master.step()?;
-        acc.push(&r);
-        on_step(&r, total);
+    let k = s.coupling.window_steps.max(1) as u64;
+    let mut done = 0;
+    while done < total {
+        let this = k.min(total - done);
+        let next = k.min(total - done - this);
+        for r in master.window(this as usize, next as usize)? {
+            acc.push(&r);
+            on_step(&r, total);
+        }
+        done += this;
     }
     let wall = clock() - t0;
     let summary = acc.summary(s, &vname, master.track.contact_loss_events, wall);

@@ -373,6 +373,15 @@ pub struct Coupling {
     /// compliance (fewer iterations; the converged answer is the same).
     /// false: plain Dirichlet-Neumann.
     pub wheel_compliance: bool,
+    /// Steps per coupling window (`--coupling-window`): the vehicles are
+    /// exchanged with once per window, not per step (docs/model.md,
+    /// "Coupling windows"). 1 is per-step coupling.
+    #[serde(default = "one_step")]
+    pub window_steps: usize,
+}
+
+fn one_step() -> usize {
+    1
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

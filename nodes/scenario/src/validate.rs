@@ -423,6 +423,9 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
     );
     let k = &s.coupling;
     c.count("coupling.max_iterations", k.max_iterations, 1, 1000);
+    // A window's messages carry K × wheelsets values and its response K
+    // matrices per car: 1000 bounds both.
+    c.count("coupling.window_steps", k.window_steps, 1, 1000);
     c.range("coupling.tolerance", k.tolerance, 0.0, 1.0, true, "");
     c.range(
         "coupling.relaxation_factor",

@@ -8,7 +8,7 @@ use clap::Parser;
 use railcosim_args::{failed, BusArgs, CliError};
 use railcosim_comfort::{Indicators, Monitor};
 use railcosim_msgs::monitor_to_nodes::{CarComfort, MonitorRunning, MonitorSummary, PointComfort};
-use railcosim_msgs::to_monitor::{End, Step};
+use railcosim_msgs::to_monitor::{End, Step, Steps};
 use railcosim_msgs::{decode, keys};
 use railcosim_protocol::{Outlet, Presence, Sample, Transport};
 use std::time::Duration;
@@ -63,7 +63,7 @@ fn run(a: Args) -> Result<(), CliError> {
     let run_id = a.bus.run_id.clone();
     let bus = a.bus.open("comfort-monitor")?;
     let started = std::time::Instant::now();
-    let steps = bus.subscribe(&keys::step(&run_id)).map_err(failed)?;
+    let steps = bus.subscribe(&keys::steps(&run_id)).map_err(failed)?;
     let end = bus.subscribe(&keys::end(&run_id)).map_err(failed)?;
     let mut live = Presence::new(&bus, &run_id).map_err(failed)?;
     let running = bus
@@ -151,21 +151,34 @@ struct Out<'a> {
     verbose: bool,
 }
 
+/// A batch of committed steps (one coupling window or a few).
 fn take(sample: &Sample, monitor: &mut Option<Monitor>, last: &mut u64, dt: f64, out: &Out) {
-    let m: Step = match decode(&sample.payload) {
+    let batch: Steps = match decode(&sample.payload) {
         Ok(m) => m,
         Err(e) => {
-            eprintln!("comfort-monitor: refused a malformed step: {e}");
+            eprintln!("comfort-monitor: refused a malformed batch of steps: {e}");
             return;
         }
     };
-    if m.header.step != *last + 1 {
+    if batch.steps.first().map(|m| m.header.step) != Some(*last + 1)
+        || batch
+            .steps
+            .windows(2)
+            .any(|w| w[1].header.step != w[0].header.step + 1)
+    {
         eprintln!(
-            "comfort-monitor: step {} out of order (last {})",
-            m.header.step, *last
+            "comfort-monitor: refused a batch of steps out of order (steps {:?}…; last {})",
+            batch.steps.first().map(|m| m.header.step),
+            *last
         );
         return;
     }
+    for m in &batch.steps {
+        take_step(m, monitor, last, dt, out);
+    }
+}
+
+fn take_step(m: &Step, monitor: &mut Option<Monitor>, last: &mut u64, dt: f64, out: &Out) {
     let mon = monitor.get_or_insert_with(|| Monitor::new(m.cars.len(), dt));
     let acc: Vec<_> = m.cars.iter().map(|c| c.triple()).collect();
     mon.push(&acc);

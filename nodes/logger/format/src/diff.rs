@@ -6,7 +6,7 @@
 use crate::{message_type, scenario_of, LogContents, LogError};
 use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
 use railcosim_msgs::to_monitor::{End, Step};
-use railcosim_msgs::vehicle_to_master::{Hello, Wheels};
+use railcosim_msgs::vehicle_to_master::{Committed, Hello, Wheels};
 use railcosim_msgs::{decode, encode};
 use railcosim_scenario::digest::fnv1a;
 use std::collections::BTreeMap;
@@ -26,6 +26,7 @@ pub fn to_json(topic: &str, data: &[u8], det: bool) -> serde_json::Value {
         "Advance" => j::<Advance>(data),
         "Wheels" => j::<Wheels>(data),
         "Commit" => j::<Commit>(data),
+        "Committed" => j::<Committed>(data),
         "Step" => j::<Step>(data),
         "End" => {
             let mut v = j::<End>(data);

@@ -74,6 +74,7 @@ pub fn message_type(topic: &str) -> &'static str {
         "advance" => "Advance",
         "wheels" => "Wheels",
         "commit" => "Commit",
+        "committed" => "Committed",
         "step" => "Step",
         "end" => "End",
         _ => "Unknown",
@@ -83,7 +84,7 @@ pub fn message_type(topic: &str) -> &'static str {
 fn layout(ty: &str) -> String {
     use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
     use railcosim_msgs::to_monitor::{End, Step};
-    use railcosim_msgs::vehicle_to_master::{Hello, Wheels};
+    use railcosim_msgs::vehicle_to_master::{Committed, Hello, Wheels};
     use railcosim_msgs::Message;
     let body = match ty {
         "Hello" => Hello::LAYOUT,
@@ -91,6 +92,7 @@ fn layout(ty: &str) -> String {
         "Advance" => Advance::LAYOUT,
         "Wheels" => Wheels::LAYOUT,
         "Commit" => Commit::LAYOUT,
+        "Committed" => Committed::LAYOUT,
         "Step" => Step::LAYOUT,
         "End" => End::LAYOUT,
         _ => "opaque bytes",

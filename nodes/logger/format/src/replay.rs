@@ -6,11 +6,12 @@
 use crate::diff::{first_difference, to_json};
 use crate::{message_type, LogContents, LogError, LogMessage};
 use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
-use railcosim_msgs::master_to_vehicle::Advance;
-use railcosim_msgs::vehicle_to_master::{Hello, Wheels};
+use railcosim_msgs::master_to_vehicle::{Advance, Commit};
+use railcosim_msgs::vehicle_to_master::{Committed, Hello, Wheels};
 use railcosim_msgs::{decode, encode, StepHeader};
 use railcosim_protocol::{
-    car_from_wire, hello_of, step_message, wheel_from_wire, wheels_of, VehicleIdentity,
+    car_from_wire, committed_of, hello_of, per_step, response_from_wire, step_message,
+    wheel_from_wire, wheels_of, AffineResponse, VehicleIdentity,
 };
 use railcosim_scenario::{CarRange, Scenario};
 use std::cell::RefCell;
@@ -147,24 +148,32 @@ fn replay_vehicles(c: &LogContents, s: &Scenario) -> Result<ReplayResult, LogErr
             (Some("master_to_vehicle"), "Advance") => {
                 let adv: Advance = decode(&m.data)
                     .map_err(|e| LogError::Content(format!("recorded advance: {e}")))?;
-                let w = v.model.advance(&adv.contact_forces_n).map_err(failed)?;
-                v.expected
-                    .push_back(encode(&wheels_of(adv.header, &w, &*v.model)));
+                let forces = per_step(&adv.contact_forces_n, adv.steps as usize);
+                let w = v.model.advance(&forces).map_err(failed)?;
+                v.expected.push_back(encode(&wheels_of(adv.header, &w)));
             }
-            (Some("vehicle_to_master"), "Wheels") => {
+            (Some("master_to_vehicle"), "Commit") => {
+                let c: Commit = decode(&m.data)
+                    .map_err(|e| LogError::Content(format!("recorded commit: {e}")))?;
+                let forces = c
+                    .contact_forces_n
+                    .as_ref()
+                    .map(|f| per_step(f, c.steps as usize));
+                v.model.begin_commit(forces.as_deref()).map_err(failed)?;
+                let cars = v.model.finish_commit().map_err(failed)?;
+                v.expected.push_back(encode(&committed_of(c.header, &cars)));
+            }
+            (Some("vehicle_to_master"), "Wheels" | "Committed") => {
                 let Some(replayed) = v.expected.pop_front() else {
                     return Err(LogError::Content(format!(
-                        "recorded wheels at step {} without an advance before them",
-                        m.step
+                        "recorded {} at step {} without a request before it",
+                        m.topic, m.step
                     )));
                 };
                 if let Some(x) = compare(&m.topic, &m.data, &replayed) {
                     return Ok((compared, Some(x)));
                 }
                 compared += 1;
-            }
-            (Some("master_to_vehicle"), "Commit") => {
-                v.model.commit().map_err(failed)?;
             }
             _ => {}
         }
@@ -188,10 +197,44 @@ struct Recorded {
     hello: Hello,
     /// (advance bytes, wheels bytes) in order.
     exchanges: VecDeque<(Vec<u8>, Vec<u8>)>,
+    /// (commit bytes, committed bytes) in order.
+    commits: VecDeque<(Vec<u8>, Vec<u8>)>,
     committed: u64,
     iteration: u32,
-    cars: Vec<CarAcceleration>,
+    answered: usize,
+    cars: Option<Vec<Vec<CarAcceleration>>>,
     state: Rc<RefCell<TrackReplay>>,
+}
+
+impl Recorded {
+    fn stop(&self, why: &str) -> ParticipantError {
+        ParticipantError::new("replay", why.to_string())
+    }
+
+    /// The next recorded request of this kind, checked against the one asked;
+    /// returns the recorded answer.
+    fn check(
+        &mut self,
+        commit: bool,
+        topic: &str,
+        asked: Vec<u8>,
+    ) -> Result<Vec<u8>, ParticipantError> {
+        let next = if commit {
+            self.commits.pop_front()
+        } else {
+            self.exchanges.pop_front()
+        };
+        let Some((req, answer)) = next else {
+            self.state.borrow_mut().exhausted = true;
+            return Err(self.stop("the log ends here"));
+        };
+        if let Some(m) = compare(topic, &req, &asked) {
+            self.state.borrow_mut().mismatch = Some(m);
+            return Err(self.stop("mismatch"));
+        }
+        self.state.borrow_mut().compared += 1;
+        Ok(answer)
+    }
 }
 
 impl VehicleParticipant for Recorded {
@@ -214,36 +257,47 @@ impl VehicleParticipant for Recorded {
             .map(wheel_from_wire)
             .collect()
     }
-    fn advance(&mut self, f: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
+    fn response(&self) -> Option<AffineResponse> {
+        self.hello.response.as_ref().map(response_from_wire)
+    }
+    fn begin_advance(
+        &mut self,
+        f: &[Vec<f64>],
+    ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError> {
         self.iteration += 1;
         let header = StepHeader::new(self.committed + 1, self.iteration);
         let asked = encode(&Advance {
             header,
-            contact_forces_n: f.to_vec(),
+            steps: f.len() as u32,
+            contact_forces_n: f.iter().flatten().copied().collect(),
         });
-        let stop = |why: &str| ParticipantError::new("replay", why.to_string());
-        let Some((adv, wheels)) = self.exchanges.pop_front() else {
-            self.state.borrow_mut().exhausted = true;
-            return Err(stop("the log ends here"));
-        };
         let topic = format!("master_to_vehicle/{}/advance", self.vid);
-        if let Some(m) = compare(&topic, &adv, &asked) {
-            self.state.borrow_mut().mismatch = Some(m);
-            return Err(stop("mismatch"));
-        }
-        self.state.borrow_mut().compared += 1;
-        let w: Wheels =
-            decode(&wheels).map_err(|e| ParticipantError::new("replay", e.to_string()))?;
-        self.cars = w.cars.iter().map(car_from_wire).collect();
-        Ok(w.wheels.iter().map(wheel_from_wire).collect())
+        let wheels = self.check(false, &topic, asked)?;
+        let w: Wheels = decode(&wheels).map_err(|e| self.stop(&e.to_string()))?;
+        self.answered = w.steps as usize;
+        let states: Vec<WheelState> = w.wheels.iter().map(wheel_from_wire).collect();
+        Ok(Some(per_step(&states, self.answered)))
     }
-    fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {
-        self.cars.clone()
-    }
-    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
-        self.committed += 1;
+    fn begin_commit(&mut self, f: Option<&[Vec<f64>]>) -> Result<(), ParticipantError> {
+        let header = StepHeader::new(self.committed + 1, 0);
+        let asked = encode(&Commit {
+            header,
+            steps: self.answered as u32,
+            contact_forces_n: f.map(|f| f.iter().flatten().copied().collect()),
+        });
+        let topic = format!("master_to_vehicle/{}/commit", self.vid);
+        let answer = self.check(true, &topic, asked)?;
+        let c: Committed = decode(&answer).map_err(|e| self.stop(&e.to_string()))?;
+        let cars: Vec<CarAcceleration> = c.cars.iter().map(car_from_wire).collect();
+        self.cars = Some(per_step(&cars, c.steps as usize));
+        self.committed += self.answered as u64;
         self.iteration = 0;
-        Ok(self.cars.clone())
+        Ok(())
+    }
+    fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError> {
+        self.cars
+            .take()
+            .ok_or_else(|| self.stop("no commit recorded"))
     }
 }
 
@@ -254,24 +308,27 @@ fn replay_track(c: &LogContents, s: &Scenario) -> Result<ReplayResult, LogError>
     let state = Rc::new(RefCell::new(TrackReplay::default()));
     let mut vehicles: Vec<Box<dyn VehicleParticipant>> = Vec::new();
     for (vid, hello) in vehicles_of(c)? {
-        let (ka, kw) = (
-            format!("master_to_vehicle/{vid}/advance"),
-            format!("vehicle_to_master/{vid}/wheels"),
-        );
-        let adv: Vec<&LogMessage> = c.topic(&ka).collect();
-        let whe: Vec<&LogMessage> = c.topic(&kw).collect();
-        let exchanges = adv
-            .iter()
-            .zip(&whe)
-            .map(|(a, w)| (a.data.clone(), w.data.clone()))
-            .collect();
+        let pairs = |request: &str, answer: &str| -> VecDeque<(Vec<u8>, Vec<u8>)> {
+            let (kr, ka) = (
+                format!("master_to_vehicle/{vid}/{request}"),
+                format!("vehicle_to_master/{vid}/{answer}"),
+            );
+            let req: Vec<&LogMessage> = c.topic(&kr).collect();
+            let ans: Vec<&LogMessage> = c.topic(&ka).collect();
+            req.iter()
+                .zip(&ans)
+                .map(|(a, w)| (a.data.clone(), w.data.clone()))
+                .collect()
+        };
         vehicles.push(Box::new(Recorded {
+            exchanges: pairs("advance", "wheels"),
+            commits: pairs("commit", "committed"),
             vid,
             hello,
-            exchanges,
             committed: 0,
             iteration: 0,
-            cars: Vec::new(),
+            answered: 0,
+            cars: None,
             state: state.clone(),
         }));
     }

@@ -10,7 +10,7 @@ use crate::{
 use railcosim_msgs::master_to_nodes::ScenarioReply;
 use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
 use railcosim_msgs::to_monitor::{End, Step};
-use railcosim_msgs::vehicle_to_master::{Hello, Wheels};
+use railcosim_msgs::vehicle_to_master::{Committed, Hello, Wheels};
 use railcosim_msgs::{decode, peek_header, PROTOCOL_VERSION};
 use railcosim_scenario::Scenario;
 use std::collections::BTreeMap;
@@ -147,6 +147,9 @@ impl RunLog {
             "Commit" => {
                 decode::<Commit>(&data).map_err(malformed)?;
             }
+            "Committed" => {
+                decode::<Committed>(&data).map_err(malformed)?;
+            }
             "Step" => step_msg = Some(decode(&data).map_err(malformed)?),
             "End" => end = Some(decode(&data).map_err(malformed)?),
             _ => {}
@@ -159,7 +162,7 @@ impl RunLog {
         }
         let step = match (ty, &end) {
             (_, Some(e)) => e.steps,
-            ("Advance" | "Wheels" | "Commit" | "Step", _) => {
+            ("Advance" | "Wheels" | "Commit" | "Committed" | "Step", _) => {
                 peek_header(&data).map(|h| h.step).unwrap_or(0)
             }
             _ => 0,

@@ -9,8 +9,9 @@ use anyhow::anyhow;
 use clap::Parser;
 use railcosim_args::{failed, BusArgs, CliError};
 use railcosim_log::RunLog;
-use railcosim_msgs::keys;
 use railcosim_msgs::logger_to_master::LoggerDone;
+use railcosim_msgs::master_to_logger::{Journal, Record};
+use railcosim_msgs::{decode, keys};
 use railcosim_protocol::{Presence, ProtocolError, Transport};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -46,8 +47,8 @@ fn run(a: Args) -> Result<(), CliError> {
     );
     let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
     let bus = a.bus.open("mcap-logger")?;
-    let root = keys::root(&run_id);
-    let inbox = bus.subscribe(&format!("{root}/**")).map_err(failed)?;
+    // Only the master's journal: what it sent and accepted, in its order.
+    let inbox = bus.subscribe(&keys::journal(&run_id)).map_err(failed)?;
     let mut live = Presence::new(&bus, &run_id).map_err(failed)?;
     let done = bus.publisher(&keys::logger_done(&run_id)).map_err(failed)?;
     let reply = railcosim_bus::fetch_scenario(&bus, &run_id, startup).map_err(failed)?;
@@ -56,45 +57,40 @@ fn run(a: Args) -> Result<(), CliError> {
     let _token = bus
         .token(&keys::alive(&run_id, "mcap-logger"))
         .map_err(failed)?;
-    let prefix = format!("{root}/");
     let mut master_seen = false;
     loop {
         if let Some(sample) = inbox
             .recv_timeout(Duration::from_millis(100))
             .map_err(failed)?
         {
-            let below = sample.key.strip_prefix(&prefix).unwrap_or(&sample.key);
-            // What the master sends, and what it relays from the vehicles
-            // (accepted, in the order it used them); nothing else.
-            let topic = match below.strip_prefix("relay/") {
-                Some(t) => t,
-                None if below.starts_with("master_to_vehicle/")
-                    || below.starts_with("to_monitor/")
-                    || below.starts_with("control/") =>
-                {
-                    below
+            let journal: Journal = match decode(&sample.payload) {
+                Ok(j) => j,
+                Err(e) => {
+                    eprintln!("mcap-logger: refused a malformed journal: {e}");
+                    continue;
                 }
-                None => continue,
             };
-            match log.push(topic, sample.payload) {
-                Ok(Some(end)) => {
-                    let steps = log.finish(end.ok).map_err(failed)?;
-                    let msg = LoggerDone {
-                        steps,
-                        path: out.display().to_string(),
-                    };
-                    done.put(msg.to_json()).map_err(failed)?;
-                    eprintln!("mcap-logger: wrote {} ({steps} steps)", out.display());
-                    // Let the confirmation leave before the session closes.
-                    std::thread::sleep(Duration::from_millis(200));
-                    return if end.ok {
-                        Ok(())
-                    } else {
-                        Err(failed(anyhow!("the run stopped: {}", end.reason)))
-                    };
+            for Record { topic, data } in journal.records {
+                match log.push(&topic, data) {
+                    Ok(Some(end)) => {
+                        let steps = log.finish(end.ok).map_err(failed)?;
+                        let msg = LoggerDone {
+                            steps,
+                            path: out.display().to_string(),
+                        };
+                        done.put(msg.to_json()).map_err(failed)?;
+                        eprintln!("mcap-logger: wrote {} ({steps} steps)", out.display());
+                        // Let the confirmation leave before the session closes.
+                        std::thread::sleep(Duration::from_millis(200));
+                        return if end.ok {
+                            Ok(())
+                        } else {
+                            Err(failed(anyhow!("the run stopped: {}", end.reason)))
+                        };
+                    }
+                    Ok(None) => {}
+                    Err(e) => eprintln!("mcap-logger: {e} (on {topic})"),
                 }
-                Ok(None) => {}
-                Err(e) => eprintln!("mcap-logger: {e} (on {topic})"),
             }
         }
         master_seen |= live.is_alive("track-bridge");

@@ -54,6 +54,12 @@ impl TrackParticipant for TrackBridge {
     fn commit(&mut self) -> Result<TrackReport, ParticipantError> {
         TrackBridge::commit(self).map_err(|e| ParticipantError::new("track-bridge", e.to_string()))
     }
+    fn mark(&mut self) {
+        TrackBridge::mark(self)
+    }
+    fn rewind(&mut self) {
+        TrackBridge::rewind(self)
+    }
 }
 
 /// One natural frequency of the bridge, for `railcosim modes`.

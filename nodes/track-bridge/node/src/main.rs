@@ -9,11 +9,68 @@ use anyhow::anyhow;
 use clap::Parser;
 use railcosim_args::{failed, BusArgs, CliError, ScenarioArgs};
 use railcosim_coupling::VehicleParticipant;
-use railcosim_msgs::to_monitor::End;
+use railcosim_msgs::master_to_logger::{Journal, Record};
+use railcosim_msgs::to_monitor::{End, Step, Steps};
 use railcosim_msgs::{encode, keys, PROTOCOL_VERSION};
 use railcosim_protocol::master::{handshake, wait_logger};
-use railcosim_protocol::{step_message, Admission, Presence, Transport};
+use railcosim_protocol::{
+    step_message, Admission, Outlet, Presence, Recorded, Sink, Transport, VehicleIdentity,
+};
+use std::cell::RefCell;
+use std::rc::Rc;
 use std::time::{Duration, Instant};
+
+/// The master's messages since the last flush, for the logger.
+#[derive(Default)]
+struct JournalSink {
+    records: Vec<Record>,
+}
+
+impl Sink for JournalSink {
+    fn push(&mut self, topic: &str, data: Vec<u8>) -> Result<(), String> {
+        self.records.push(Record {
+            topic: topic.to_string(),
+            data,
+        });
+        Ok(())
+    }
+}
+
+/// The streams off the coupling's critical path: committed steps to the
+/// monitor and the journal to the logger, one message each per window.
+struct Streams<'a> {
+    steps: Vec<Step>,
+    step_pub: &'a dyn Outlet,
+    journal: Option<(Rc<RefCell<JournalSink>>, &'a dyn Outlet)>,
+}
+
+impl Streams<'_> {
+    fn record(&self, topic: &str, data: Vec<u8>) {
+        if let Some((j, _)) = &self.journal {
+            let _ = j.borrow_mut().push(topic, data);
+        }
+    }
+
+    fn flush(&mut self) -> Result<(), railcosim_protocol::TransportError> {
+        if !self.steps.is_empty() {
+            let batch = Steps {
+                protocol: PROTOCOL_VERSION,
+                steps: std::mem::take(&mut self.steps),
+            };
+            self.step_pub.put(encode(&batch))?;
+        }
+        if let Some((j, out)) = &self.journal {
+            let records = std::mem::take(&mut j.borrow_mut().records);
+            if !records.is_empty() {
+                out.put(encode(&Journal {
+                    protocol: PROTOCOL_VERSION,
+                    records,
+                }))?;
+            }
+        }
+        Ok(())
+    }
+}
 
 #[derive(Parser)]
 #[command(
@@ -66,10 +123,22 @@ fn run(a: Args) -> Result<(), CliError> {
     let reply = railcosim_run::scenario_reply(&s, a.scenario.given());
     let _scenario_q = railcosim_bus::serve_scenario(&bus, &run_id, &reply).map_err(failed)?;
     // A logger hears the master only (peers do not forward): the master
-    // relays what it accepted from the vehicles, in the order it used it.
+    // journals what it sent and accepted, in the order it used it, and sends
+    // the journal once per window.
     let relay = a.wait_for.iter().any(|n| n == "mcap-logger");
     let logger_done = bus.subscribe(&keys::logger_done(&run_id)).map_err(failed)?;
-    let step_pub = bus.publisher(&keys::step(&run_id)).map_err(failed)?;
+    let step_pub = bus.publisher(&keys::steps(&run_id)).map_err(failed)?;
+    let journal_pub = bus.publisher(&keys::journal(&run_id)).map_err(failed)?;
+    let mut streams = Streams {
+        steps: Vec::new(),
+        step_pub: step_pub.as_ref(),
+        journal: relay.then(|| {
+            (
+                Rc::new(RefCell::new(JournalSink::default())),
+                journal_pub.as_ref(),
+            )
+        }),
+    };
     let end_pub = bus.publisher(&keys::end(&run_id)).map_err(failed)?;
     let mut live = Presence::new(&bus, &run_id).map_err(failed)?;
     // The token last: a peer that sees it already knows our subscriptions.
@@ -93,7 +162,6 @@ fn run(a: Args) -> Result<(), CliError> {
             hellos.as_ref(),
             startup,
             step_timeout,
-            relay,
         )
         .map_err(failed)?;
         drop(hellos);
@@ -101,10 +169,26 @@ fn run(a: Args) -> Result<(), CliError> {
             .iter()
             .map(|v| keys::vehicle_node(v.id()))
             .collect();
-        let vehicles: Vec<Box<dyn VehicleParticipant>> = vehicles
-            .into_iter()
-            .map(|v| Box::new(v) as Box<dyn VehicleParticipant>)
-            .collect();
+        let mut participants: Vec<Box<dyn VehicleParticipant>> = Vec::new();
+        for v in vehicles {
+            let id = VehicleIdentity {
+                protocol: v.hello().protocol,
+                ..VehicleIdentity::new(
+                    v.id(),
+                    v.hello().first_car,
+                    v.hello().scenario_digest.clone(),
+                )
+            };
+            participants.push(match &streams.journal {
+                // Recorded as the in-process run records: the same log.
+                Some((j, _)) => Box::new(
+                    Recorded::new(Box::new(v), &id, j.clone())
+                        .map_err(|e| failed(anyhow!("{e}")))?,
+                ),
+                None => Box::new(v),
+            });
+        }
+        let window = s.coupling.window_steps.max(1) as u64;
         let clock = {
             let t0 = Instant::now();
             move || t0.elapsed().as_secs_f64()
@@ -114,12 +198,15 @@ fn run(a: Args) -> Result<(), CliError> {
         let dt = s.run.dt_s;
         let outcome = railcosim_run::drive(
             &s,
-            vehicles,
+            participants,
             a.csv.is_some(),
             &mut |r, total| {
                 reached = r.step;
-                if publish_error.is_none() {
-                    if let Err(e) = step_pub.put(encode(&step_message(r, dt))) {
+                let m = step_message(r, dt);
+                streams.record("to_monitor/step", encode(&m));
+                streams.steps.push(m);
+                if (r.step.is_multiple_of(window) || r.step == total) && publish_error.is_none() {
+                    if let Err(e) = streams.flush() {
                         publish_error = Some(e);
                     }
                 }
@@ -149,6 +236,8 @@ fn run(a: Args) -> Result<(), CliError> {
                 reason: String::new(),
                 summary_json: json.clone(),
             };
+            streams.record("control/end", encode(&end));
+            streams.flush().map_err(failed)?;
             end_pub.put(encode(&end)).map_err(failed)?;
             if relay {
                 // Nothing lost: the run is over when the logger has written it all.
@@ -178,13 +267,17 @@ fn run(a: Args) -> Result<(), CliError> {
         }
         Err(e) => {
             let (CliError::BadInput(m) | CliError::Failed(m)) = &e;
-            let _ = end_pub.put(encode(&End {
+            let end = End {
                 protocol: PROTOCOL_VERSION,
                 ok: false,
                 steps: reached,
                 reason: format!("{m:#}"),
                 summary_json: String::new(),
-            }));
+            };
+            // The logger keeps every step committed before the failure.
+            streams.record("control/end", encode(&end));
+            let _ = streams.flush();
+            let _ = end_pub.put(encode(&end));
             std::thread::sleep(Duration::from_millis(100));
             Err(e)
         }

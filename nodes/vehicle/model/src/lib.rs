@@ -22,8 +22,11 @@ mod sks300;
 pub use simple::{MovingForces, SprungMasses};
 pub use sks300::{Sks300Train, TrainState};
 
-use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
-use railcosim_scenario::{CarRange, Scenario, VehicleKind};
+use railcosim_coupling::{
+    AffineResponse, CarAcceleration, ParticipantError, ResponseBlock, VehicleParticipant,
+    WheelState,
+};
+use railcosim_scenario::{CarRange, Scenario, Suspension, VehicleKind};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VehicleError {
@@ -63,6 +66,65 @@ pub trait VehicleModel {
     ) -> Result<Self::State, VehicleError>;
     fn wheels(&self, state: &Self::State) -> Vec<WheelState>;
     fn car_accelerations(&self, state: &Self::State) -> Vec<CarAcceleration>;
+    /// Groups of wheelsets (first, count) whose displacements respond to
+    /// each other's forces; wheelsets in none do not respond.
+    fn response_blocks(&self) -> Vec<(usize, usize)>;
+}
+
+/// The force increment of the impulse responses (N): large enough that the
+/// displacements it causes are far above rounding, small against the loads.
+const IMPULSE_N: f64 = 1000.0;
+
+/// The affine response of a linear model over `lags` steps: its Markov
+/// parameters, measured as the responses from rest to a force impulse on one
+/// wheelset of every block at once (blocks do not respond to each other).
+/// `exact`: the model that answers is this linear one (not its equivalent).
+pub fn response_of<M: VehicleModel>(
+    model: &M,
+    lags: usize,
+    exact: bool,
+) -> Result<AffineResponse, VehicleError> {
+    let blocks = model.response_blocks();
+    let widest = blocks.iter().map(|b| b.1).max().unwrap_or(0);
+    let rest = model.static_contact_forces();
+    let mut h: Vec<Vec<f64>> = blocks
+        .iter()
+        .map(|&(_, w)| vec![0.0; lags * w * w])
+        .collect();
+    for c in 0..widest {
+        let mut kick = rest.clone();
+        for &(first, w) in &blocks {
+            if c < w {
+                kick[first + c] += IMPULSE_N;
+            }
+        }
+        let mut st = model.initial_state();
+        for l in 0..lags {
+            st = model.advance(&st, if l == 0 { &kick } else { &rest })?;
+            let wheels = model.wheels(&st);
+            for (hb, &(first, w)) in h.iter_mut().zip(&blocks) {
+                if c < w {
+                    let du = kick[first + c] - rest[first + c];
+                    for r in 0..w {
+                        hb[l * w * w + r * w + c] = wheels[first + r].w_m / du;
+                    }
+                }
+            }
+        }
+    }
+    Ok(AffineResponse {
+        exact,
+        lags,
+        blocks: blocks
+            .iter()
+            .zip(h)
+            .map(|(&(first, wheels), compliance_m_per_n)| ResponseBlock {
+                first,
+                wheels,
+                compliance_m_per_n,
+            })
+            .collect(),
+    })
 }
 
 /// Check a force vector before it reaches the physics.
@@ -108,11 +170,14 @@ impl Kinematic {
 }
 
 /// A model behind the coupling master's advance/commit interface: holds the
-/// committed state and the last prediction.
+/// committed state and the last prediction (one state per step of the window).
 pub struct Participant<M: VehicleModel> {
     pub model: M,
     committed: M::State,
-    pending: Option<M::State>,
+    pending: Vec<M::State>,
+    response: Option<AffineResponse>,
+    /// Accelerations of the last commit, until the master collects them.
+    committed_cars: Option<Vec<Vec<CarAcceleration>>>,
     name: String,
 }
 
@@ -122,13 +187,36 @@ impl<M: VehicleModel> Participant<M> {
         Participant {
             model,
             committed,
-            pending: None,
+            pending: Vec::new(),
+            response: None,
+            committed_cars: None,
             name: name.into(),
         }
     }
 
+    /// Offer this affine response to the master.
+    pub fn with_response(mut self, response: AffineResponse) -> Self {
+        self.response = Some(response);
+        self
+    }
+
     pub fn committed(&self) -> &M::State {
         &self.committed
+    }
+
+    fn fail(&self, e: VehicleError) -> ParticipantError {
+        ParticipantError::new(&self.name, e.to_string())
+    }
+
+    /// The states of the window's steps from the committed one.
+    fn run(&self, forces: &[Vec<f64>]) -> Result<Vec<M::State>, ParticipantError> {
+        let mut states: Vec<M::State> = Vec::with_capacity(forces.len());
+        for f in forces {
+            let from = states.last().unwrap_or(&self.committed);
+            let next = self.model.advance(from, f).map_err(|e| self.fail(e))?;
+            states.push(next);
+        }
+        Ok(states)
     }
 }
 
@@ -148,27 +236,44 @@ impl<M: VehicleModel> VehicleParticipant for Participant<M> {
     fn committed_wheels(&self) -> Vec<WheelState> {
         self.model.wheels(&self.committed)
     }
-    fn advance(&mut self, contact_forces_n: &[f64]) -> Result<Vec<WheelState>, ParticipantError> {
-        let next = self
-            .model
-            .advance(&self.committed, contact_forces_n)
-            .map_err(|e| ParticipantError::new(&self.name, e.to_string()))?;
-        let wheels = self.model.wheels(&next);
-        self.pending = Some(next);
-        Ok(wheels)
+    fn response(&self) -> Option<AffineResponse> {
+        self.response.clone()
     }
-    fn predicted_car_accelerations(&self) -> Vec<CarAcceleration> {
-        self.pending
-            .as_ref()
-            .map(|p| self.model.car_accelerations(p))
-            .unwrap_or_default()
+    fn begin_advance(
+        &mut self,
+        contact_forces_n: &[Vec<f64>],
+    ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError> {
+        self.pending = self.run(contact_forces_n)?;
+        Ok(Some(
+            self.pending.iter().map(|s| self.model.wheels(s)).collect(),
+        ))
     }
-    fn commit(&mut self) -> Result<Vec<CarAcceleration>, ParticipantError> {
-        let next = self.pending.take().ok_or_else(|| {
-            ParticipantError::new(&self.name, VehicleError::NothingToCommit.to_string())
-        })?;
-        self.committed = next;
-        Ok(self.model.car_accelerations(&self.committed))
+    fn begin_commit(
+        &mut self,
+        final_forces_n: Option<&[Vec<f64>]>,
+    ) -> Result<(), ParticipantError> {
+        if let Some(f) = final_forces_n {
+            if f.len() != self.pending.len() {
+                return Err(self.fail(VehicleError::NothingToCommit));
+            }
+            self.pending = self.run(f)?;
+        }
+        let Some(last) = self.pending.last().cloned() else {
+            return Err(self.fail(VehicleError::NothingToCommit));
+        };
+        let cars = self
+            .pending
+            .drain(..)
+            .map(|s| self.model.car_accelerations(&s))
+            .collect();
+        self.committed = last;
+        self.committed_cars = Some(cars);
+        Ok(())
+    }
+    fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError> {
+        self.committed_cars
+            .take()
+            .ok_or_else(|| self.fail(VehicleError::NothingToCommit))
     }
 }
 
@@ -183,19 +288,31 @@ pub fn build_cars(
     s: &Scenario,
     cars: CarRange,
 ) -> Result<Box<dyn VehicleParticipant>, VehicleError> {
+    // Markov parameters for every step of a coupling window.
+    let lags = s.coupling.window_steps;
     Ok(match s.train.model {
-        VehicleKind::Sks300 => Box::new(Participant::new(
-            Sks300Train::for_cars(s, cars)?,
-            "vehicle sks300",
-        )),
-        VehicleKind::MovingForce => Box::new(Participant::new(
-            MovingForces::for_cars(s, cars),
-            "vehicle moving-force",
-        )),
-        VehicleKind::SprungMass => Box::new(Participant::new(
-            SprungMasses::for_cars(s, cars)?,
-            "vehicle sprung-mass",
-        )),
+        VehicleKind::Sks300 => {
+            let train = Sks300Train::for_cars(s, cars)?;
+            // A rubber suspension offers its equivalent linear car's response.
+            let response = if s.train.suspension == Suspension::Linear {
+                response_of(&train, lags, true)?
+            } else {
+                let mut lin = s.clone();
+                lin.train.suspension = Suspension::Linear;
+                response_of(&Sks300Train::for_cars(&lin, cars)?, lags, false)?
+            };
+            Box::new(Participant::new(train, "vehicle sks300").with_response(response))
+        }
+        VehicleKind::MovingForce => {
+            let m = MovingForces::for_cars(s, cars);
+            let response = response_of(&m, lags, true)?;
+            Box::new(Participant::new(m, "vehicle moving-force").with_response(response))
+        }
+        VehicleKind::SprungMass => {
+            let m = SprungMasses::for_cars(s, cars)?;
+            let response = response_of(&m, lags, true)?;
+            Box::new(Participant::new(m, "vehicle sprung-mass").with_response(response))
+        }
     })
 }
 

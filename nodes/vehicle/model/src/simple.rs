@@ -61,6 +61,10 @@ impl VehicleModel for MovingForces {
     fn car_accelerations(&self, _: &u64) -> Vec<CarAcceleration> {
         vec![CarAcceleration::default(); self.cars]
     }
+    /// Prescribed forces: nothing responds.
+    fn response_blocks(&self) -> Vec<(usize, usize)> {
+        Vec::new()
+    }
 }
 
 /// Per axle: a sprung mass m_s = M_c/4 + M_b/2 on a spring-damper over the
@@ -175,7 +179,7 @@ impl VehicleModel for SprungMasses {
                 v_ms: k.v[1],
                 prescribed_force_n: None,
                 assumed_force_n: s.contact_forces_n[j],
-                compliance_m_per_n: -self.axle.step_flexibility(1),
+                compliance_m_per_n: 0.0,
             })
             .collect()
     }
@@ -188,5 +192,9 @@ impl VehicleModel for SprungMasses {
                 rear_ms2: (a[2].a[0] + a[3].a[0]) / 2.0,
             })
             .collect()
+    }
+    /// Each axle on its own.
+    fn response_blocks(&self) -> Vec<(usize, usize)> {
+        (0..self.wheel_count()).map(|j| (j, 1)).collect()
     }
 }

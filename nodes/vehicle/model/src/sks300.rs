@@ -218,9 +218,6 @@ pub struct Sks300Train {
     scheme: Newmark,
     newton: NewtonSettings,
     static_force_n: f64,
-    /// Step flexibility of each wheelset of a car (m/N, the equivalent linear
-    /// car for a rubber suspension): the compliance reported to the track.
-    compliance: [f64; 4],
 }
 
 impl Sks300Train {
@@ -248,15 +245,7 @@ impl Sks300Train {
         } else {
             None
         };
-        let compliance = {
-            let (m, k, c) = Car::equivalent_linear(s);
-            let lin = LinearNewmark::new(m, c, k, scheme, s.run.dt_s)
-                .map_err(|source| VehicleError::Integration { car: 0, source })?;
-            // f_ext on a wheelset is −F: more contact force lifts it.
-            [0, 1, 2, 3].map(|j| -lin.step_flexibility(6 + j))
-        };
         Ok(Sks300Train {
-            compliance,
             car,
             cars: cars.count(),
             kinematic: Kinematic::for_cars(s, cars),
@@ -345,7 +334,7 @@ impl VehicleModel for Sks300Train {
                     v_ms: c.kin.v[6 + j],
                     prescribed_force_n: None,
                     assumed_force_n: s.contact_forces_n[4 * i + j],
-                    compliance_m_per_n: self.compliance[j],
+                    compliance_m_per_n: 0.0,
                 });
             }
         }
@@ -362,5 +351,10 @@ impl VehicleModel for Sks300Train {
                 rear_ms2: c.kin.a[0] - lc * c.kin.a[1],
             })
             .collect()
+    }
+
+    /// A car's four wheelsets respond to each other through its bogies.
+    fn response_blocks(&self) -> Vec<(usize, usize)> {
+        (0..self.cars).map(|i| (4 * i, 4)).collect()
     }
 }

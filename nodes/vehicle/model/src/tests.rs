@@ -262,34 +262,54 @@ fn static_forces_keep_the_train_at_rest() {
     }
 }
 
+/// One step: advance under `f`.
+fn adv1(
+    p: &mut dyn VehicleParticipant,
+    f: &[f64],
+) -> Result<Vec<WheelState>, railcosim_coupling::ParticipantError> {
+    p.advance(&[f.to_vec()]).map(|mut w| w.remove(0))
+}
+
+/// Commit the last one-step prediction.
+fn commit1(
+    p: &mut dyn VehicleParticipant,
+) -> Result<Vec<railcosim_coupling::CarAcceleration>, railcosim_coupling::ParticipantError> {
+    p.begin_commit(None)?;
+    p.finish_commit().map(|mut c| c.remove(0))
+}
+
 #[test]
 fn advance_is_repeatable_and_commit_is_explicit() {
     let s = scenario(&["train.suspension=2", "train.cars=2"]);
     let mut p = Participant::new(Sks300Train::new(&s).unwrap(), "test");
     let mut f = p.static_contact_forces();
     f[1] += 1e4;
-    let a = p.advance(&f).unwrap();
-    let b = p.advance(&f).unwrap();
+    let a = adv1(&mut p, &f).unwrap();
+    let b = adv1(&mut p, &f).unwrap();
     assert_eq!(a, b, "the same request gives the same bits");
     // A different request from the same committed state differs.
     let mut g = f.clone();
     g[1] += 1.0;
-    assert_ne!(p.advance(&g).unwrap(), a);
-    p.advance(&f).unwrap();
-    p.commit().unwrap();
-    assert!(p.commit().is_err(), "commit twice without an advance");
+    assert_ne!(adv1(&mut p, &g).unwrap(), a);
+    adv1(&mut p, &f).unwrap();
+    commit1(&mut p).unwrap();
+    assert!(commit1(&mut p).is_err(), "commit twice without an advance");
     let wheels = p.committed_wheels();
     assert_eq!(wheels, a);
+    // A commit under other forces commits the window advanced under them.
+    let h = adv1(&mut p, &g).unwrap();
+    adv1(&mut p, &f).unwrap();
+    p.begin_commit(Some(&[g.clone()])).unwrap();
+    p.finish_commit().unwrap();
+    assert_eq!(p.committed_wheels(), h);
     // Wrong count and non-finite forces are refused with their cause.
-    assert!(p
-        .advance(&f[1..])
+    assert!(adv1(&mut p, &f[1..])
         .unwrap_err()
         .to_string()
         .contains("expected 8 contact forces, got 7"));
     let mut nan = f.clone();
     nan[3] = f64::NAN;
-    assert!(p
-        .advance(&nan)
+    assert!(adv1(&mut p, &nan)
         .unwrap_err()
         .to_string()
         .contains("wheelset 3 is not finite"));
@@ -380,13 +400,13 @@ fn a_train_split_by_car_gives_the_same_bits_as_the_whole() {
         let f: Vec<f64> = (0..16)
             .map(|j| f0 * (1.0 + 0.05 * ((step * 16 + j) as f64 * 0.37).sin()))
             .collect();
-        let w = whole.advance(&f).unwrap();
-        let mut wp = parts[0].advance(&f[..4]).unwrap();
-        wp.extend(parts[1].advance(&f[4..]).unwrap());
+        let w = adv1(whole.as_mut(), &f).unwrap();
+        let mut wp = adv1(parts[0].as_mut(), &f[..4]).unwrap();
+        wp.extend(adv1(parts[1].as_mut(), &f[4..]).unwrap());
         assert_eq!(wp, w, "step {step}");
-        let c = whole.commit().unwrap();
-        let mut cp = parts[0].commit().unwrap();
-        cp.extend(parts[1].commit().unwrap());
+        let c = commit1(whole.as_mut()).unwrap();
+        let mut cp = commit1(parts[0].as_mut()).unwrap();
+        cp.extend(commit1(parts[1].as_mut()).unwrap());
         assert_eq!(cp, c);
     }
 }

@@ -185,6 +185,7 @@ impl TrackBridge {
                 forces: static_forces.to_vec(),
             },
             pending: None,
+            marked: None,
             cache: None,
             refresh_storage: None,
             in_contact: vec![true; nw],

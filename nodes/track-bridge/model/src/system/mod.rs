@@ -141,6 +141,9 @@ pub struct TrackBridge {
     midspan: Vec<f64>,
     pub committed: TrackState,
     pending: Option<TrackState>,
+    /// Where the coupling window started: the committed state, the contacts
+    /// and the loss count (what a rewind restores).
+    marked: Option<(TrackState, Vec<bool>, u64)>,
     /// (step, factorised iteration matrix, rhs of the committed state); the
     /// matrix's active rows are the step's window.
     cache: Option<(u64, BorderedCholesky, Vec<f64>, Vec<f64>)>,

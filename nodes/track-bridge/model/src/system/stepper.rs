@@ -255,6 +255,44 @@ impl TrackBridge {
         Ok(forces)
     }
 
+    /// Remember the committed state as a coupling window's start.
+    pub fn mark(&mut self) {
+        match &mut self.marked {
+            // Reuse the storage: a window marks every K steps.
+            Some((st, contact, losses)) => {
+                st.clone_from(&self.committed);
+                contact.clone_from(&self.in_contact);
+                *losses = self.contact_loss_events;
+            }
+            None => {
+                self.marked = Some((
+                    self.committed.clone(),
+                    self.in_contact.clone(),
+                    self.contact_loss_events,
+                ))
+            }
+        }
+    }
+
+    /// Back to the marked state. With nothing committed since the mark the
+    /// last solve is kept: the step's next solve starts from it.
+    pub fn rewind(&mut self) {
+        let Some((st, contact, losses)) = &self.marked else {
+            return;
+        };
+        if st.step == self.committed.step {
+            return;
+        }
+        self.committed.clone_from(st);
+        self.in_contact.clone_from(contact);
+        self.contact_loss_events = *losses;
+        self.pending = None;
+        // The cached matrix and rhs belong to a state that is gone (no step 0 is solved).
+        if let Some(c) = &mut self.cache {
+            c.0 = 0;
+        }
+    }
+
     /// Commit the last solve; report the bridge and the contacts.
     pub fn commit(&mut self) -> Result<TrackReport, TrackError> {
         let next = self.pending.take().ok_or(TrackError::NothingToCommit)?;
