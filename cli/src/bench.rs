@@ -42,6 +42,20 @@ pub struct BenchArgs {
     /// itself on 2 cores.
     #[arg(long, value_name = "N,N", value_delimiter = ',', requires = "sweep")]
     pub sweep_jobs: Vec<usize>,
+    /// Benchmark the coupling over slow links instead: these added round
+    /// trips (ms, e.g. 0,1,10) on the vehicle's link (a TCP delay proxy), full
+    /// crossings distributed at each coupling window of --windows, beside the
+    /// in-process run at the same windows.
+    #[arg(long, value_name = "MS,MS", value_delimiter = ',')]
+    pub latency: Vec<f64>,
+    /// With --latency: the coupling windows (steps) to time.
+    #[arg(
+        long,
+        value_name = "K,K",
+        value_delimiter = ',',
+        default_value = "1,10,50"
+    )]
+    pub windows: Vec<usize>,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -60,7 +74,7 @@ pub struct Distributed {
     pub raw_round_trip_p90_us: f64,
     pub raw_round_trip_pinned_median_us: Option<f64>,
     pub bus_overhead_per_step_us: f64,
-    /// 1.3 × iterations × raw round trip: the bound on the overhead.
+    /// 1.3 × round trips per step × raw round trip: a bound on the overhead.
     pub overhead_bound_us: f64,
     pub in_process_real_time_factor: f64,
     pub distributed_real_time_factor: f64,
@@ -236,6 +250,9 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     if let Some(sp) = &a.sweep {
         return sweep_bench(&a, sp);
     }
+    if !a.latency.is_empty() {
+        return latency_bench(&a);
+    }
     let base = a.scenario.load()?;
     let with = |extra: &[String]| -> Result<Scenario, CliError> {
         let mut o = a.scenario.overrides();
@@ -345,35 +362,12 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
     );
     let clock = crate::print::wall_clock();
     let inproc = railcosim_run::run_in_process(s, false, &mut |_, _| {}, &clock)?.summary;
-    let exe = std::env::current_exe()?;
     let dist_run = |pin: bool, log: bool| -> anyhow::Result<railcosim_run::Summary> {
-        let dir = std::env::temp_dir().join(format!("railcosim-bench-{}", std::process::id()));
-        std::fs::create_dir_all(&dir)?;
-        let json = dir.join(if pin { "pinned.json" } else { "spread.json" });
-        let mut cmd = std::process::Command::new(&exe);
-        cmd.args(["run", "--quiet", "--summary-json"]).arg(&json);
-        if let Some(f) = &a.scenario.scenario {
-            cmd.args(["--scenario", f]);
-        }
-        for o in a.scenario.overrides() {
-            cmd.args(["--set", &o]);
-        }
+        let mut extra: Vec<String> = Vec::new();
         if pin {
-            cmd.args(["--pin-core", "0"]);
+            extra.extend(["--pin-core".into(), "0".into()]);
         }
-        if log {
-            cmd.arg("--out").arg(dir.join("bench.mcap"));
-        } else {
-            cmd.arg("--no-log");
-        }
-        let out = cmd.stdout(std::process::Stdio::null()).output()?;
-        if !out.status.success() {
-            anyhow::bail!(
-                "distributed run failed: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        Ok(serde_json::from_str(&std::fs::read_to_string(&json)?)?)
+        distributed_run(&a.scenario, &extra, log)
     };
     // With and without the logger, alternated (A B A B) so drift on a
     // shared machine falls on both; the faster of each pair is kept.
@@ -408,7 +402,7 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
         raw_round_trip_p90_us: p90,
         raw_round_trip_pinned_median_us: rtt_pinned,
         bus_overhead_per_step_us: per(&spread) - per(&inproc),
-        overhead_bound_us: 1.3 * inproc.coupling_iterations_mean * rtt,
+        overhead_bound_us: 1.3 * inproc.round_trips_per_step * rtt,
         in_process_real_time_factor: inproc.real_time_factor,
         distributed_real_time_factor: spread.real_time_factor,
     };
@@ -416,10 +410,11 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
         anyhow::bail!("the distributed summary differs from the in-process one");
     }
     outln!(
-        "  in-process:            {:9.1} µs/step  (RTF {:.2}), {:.2} coupling iterations/step",
+        "  in-process:            {:9.1} µs/step  (RTF {:.2}), {:.2} coupling iterations/step, {:.2} round trips/step",
         d.in_process_step_us,
         d.in_process_real_time_factor,
-        d.coupling_iterations_mean
+        d.coupling_iterations_mean,
+        inproc.round_trips_per_step
     );
     outln!(
         "  distributed (spread):  {:9.1} µs/step  (RTF {:.2}); summary bit-identical to in-process",
@@ -444,11 +439,162 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
             .unwrap_or_default()
     );
     outln!(
-        "  bus overhead per step: {:.1} µs against 1.3 × iterations × round trip = {:.1} µs (a step is one advance/wheels round trip per iteration; the commit is one-way)",
+        "  bus overhead per step: {:.1} µs against 1.3 × round trips per step × raw round trip = {:.1} µs (a window is one exchange: its commit goes out with the next advance)",
         d.bus_overhead_per_step_us,
         d.overhead_bound_us
     );
     Ok(d)
+}
+
+/// One distributed crossing as `railcosim run` in a child process, with
+/// the bench's scenario flags and `extra`; its summary.
+fn distributed_run(
+    sc: &ScenarioArgs,
+    extra: &[String],
+    log: bool,
+) -> anyhow::Result<railcosim_run::Summary> {
+    let dir = std::env::temp_dir().join(format!("railcosim-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let json = dir.join("summary.json");
+    let mut cmd = std::process::Command::new(std::env::current_exe()?);
+    cmd.args(["run", "--quiet", "--summary-json"]).arg(&json);
+    if let Some(f) = &sc.scenario {
+        cmd.args(["--scenario", f]);
+    }
+    for o in sc.overrides() {
+        cmd.args(["--set", &o]);
+    }
+    cmd.args(extra);
+    if log {
+        cmd.arg("--out").arg(dir.join("bench.mcap"));
+    } else {
+        cmd.arg("--no-log");
+    }
+    let out = cmd.stdout(std::process::Stdio::null()).output()?;
+    if !out.status.success() {
+        anyhow::bail!(
+            "distributed run failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    Ok(serde_json::from_str(&std::fs::read_to_string(&json)?)?)
+}
+
+/// One row of the latency bench.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LatencyRow {
+    pub added_round_trip_ms: f64,
+    pub window_steps: usize,
+    pub step_ms: f64,
+    pub real_time_factor: f64,
+    pub round_trips_per_step: f64,
+    /// RTF over the in-process RTF at the same window.
+    pub rtf_ratio: f64,
+}
+
+/// `bench --latency`: full crossings with a delayed vehicle link at every
+/// coupling window, beside the in-process run at the same windows; each
+/// distributed summary must equal its in-process twin bit for bit.
+fn latency_bench(a: &BenchArgs) -> Result<(), CliError> {
+    let base = a.scenario.load()?;
+    if let Some(d) = a.latency.iter().find(|d| !(d.is_finite() && **d >= 0.0)) {
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--latency {d}: a round trip is a finite number of ms ≥ 0"
+        )));
+    }
+    let with_k = |k: usize| -> Result<Scenario, CliError> {
+        let mut o = a.scenario.overrides();
+        o.push(format!("coupling.window_steps={k}"));
+        Scenario::load(a.scenario.scenario.as_deref(), &o).map_err(|e| CliError::BadInput(e.into()))
+    };
+    outln!(
+        "railcosim bench --latency: {} steps of {} s per crossing; the vehicle's link delayed by a TCP proxy",
+        base.run_steps(),
+        base.run.dt_s
+    );
+    let clock = crate::print::wall_clock();
+    let mut inproc = Vec::new();
+    for &k in &a.windows {
+        let s = with_k(k)?;
+        let r = railcosim_run::run_in_process(&s, false, &mut |_, _| {}, &clock)
+            .map_err(|e| CliError::Failed(e.into()))?
+            .summary;
+        outln!(
+            "  in-process, K = {k:<3}: {:7.3} ms/step, RTF {:.3}",
+            1e3 * r.wall_time_s / r.steps as f64,
+            r.real_time_factor
+        );
+        inproc.push((k, r));
+    }
+    let mut rows = Vec::new();
+    for &d in &a.latency {
+        for (k, twin) in &inproc {
+            let extra = vec![
+                "--coupling-window".to_string(),
+                k.to_string(),
+                "--link-delay-ms".into(),
+                d.to_string(),
+            ];
+            let r = distributed_run(&a.scenario, &extra, false).map_err(CliError::Failed)?;
+            if r.deterministic() != twin.deterministic() {
+                return Err(CliError::Failed(anyhow::anyhow!(
+                    "K = {k}, {d} ms: the distributed summary differs from the in-process one"
+                )));
+            }
+            let row = LatencyRow {
+                added_round_trip_ms: d,
+                window_steps: *k,
+                step_ms: 1e3 * r.wall_time_s / r.steps as f64,
+                real_time_factor: r.real_time_factor,
+                round_trips_per_step: r.round_trips_per_step,
+                rtf_ratio: r.real_time_factor / twin.real_time_factor,
+            };
+            outln!(
+                "  +{d:>5} ms, K = {k:<3}: {:7.3} ms/step, RTF {:.3} ({:.2} × in-process), {:.3} round trips/step; bit-identical to in-process",
+                row.step_ms,
+                row.real_time_factor,
+                row.rtf_ratio,
+                row.round_trips_per_step
+            );
+            rows.push(row);
+        }
+    }
+    outln!("  summary (K = 1 and the best K per added round trip):");
+    outln!(
+        "  {:>8} {:>10} {:>8} {:>6} {:>10} {:>8} {:>10}",
+        "+RTT ms",
+        "K=1 ms/st",
+        "RTF",
+        "best K",
+        "ms/step",
+        "RTF",
+        "× in-proc"
+    );
+    for &d in &a.latency {
+        let of_d: Vec<&LatencyRow> = rows.iter().filter(|r| r.added_round_trip_ms == d).collect();
+        let one = of_d.iter().find(|r| r.window_steps == 1);
+        let best = of_d
+            .iter()
+            .max_by(|x, y| x.real_time_factor.total_cmp(&y.real_time_factor));
+        if let Some(b) = best {
+            outln!(
+                "  {:>8} {:>10} {:>8} {:>6} {:>10.3} {:>8.3} {:>10.2}",
+                d,
+                one.map(|r| format!("{:.3}", r.step_ms))
+                    .unwrap_or("-".into()),
+                one.map(|r| format!("{:.3}", r.real_time_factor))
+                    .unwrap_or("-".into()),
+                b.window_steps,
+                b.step_ms,
+                b.real_time_factor,
+                b.rtf_ratio
+            );
+        }
+    }
+    if let Some(p) = &a.json {
+        crate::print::write_json(p, &serde_json::json!({ "latency": rows }))?;
+    }
+    Ok(())
 }
 
 /// Arguments of the hidden `bench-echo` helper: the other end of the raw

@@ -199,26 +199,46 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
             }));
         }
     };
-    let connect = |extra: &[String]| -> Vec<String> {
+    // The vehicles' way to the master: direct, or through a delay proxy.
+    let _proxy = match a.link_delay_ms {
+        Some(ms) if ms > 0.0 => {
+            let p = crate::proxy::start(
+                crate::proxy::socket_of(&endpoint).map_err(CliError::Failed)?,
+                Duration::from_secs_f64(ms / 1e3),
+            )
+            .map_err(CliError::Failed)?;
+            Some(p)
+        }
+        _ => None,
+    };
+    let vehicle_endpoint = _proxy
+        .as_ref()
+        .map(|p| p.endpoint.clone())
+        .unwrap_or_else(|| endpoint.clone());
+    let connect_to = |to: &str, extra: &[String]| -> Vec<String> {
         let mut v = vec![
             "--run-id".to_string(),
             run_id.clone(),
             "--connect".into(),
-            endpoint.clone(),
+            to.to_string(),
         ];
         v.extend(extra.iter().cloned());
         v
     };
+    let connect = |extra: &[String]| connect_to(&endpoint, extra);
     if a.vehicle_cmd.is_empty() {
         for r in ranges {
             let (name, c) = node(
                 "vehicle-node",
-                connect(&[
-                    "--scenario".into(),
-                    sc.clone(),
-                    "--cars".into(),
-                    r.to_string(),
-                ]),
+                connect_to(
+                    &vehicle_endpoint,
+                    &[
+                        "--scenario".into(),
+                        sc.clone(),
+                        "--cars".into(),
+                        r.to_string(),
+                    ],
+                ),
             );
             specs.push((format!("{name} (cars {r})"), c));
         }
@@ -226,13 +246,13 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
         for cmd in &a.vehicle_cmd {
             let line = cmd
                 .replace("{run_id}", &run_id)
-                .replace("{connect}", &endpoint)
+                .replace("{connect}", &vehicle_endpoint)
                 .replace("{scenario}", &sc);
             let mut c = Command::new("sh");
             c.arg("-c")
                 .arg(&line)
                 .env("RAILCOSIM_RUN_ID", &run_id)
-                .env("RAILCOSIM_CONNECT", &endpoint)
+                .env("RAILCOSIM_CONNECT", &vehicle_endpoint)
                 .env("RAILCOSIM_SCENARIO", &sc);
             specs.push((format!("vehicle command `{cmd}`"), c));
         }

@@ -27,6 +27,7 @@ mod launch;
 mod logs;
 mod physics;
 mod print;
+mod proxy;
 mod run;
 mod studies;
 

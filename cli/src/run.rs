@@ -50,6 +50,10 @@ pub struct RunArgs {
     /// must own every car once.
     #[arg(long, value_name = "COMMAND", conflicts_with = "in_process")]
     pub vehicle_cmd: Vec<String>,
+    /// Add this round trip (ms) to every vehicle's link, through a TCP delay
+    /// proxy in this process: a remote vehicle on loopback (`bench --latency`).
+    #[arg(long, value_name = "MS", conflicts_with = "in_process")]
+    pub link_delay_ms: Option<f64>,
     /// Write the run's MCAP log here (default: logs/<run-id>.mcap).
     #[arg(long)]
     pub out: Option<String>,

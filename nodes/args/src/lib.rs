@@ -47,6 +47,10 @@ pub struct ScenarioArgs {
     /// Time step (s).
     #[arg(long)]
     pub dt: Option<f64>,
+    /// Steps per coupling window (coupling.window_steps): one exchange with
+    /// the vehicles per K steps; 1 is per-step coupling.
+    #[arg(long, value_name = "K")]
+    pub coupling_window: Option<usize>,
     /// Any scenario field, e.g. --set coupling.tolerance=1e-10 (applied last).
     #[arg(long = "set", value_name = "FIELD=VALUE")]
     pub set: Vec<String>,
@@ -99,6 +103,9 @@ impl ScenarioArgs {
         }
         if let Some(v) = self.dt {
             o.push(format!("run.dt_s={v:e}"));
+        }
+        if let Some(k) = self.coupling_window {
+            o.push(format!("coupling.window_steps={k}"));
         }
         o.extend(self.set.iter().cloned());
         o

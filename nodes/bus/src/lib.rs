@@ -150,12 +150,15 @@ fn to_sample(s: &zenoh::sample::Sample) -> Sample {
 }
 
 impl Transport for ZenohTransport {
-    /// A publisher that never drops (congestion control: block).
+    /// A publisher that never drops (congestion control: block) and sends
+    /// at once (express: not held back to batch with later messages; every
+    /// message of the lock-step path is waited for by someone).
     fn publisher(&self, key: &str) -> Result<Box<dyn Outlet>, TransportError> {
         let p = self
             .session
             .declare_publisher(key.to_string())
             .congestion_control(CongestionControl::Block)
+            .express(true)
             .wait()
             .map_err(zt)?;
         Ok(Box::new(ZOutlet {
