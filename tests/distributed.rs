@@ -122,6 +122,27 @@ fn distributed_run_equals_in_process_bit_for_bit_and_runs_do_not_interfere() {
     assert_eq!(a, inproc, "distributed vs in-process");
     assert_eq!(b, inproc2, "the concurrent run with another seed");
     assert_ne!(a, b);
+    // Coupling windows, for the linear car and the Berg rubber car (whose
+    // windows are iterated), split over two vehicle nodes: the same bits.
+    for (name, extra) in [
+        ("window", &["--coupling-window", "13"][..]),
+        (
+            "window-rubber",
+            &["--coupling-window", "13", "--suspension", "3"][..],
+        ),
+    ] {
+        let inproc = run_summary(&dir, &format!("{name}-in"), extra, true);
+        let mut split = extra.to_vec();
+        split.extend(["--vehicle-nodes", "2", "--set", "train.cars=2"]);
+        let mut split_in = extra.to_vec();
+        split_in.extend(["--set", "train.cars=2"]);
+        let d = run_summary(&dir, &format!("{name}-d"), extra, false);
+        assert_eq!(d, inproc, "{name}: distributed vs in-process");
+        assert_eq!(d["coupling_window_steps"], 13);
+        let ds = run_summary(&dir, &format!("{name}-split"), &split, false);
+        let is = run_summary(&dir, &format!("{name}-split-in"), &split_in, true);
+        assert_eq!(ds, is, "{name}: split over two vehicle nodes");
+    }
 }
 
 fn spawn(name: &str, args: &[String]) -> Proc {

@@ -115,6 +115,23 @@ fn python_vehicle_matches_the_builtin_sprung_mass() {
     ]);
     let s_py = summary_of(&dir, "py", &b);
     assert_eq!(s_py["vehicle"], "python sprung-mass");
+    // It offers an exact response (one exchange per step), and speaks windows.
+    assert_eq!(s_py["round_trips_per_step"], 1.0);
+    let mut w = common.clone();
+    w.extend(["--coupling-window".into(), "9".into()]);
+    let w_rs = summary_of(&dir, "rs-window", &w);
+    w.extend(["--vehicle-cmd".into(), python_vehicle("")]);
+    let w_py = summary_of(&dir, "py-window", &w);
+    assert_eq!(w_py["round_trips_per_step"], w_rs["round_trips_per_step"]);
+    assert!(w_py["round_trips_per_step"].as_f64().unwrap() < 0.12);
+    for key in [
+        "sperling_wz",
+        "max_acc_ms2",
+        "bridge_midspan_max_deflection_m",
+    ] {
+        let (a, b) = (w_rs[key].as_f64().unwrap(), w_py[key].as_f64().unwrap());
+        assert!((a - b).abs() <= 1e-9 * a.abs(), "window, {key}: {a} vs {b}");
+    }
     assert_eq!(s_rs["steps"], s_py["steps"]);
     for file in ["bridge.csv", "cars.csv"] {
         let (head, x) = csv(&rs.join(file));
@@ -190,6 +207,26 @@ fn a_train_can_mix_builtin_and_external_cars() {
     assert_eq!(cars.len(), 2);
     for c in cars {
         assert!(c["centre"]["sperling_wz"].as_f64().unwrap() > 0.0);
+    }
+    // The same mixed train with coupling windows: one exchange per window
+    // (both offer exact responses), the answer within the tolerance.
+    a.extend(["--coupling-window".into(), "8".into()]);
+    let windowed = summary_of(&dir, "mixed-window", &a);
+    let steps = mixed["steps"].as_f64().unwrap();
+    assert_eq!(
+        windowed["round_trips_per_step"].as_f64().unwrap(),
+        (steps / 8.0).ceil() / steps
+    );
+    for key in [
+        "sperling_wz",
+        "max_acc_ms2",
+        "bridge_midspan_max_deflection_m",
+    ] {
+        let (x, y) = (
+            mixed[key].as_f64().unwrap(),
+            windowed[key].as_f64().unwrap(),
+        );
+        assert!((x - y).abs() <= 1e-6 * x.abs(), "{key}: {x} vs {y}");
     }
 }
 

@@ -98,6 +98,27 @@ fn logs_replay_bit_for_bit_and_runs_diff_identical() {
     for node in ["vehicle", "track-bridge"] {
         assert!(ok(&["replay", &s, "--node", node]).starts_with("identical"));
     }
+    // Coupling windows, distributed and in-process: the same log; it and a
+    // split windowed run replay.
+    let wd = run_log(&dir, "window-d", &["--coupling-window", "6"]);
+    let wi = run_log(
+        &dir,
+        "window-i",
+        &["--coupling-window", "6", "--in-process"],
+    );
+    let ws = run_log(
+        &dir,
+        "window-s",
+        &["--coupling-window", "6", "--vehicle-nodes", "2"],
+    );
+    let out = ok(&["diff", &wd, &wi]);
+    assert!(out.starts_with("identical"), "{out}");
+    for node in ["vehicle", "track-bridge"] {
+        for log in [&wd, &ws] {
+            let out = ok(&["replay", log, "--node", node]);
+            assert!(out.starts_with("identical"), "{out}");
+        }
+    }
     // What the log holds, as inspect and as a third party see it.
     let i = inspect(&a);
     assert_eq!(i["complete"], true);

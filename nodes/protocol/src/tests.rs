@@ -226,7 +226,14 @@ fn master_run_journaled(
 
 #[test]
 fn a_split_train_over_the_transport_gives_the_in_process_bits() {
-    for extra in [&[][..], &["train.suspension=3"][..]] {
+    // Per-step coupling and windows (one exchange per window for the linear
+    // car, iterated windows for the Berg rubber car), with the last window shorter.
+    for extra in [
+        &[][..],
+        &["train.suspension=3"][..],
+        &["coupling.window_steps=9"][..],
+        &["train.suspension=3", "coupling.window_steps=9"][..],
+    ] {
         let s = short(3, extra);
         let bus = MemoryBus::new();
         // What the vehicles sent, to check the master's journal against.
@@ -270,7 +277,8 @@ fn a_split_train_over_the_transport_gives_the_in_process_bits() {
                 if kind == "hello" {
                     assert_eq!(journaled[..], on_bus[..1], "{vid}");
                 } else {
-                    assert!(on_bus.len() as u64 >= remote.steps, "{vid} {kind}");
+                    let windows = remote.steps.div_ceil(s.coupling.window_steps as u64);
+                    assert!(on_bus.len() as u64 >= windows, "{vid} {kind}");
                     assert_eq!(journaled, on_bus, "{vid} {kind}");
                 }
             }

@@ -198,7 +198,7 @@ fn every_vehicle_model_crosses() {
 }
 
 #[test]
-fn wheel_compliance_speeds_up_the_coupling_without_changing_the_answer() {
+fn the_affine_response_saves_exchanges_without_changing_the_answer() {
     let tight = [
         "coupling.tolerance=1e-9",
         "integration.newton_tolerance=1e-11",
@@ -212,6 +212,14 @@ fn wheel_compliance_speeds_up_the_coupling_without_changing_the_answer() {
         "{} vs {}",
         with.coupling_iterations_mean,
         plain.coupling_iterations_mean
+    );
+    // An exact (linear) vehicle: one exchange per step; without the
+    // response every iteration asks the vehicle again.
+    assert_eq!(with.round_trips_per_step, 1.0);
+    assert!(
+        plain.round_trips_per_step >= 2.0,
+        "{}",
+        plain.round_trips_per_step
     );
     assert!(
         rel(with.sperling_wz, plain.sperling_wz) < 1e-5,
@@ -250,4 +258,129 @@ fn softer_bridge_supports_deflect_more_and_nonlinear_track_runs() {
     ]));
     let li = run(&short(&["track.irregularity=smooth"]));
     assert!(nl.sperling_wz > 0.0 && nl.sperling_wz != li.sperling_wz);
+}
+
+/// The indicators a window must not change, pairwise relative differences.
+fn worst_difference(a: &Summary, b: &Summary) -> f64 {
+    [
+        rel(a.sperling_wz, b.sperling_wz),
+        rel(a.max_acc_ms2, b.max_acc_ms2),
+        rel(
+            a.bridge_midspan_max_deflection_m,
+            b.bridge_midspan_max_deflection_m,
+        ),
+        rel(a.bridge_midspan_max_acc_ms2, b.bridge_midspan_max_acc_ms2),
+    ]
+    .into_iter()
+    .fold(0.0, f64::max)
+}
+
+/// Coupling windows converge to the per-step answer: for the linear car
+/// (exact response, one exchange per window) and the nonlinear Berg rubber
+/// car (type 3: the equivalent linear response preconditions the
+/// iteration). Both are converged to the coupling tolerance 1e-9 at every
+/// step, so they agree to well within the 1e-6 bar; the steps of
+/// the window and the last, shorter window (the run's steps are not a
+/// multiple of 7 or 16) are all exercised.
+#[test]
+fn windows_converge_to_the_per_step_answer() {
+    for suspension in ["1", "3"] {
+        let base = [
+            format!("train.suspension={suspension}"),
+            "coupling.tolerance=1e-9".to_string(),
+            "integration.newton_tolerance=1e-11".to_string(),
+        ];
+        let at = |k: usize| {
+            let mut o: Vec<String> = base.to_vec();
+            o.push(format!("coupling.window_steps={k}"));
+            let o: Vec<&str> = o.iter().map(|s| s.as_str()).collect();
+            run(&short(&o))
+        };
+        let one = at(1);
+        assert_eq!(one.coupling_unconverged_steps, 0);
+        assert!(one.steps % 7 != 0 && one.steps % 16 != 0, "{}", one.steps);
+        for k in [7, 16] {
+            let w = at(k);
+            assert_eq!(w.steps, one.steps);
+            assert_eq!(w.coupling_unconverged_steps, 0, "K = {k}");
+            let d = worst_difference(&w, &one);
+            assert!(d < 1e-6, "type {suspension}, K = {k}: {d:e}");
+            let windows = one.steps.div_ceil(k as u64) as f64;
+            let exchanges = w.round_trips_per_step * w.steps as f64;
+            if suspension == "1" {
+                // Exact: one exchange per window.
+                assert_eq!(exchanges, windows, "K = {k}");
+            } else {
+                // Iterated, and the exchanges per window grow slowly with K:
+                // at least K/3 times fewer per step than per-step coupling.
+                assert!(exchanges > windows, "K = {k}: {exchanges}");
+                assert!(
+                    w.round_trips_per_step < 3.0 * one.round_trips_per_step / k as f64,
+                    "K = {k}: {} vs {} per step",
+                    w.round_trips_per_step,
+                    one.round_trips_per_step
+                );
+            }
+        }
+    }
+}
+
+/// A vehicle that offers no affine response (a model that implements
+/// neither windows' response nor compliance) still gives the right answer,
+/// with more exchanges.
+#[test]
+fn a_vehicle_without_a_response_gives_the_same_answer() {
+    use railcosim_coupling::{AffineResponse, CarAcceleration, ParticipantError, WheelState};
+    struct Plain(Box<dyn VehicleParticipant>);
+    impl VehicleParticipant for Plain {
+        fn name(&self) -> String {
+            self.0.name()
+        }
+        fn wheel_count(&self) -> usize {
+            self.0.wheel_count()
+        }
+        fn car_count(&self) -> usize {
+            self.0.car_count()
+        }
+        fn static_contact_forces(&self) -> Vec<f64> {
+            self.0.static_contact_forces()
+        }
+        fn committed_wheels(&self) -> Vec<WheelState> {
+            self.0.committed_wheels()
+        }
+        fn response(&self) -> Option<AffineResponse> {
+            None
+        }
+        fn begin_advance(
+            &mut self,
+            f: &[Vec<f64>],
+        ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError> {
+            self.0.begin_advance(f)
+        }
+        fn begin_commit(&mut self, f: Option<&[Vec<f64>]>) -> Result<(), ParticipantError> {
+            self.0.begin_commit(f)
+        }
+        fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError> {
+            self.0.finish_commit()
+        }
+    }
+    for k in [1, 5] {
+        let s = short(&[
+            "coupling.tolerance=1e-9",
+            "integration.newton_tolerance=1e-11",
+            &format!("coupling.window_steps={k}"),
+        ]);
+        let with = run(&s);
+        let v = railcosim_vehicle::build(&s).unwrap();
+        let plain = drive(&s, vec![Box::new(Plain(v))], false, &mut |_, _| {}, &|| 0.0)
+            .unwrap()
+            .summary;
+        assert_eq!(plain.coupling_unconverged_steps, 0, "K = {k}");
+        let d = worst_difference(&plain, &with);
+        assert!(d < 1e-6, "K = {k}: {d:e}");
+        assert!(
+            plain.round_trips_per_step > with.round_trips_per_step,
+            "K = {k}"
+        );
+    }
 }

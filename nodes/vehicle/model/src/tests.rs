@@ -427,3 +427,93 @@ fn car_ranges_parse_within_the_train() {
         assert!(e.contains(bad) && e.contains("<= 10"), "{e}");
     }
 }
+
+/// The affine response is what the linear models do: the change of every
+/// wheelset displacement over a window under a change of the forces is the
+/// sum over lags of the Markov parameters times the force changes
+/// (superposition, exact for a linear step up to rounding: 1e-9 of the
+/// displacement change, far above f64 rounding of ~1e-15 and far below any
+/// error of the wrong sign or lag). Checked for the SKS300 car (blocks of
+/// four wheelsets coupled by the bogies) and the sprung masses (one per
+/// axle); also that the lag-0 diagonal is the wheelset's step compliance
+/// -(K_eff⁻¹)_ww, computed independently from the car's matrices.
+#[test]
+fn the_markov_parameters_predict_the_linear_response() {
+    let s = scenario(&["train.cars=2", "coupling.window_steps=6"]);
+    for model in ["sks300", "sprung-mass"] {
+        let mut s = s.clone();
+        s.train.model = match model {
+            "sks300" => railcosim_scenario::VehicleKind::Sks300,
+            _ => railcosim_scenario::VehicleKind::SprungMass,
+        };
+        let mut v = build(&s).unwrap();
+        let r = v.response().expect("a linear model offers its response");
+        assert!(r.exact && r.lags == 6);
+        let n = v.wheel_count();
+        let f0 = v.static_contact_forces();
+        // A start that is not at rest: a few committed steps under other forces.
+        for i in 0..3 {
+            let f: Vec<f64> = (0..n)
+                .map(|j| f0[j] * (1.0 + 0.03 * ((i * n + j) as f64).sin()))
+                .collect();
+            v.advance(&[f]).unwrap();
+            v.begin_commit(None).unwrap();
+            v.finish_commit().unwrap();
+        }
+        let base: Vec<Vec<f64>> = (0..6)
+            .map(|i| f0.iter().map(|f| f * (1.0 + 0.01 * i as f64)).collect())
+            .collect();
+        let delta: Vec<Vec<f64>> = (0..6)
+            .map(|i| {
+                (0..n)
+                    .map(|j| 500.0 * (((i + 2) * (j + 1)) as f64).cos())
+                    .collect()
+            })
+            .collect();
+        let moved: Vec<Vec<f64>> = base
+            .iter()
+            .zip(&delta)
+            .map(|(b, d)| b.iter().zip(d).map(|(x, y)| x + y).collect())
+            .collect();
+        let w0 = v.advance(&base).unwrap();
+        let w1 = v.advance(&moved).unwrap();
+        for i in 0..6 {
+            for b in &r.blocks {
+                for row in 0..b.wheels {
+                    let mut predicted = 0.0;
+                    for l in 0..=i {
+                        for c in 0..b.wheels {
+                            predicted += r.at(b, l, row, c) * delta[i - l][b.first + c];
+                        }
+                    }
+                    let j = b.first + row;
+                    let actual = w1[i][j].w_m - w0[i][j].w_m;
+                    assert!(
+                        (actual - predicted).abs() <= 1e-9 * actual.abs().max(1e-12),
+                        "{model}, step {i}, wheel {j}: {actual:e} vs {predicted:e}"
+                    );
+                }
+            }
+        }
+        // Lag 0, diagonal: the step compliance of the wheelset DOF.
+        let (m, k, c) = match model {
+            "sks300" => sks300::Car::equivalent_linear(&s),
+            _ => {
+                let sm = SprungMasses::new(&s).unwrap();
+                let (m, c, k) = sm.matrices();
+                (m.clone(), k.clone(), c.clone())
+            }
+        };
+        let dt = s.run.dt_s;
+        let (beta, gamma) = (s.integration.newmark_beta, s.integration.newmark_gamma);
+        let k_eff = &k + &m * (1.0 / (beta * dt * dt)) + &c * (gamma / (beta * dt));
+        let inv = k_eff.try_inverse().unwrap();
+        let dof = if model == "sks300" { 6 } else { 1 };
+        let expect = -inv[(dof, dof)];
+        let got = r.at(&r.blocks[0], 0, 0, 0);
+        assert!(
+            (got - expect).abs() <= 1e-9 * expect.abs(),
+            "{model}: {got:e} vs {expect:e}"
+        );
+    }
+}
