@@ -115,8 +115,10 @@ fn python_vehicle_matches_the_builtin_sprung_mass() {
     ]);
     let s_py = summary_of(&dir, "py", &b);
     assert_eq!(s_py["vehicle"], "python sprung-mass");
-    // It offers an exact response (one exchange per step), and speaks windows.
-    assert_eq!(s_py["round_trips_per_step"], 1.0);
+    // It offers an exact response (one exchange per step, the first serving
+    // two: the master's lookahead), and speaks windows.
+    let steps = s_py["steps"].as_f64().unwrap();
+    assert_eq!(s_py["round_trips_per_step"], (steps - 1.0) / steps);
     let mut w = common.clone();
     w.extend(["--coupling-window".into(), "9".into()]);
     let w_rs = summary_of(&dir, "rs-window", &w);
@@ -215,7 +217,7 @@ fn a_train_can_mix_builtin_and_external_cars() {
     let steps = mixed["steps"].as_f64().unwrap();
     assert_eq!(
         windowed["round_trips_per_step"].as_f64().unwrap(),
-        (steps / 8.0).ceil() / steps
+        ((steps / 8.0).ceil() - 1.0) / steps
     );
     for key in [
         "sperling_wz",
@@ -295,12 +297,25 @@ fn wrong_model(fault: &str, expect: &[&str]) {
 fn a_wrong_external_model_is_named_with_its_fault() {
     python_has_zenoh();
     let who = "vehicle cars-1-2 (python sprung-mass, cars 1-2)";
+    // The fault starts at step 20; the master asks for two steps at a time
+    // (its lookahead), so the answer that holds step 20 is the one for 19-20.
     wrong_model(
         "wrong-wheel-count",
-        &[who, "step 20", "wheels has 7 entries, expected 8"],
+        &[
+            who,
+            "answered step 19, iteration 1 wrongly",
+            "wheels has 15 entries for 2 steps",
+        ],
     );
-    wrong_model("nan", &[who, "step 20", "assumed_force_n is not finite"]);
-    wrong_model("silent", &[who, "no answer to step 20"]);
+    wrong_model(
+        "nan",
+        &[
+            who,
+            "answered step 19, iteration 1 wrongly",
+            "assumed_force_n is not finite",
+        ],
+    );
+    wrong_model("silent", &[who, "no answer to step 19, iteration 1"]);
     wrong_model(
         "protocol",
         &[

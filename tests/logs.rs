@@ -291,27 +291,37 @@ fn replay_names_the_first_difference() {
         railcosim_log::rewrite(c, &t, meta).unwrap();
         t
     };
-    // Wheels: header (16), steps (4), count (8), then wheel 0: x_m (8), w_m (8) …
-    c.messages[k].data[16 + 4 + 8 + 8] ^= 1;
+    // Wheels: header (16), steps (4), count (8), then 2 steps × 8 wheels of
+    // 33 bytes (x_m, w_m, v_ms, Option tag, assumed_force_n). With the
+    // master's lookahead the answer for steps 100-101 is used for step 101:
+    // change wheel 8 (step 101's first), its w_m.
+    assert_eq!(
+        railcosim_msgs::peek_header(&c.messages[k].data)
+            .unwrap()
+            .step,
+        100
+    );
+    let at = 16 + 4 + 8 + 8 * 33 + 8;
+    c.messages[k].data[at] ^= 1;
     let t = write(&c, "tampered.mcap");
     let o = railcosim(&["replay", &t.to_string_lossy(), "--node", "vehicle"]);
     assert_eq!(o.status.code(), Some(1));
     let out = text(&o.stdout);
     let expect = format!(
-        "step 100, iteration {iteration}, channel vehicle_to_master/cars-1-2/wheels, field wheels[0].w_m"
+        "step 100, iteration {iteration}, channel vehicle_to_master/cars-1-2/wheels, field wheels[8].w_m"
     );
     assert!(out.contains(&expect), "{out}");
     // The track-bridge node, fed a changed wheel, answers other forces at that
     // step. One ulp of w (~2e-19 m) moves a contact force by ~1 ulp, which the
-    // coupling's relaxation may round away within the step, so this change is
-    // 2^24 ulps (~4e-12 m): still far below any physical scale.
-    c.messages[k].data[16 + 4 + 8 + 8] ^= 1;
-    c.messages[k].data[16 + 4 + 8 + 8 + 3] ^= 1;
+    // coupling may round away within the step, so this change is 2^24 ulps
+    // (~4e-12 m): still far below any physical scale.
+    c.messages[k].data[at] ^= 1;
+    c.messages[k].data[at + 3] ^= 1;
     let t = write(&c, "tampered-more.mcap");
     let o = railcosim(&["replay", &t.to_string_lossy(), "--node", "track-bridge"]);
     assert_eq!(o.status.code(), Some(1));
     let out = text(&o.stdout);
-    assert!(out.contains("step 100"), "{out}");
+    assert!(out.contains("step 101"), "{out}");
 }
 
 #[test]

@@ -259,7 +259,9 @@ def main():
 
     committed = model.initial()
     name = "python sprung-mass"
-    lags = reply["scenario"]["coupling"]["window_steps"]
+    # Two windows of lags: with an exact response the master solves a window
+    # with a prediction made a window earlier (docs/protocol.md, "Lookahead").
+    lags = 2 * reply["scenario"]["coupling"]["window_steps"]
     h = hello(99 if a.fault == "protocol" else PROTOCOL, reply["digest"], name, first,
               model.cars, [model.static_n] * len(model.offsets), model.wheels(committed),
               model.markov(lags))
@@ -333,12 +335,17 @@ def main():
             steps = r.u32()
             flat = r.f64s() if r.take("B") == 1 else None
             r.done()
-            if pending is None or step != committed["step"] + 1 or steps != len(pending):
+            # Without forces: the whole last prediction; with forces: those
+            # steps, advanced again from the committed state.
+            fits = (pending is not None and steps == len(pending)) if flat is None \
+                else steps >= 1 and len(flat) == steps * n
+            if not fits or step != committed["step"] + 1:
                 print(f"python-vehicle: refused a commit of step {step}", file=sys.stderr)
                 continue
             if flat is not None:
                 # The master converged these forces against our response: the
-                # window advanced under them is what it committed.
+                # steps advanced under them are what it committed (its request
+                # may have reached beyond them: the master looks a window ahead).
                 pending = model.window(committed, [flat[k * n:(k + 1) * n] for k in range(steps)])
             cars = [c for st in pending for c in model.car_accelerations(st)]
             committed, pending = pending[-1], None

@@ -55,6 +55,13 @@ pub enum WireError {
         field: String,
         value: f64,
     },
+    #[error("{what}: {field} has {got} entries for {steps} steps (steps: 1 to 1000, entries a multiple of it)")]
+    Uneven {
+        what: &'static str,
+        field: &'static str,
+        got: usize,
+        steps: u32,
+    },
     #[error("{what}: {field} has {got} entries, expected {expected}")]
     Count {
         what: &'static str,

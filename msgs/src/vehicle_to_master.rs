@@ -177,11 +177,11 @@ pub(crate) fn multiple_of_steps(
     steps: u32,
 ) -> Result<(), WireError> {
     if steps == 0 || steps > MAX_LAGS || !len.is_multiple_of(steps as usize) {
-        return Err(WireError::Malformed {
+        return Err(WireError::Uneven {
             what,
-            detail: format!(
-                "{field} has {len} entries for {steps} steps (steps: 1 to {MAX_LAGS}, entries a multiple of it)"
-            ),
+            field,
+            got: len,
+            steps,
         });
     }
     Ok(())

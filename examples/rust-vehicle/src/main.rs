@@ -115,17 +115,28 @@ impl VehicleParticipant for MyVehicle {
         ))
     }
     /// Commit the window predicted last (with `final_forces_n` the master
-    /// asks for it again under those forces first: a moving force does not care).
+    /// asks for its first steps again under those forces: a moving force
+    /// does not care).
     fn begin_commit(
         &mut self,
-        _final_forces_n: Option<&[Vec<f64>]>,
+        final_forces_n: Option<&[Vec<f64>]>,
     ) -> Result<(), ParticipantError> {
-        let to = self
-            .predicted
-            .take()
-            .ok_or_else(|| ParticipantError::new(self.name(), "commit without an advance"))?;
-        self.committed_steps = (to - self.committed) as usize;
-        self.committed = to;
+        let predicted = self.predicted.take();
+        // With forces, the steps they cover, from the committed state (the
+        // master may have asked for a prediction beyond them: its lookahead);
+        // else the whole last prediction.
+        let steps = match (final_forces_n, predicted) {
+            (Some(f), _) if !f.is_empty() => f.len() as u64,
+            (None, Some(to)) => to - self.committed,
+            _ => {
+                return Err(ParticipantError::new(
+                    self.name(),
+                    "commit without an advance",
+                ))
+            }
+        };
+        self.committed_steps = steps as usize;
+        self.committed += steps;
         Ok(())
     }
     /// The car-body accelerations of every committed step of the window.

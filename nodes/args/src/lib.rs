@@ -305,3 +305,16 @@ impl Progress {
         self.bar.finish_and_clear();
     }
 }
+
+/// Lower this process's CPU priority by `niceness` (0 leaves it): a node
+/// off the coupling's critical path (the logger, the monitor) then takes
+/// only CPU time the master and the vehicles leave, and its queue catches up
+/// (a 2-core machine runs four nodes). Best effort: a refusal is ignored.
+pub fn lower_priority(niceness: i32) {
+    if niceness > 0 {
+        // SAFETY: setpriority(2) on this process only; it reads no memory of ours.
+        unsafe {
+            libc::setpriority(libc::PRIO_PROCESS, 0, niceness);
+        }
+    }
+}

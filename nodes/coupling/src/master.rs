@@ -94,6 +94,18 @@ pub struct WindowStats {
     pub solves: u64,
 }
 
+/// A window committed in the track, waiting for the vehicles' accelerations.
+struct Committed {
+    first: u64,
+    forces: Vec<Vec<f64>>,
+    wheels: Vec<Vec<WheelState>>,
+    track: Vec<TrackReport>,
+    solves: Vec<usize>,
+    exchanges: usize,
+    residual: f64,
+    tolerance: f64,
+}
+
 /// One response block in the master's wheel numbering.
 struct Block {
     first: usize,
@@ -292,21 +304,26 @@ impl<T: TrackParticipant> Master<T> {
     /// track. Returns the forces, the wheels solved for, the reports of the
     /// committed steps and the contact's residual against the response.
     #[allow(clippy::type_complexity)]
+    #[allow(clippy::too_many_arguments)]
     fn pass(
         &mut self,
         f: &[Vec<f64>],
         free: &[Vec<WheelState>],
+        prefix: &[Vec<f64>],
+        k: usize,
         solves: &mut [usize],
         iteration: usize,
     ) -> Result<(Vec<Vec<f64>>, Vec<Vec<WheelState>>, Vec<TrackReport>, f64), CouplingError> {
-        let k = f.len();
         let s = self.settings;
-        let mut ft: Vec<Vec<f64>> = Vec::with_capacity(k);
+        let p = prefix.len();
+        // The answer's first `p` steps are committed already, under `prefix`:
+        // their differences from `f` enter through the lags.
+        let mut ft: Vec<Vec<f64>> = prefix.to_vec();
         let mut used = Vec::with_capacity(k);
         let mut reports = Vec::with_capacity(k);
         let mut residual: f64 = 0.0;
-        for i in 0..k {
-            let step = self.step + 1 + i as u64;
+        for i in p..p + k {
+            let step = self.step + 1 + (i - p) as u64;
             let mut base = free[i].clone();
             for w in base.iter_mut() {
                 w.compliance_m_per_n = 0.0;
@@ -362,7 +379,7 @@ impl<T: TrackParticipant> Master<T> {
                             iteration,
                             source,
                         })?;
-                solves[i] += 1;
+                solves[i - p] += 1;
                 if answer.len() != guess.len() {
                     return Err(CouplingError::Shape {
                         step,
@@ -389,7 +406,7 @@ impl<T: TrackParticipant> Master<T> {
             }
             ft.push(guess);
             used.push(wheels);
-            if i + 1 < k {
+            if i + 1 < p + k {
                 reports.push(
                     self.track
                         .commit()
@@ -401,7 +418,102 @@ impl<T: TrackParticipant> Master<T> {
                 );
             }
         }
-        Ok((ft, used, reports, residual))
+        Ok((ft.split_off(p), used, reports, residual))
+    }
+
+    /// Commit the track's last solve (step `last`).
+    fn commit_track(&mut self, last: u64, exchanges: usize) -> Result<TrackReport, CouplingError> {
+        self.track
+            .commit()
+            .map_err(|source| CouplingError::Participant {
+                step: last,
+                iteration: exchanges,
+                source,
+            })
+    }
+
+    /// Send every vehicle its commit: under the converged forces `ft` (its
+    /// share of them) when given, else of its last prediction.
+    fn begin_commit_all(
+        &mut self,
+        ft: &[Vec<f64>],
+        exact: bool,
+        exchanges: usize,
+    ) -> Result<(), CouplingError> {
+        let err = self.err(exchanges);
+        let mut off = 0;
+        for v in self.vehicles.iter_mut() {
+            let n = v.wheel_count();
+            let mine: Vec<Vec<f64>> = ft.iter().map(|x| x[off..off + n].to_vec()).collect();
+            v.begin_commit(exact.then_some(&mine[..])).map_err(&err)?;
+            off += n;
+        }
+        Ok(())
+    }
+
+    /// The car-body accelerations of the `k` steps from `first` the vehicles committed last.
+    fn finish_commit_all(
+        &mut self,
+        first: u64,
+        k: usize,
+        exchanges: usize,
+    ) -> Result<Vec<Vec<CarAcceleration>>, CouplingError> {
+        let err = self.err(exchanges);
+        let mut cars: Vec<Vec<CarAcceleration>> = vec![Vec::new(); k];
+        for v in self.vehicles.iter_mut() {
+            let c = v.finish_commit().map_err(&err)?;
+            if c.len() != k || c.iter().any(|x| x.len() != v.car_count()) {
+                return Err(CouplingError::Shape {
+                    step: first,
+                    what: format!("the commit of {}", v.name()),
+                    got: c.iter().map(Vec::len).sum(),
+                    expected: k * v.car_count(),
+                });
+            }
+            for (all, mine) in cars.iter_mut().zip(c) {
+                all.extend(mine);
+            }
+        }
+        Ok(cars)
+    }
+
+    /// The committed window's forces become the predictor's history.
+    fn committed(&mut self, ft: &[Vec<f64>], exchanges: usize, solves: &[usize]) {
+        let k = ft.len();
+        self.previous = Some(if k >= 2 {
+            ft[k - 2].clone()
+        } else {
+            self.forces.clone()
+        });
+        self.forces = ft[k - 1].clone();
+        self.step += k as u64;
+        self.stats.windows += 1;
+        self.stats.exchanges += exchanges as u64;
+        self.stats.solves += solves.iter().sum::<usize>() as u64;
+    }
+
+    /// The reports of a committed window.
+    fn reports(window: Committed, cars: Vec<Vec<CarAcceleration>>) -> Vec<StepReport> {
+        let converged = window.residual <= window.tolerance;
+        window
+            .forces
+            .into_iter()
+            .zip(window.wheels)
+            .zip(cars)
+            .zip(window.track)
+            .enumerate()
+            .map(|(i, (((forces, wheels), cars), track))| StepReport {
+                step: window.first + i as u64,
+                iterations: window.solves[i],
+                exchanges: if i == 0 { window.exchanges } else { 0 },
+                residual: window.residual,
+                converged,
+                contact_forces_n: forces,
+                wheels,
+                cars,
+                track,
+            })
+            .collect()
     }
 
     /// Couple the next `k` steps (one window) and commit them; `next`: the
@@ -426,10 +538,11 @@ impl<T: TrackParticipant> Master<T> {
         let mut exchanges = 0;
         let mut prev_r: Option<Vec<f64>> = None;
         let mut omega = s.relaxation_factor;
-        let (ft, used, mut reports, residual) = loop {
+        let (ft, used, mut track, residual) = loop {
             exchanges += 1;
             let free = self.finish_all(k, exchanges)?;
-            let (ft, used, reports, inner) = self.pass(&f, &free, &mut solves, exchanges)?;
+            let (ft, used, reports, inner) =
+                self.pass(&f, &free, &[], k, &mut solves, exchanges)?;
             let flat_t: Vec<f64> = ft.iter().flatten().copied().collect();
             let flat_f: Vec<f64> = f.iter().flatten().copied().collect();
             let residual = if exact {
@@ -473,74 +586,123 @@ impl<T: TrackParticipant> Master<T> {
             self.begin_all(&f, exchanges + 1)?;
         };
         let last = first + k as u64 - 1;
-        reports.push(
-            self.track
-                .commit()
-                .map_err(|source| CouplingError::Participant {
-                    step: last,
-                    iteration: exchanges,
-                    source,
-                })?,
-        );
+        track.push(self.commit_track(last, exchanges)?);
         // Commit the vehicles: under the converged forces when their
         // response is exact, else their last prediction.
-        let err = self.err(exchanges);
-        let mut off = 0;
-        for v in self.vehicles.iter_mut() {
-            let n = v.wheel_count();
-            let mine: Vec<Vec<f64>> = ft.iter().map(|x| x[off..off + n].to_vec()).collect();
-            v.begin_commit(exact.then_some(&mine[..])).map_err(&err)?;
-            off += n;
-        }
-        self.previous = Some(if k >= 2 {
-            ft[k - 2].clone()
-        } else {
-            self.forces.clone()
-        });
-        self.forces = ft[k - 1].clone();
-        self.step = last;
-        self.stats.windows += 1;
-        self.stats.exchanges += exchanges as u64;
-        self.stats.solves += solves.iter().sum::<usize>() as u64;
+        self.begin_commit_all(&ft, exact, exchanges)?;
+        self.committed(&ft, exchanges, &solves);
         if next > 0 {
             let f_next = self.predict(next);
             self.begin_all(&f_next, 1)?;
             self.in_flight = Some(f_next);
         }
-        let mut cars: Vec<Vec<CarAcceleration>> = vec![Vec::new(); k];
-        for v in self.vehicles.iter_mut() {
-            let c = v.finish_commit().map_err(&err)?;
-            if c.len() != k || c.iter().any(|x| x.len() != v.car_count()) {
-                return Err(CouplingError::Shape {
-                    step: first,
-                    what: format!("the commit of {}", v.name()),
-                    got: c.iter().map(Vec::len).sum(),
-                    expected: k * v.car_count(),
-                });
-            }
-            for (all, mine) in cars.iter_mut().zip(c) {
-                all.extend(mine);
-            }
-        }
-        let converged = residual <= s.tolerance;
-        Ok(ft
-            .into_iter()
-            .zip(used)
-            .zip(cars)
-            .zip(reports)
-            .enumerate()
-            .map(|(i, (((forces, wheels), cars), track))| StepReport {
-                step: first + i as u64,
-                iterations: solves[i],
-                exchanges: if i == 0 { exchanges } else { 0 },
-                residual,
-                converged,
-                contact_forces_n: forces,
-                wheels,
-                cars,
+        let cars = self.finish_commit_all(first, k, exchanges)?;
+        Ok(Self::reports(
+            Committed {
+                first,
+                forces: ft,
+                wheels: used,
                 track,
-            })
-            .collect())
+                solves,
+                exchanges,
+                residual,
+                tolerance: s.tolerance,
+            },
+            cars,
+        ))
+    }
+
+    /// Couple the whole run, `total_steps` in windows of `window_steps`,
+    /// handing each committed window's reports to `on_window` in order.
+    ///
+    /// With exact responses that cover two windows the exchanges are
+    /// pipelined (lookahead): the vehicles predict two windows at a time, the
+    /// master solves a window with the prediction it received one window
+    /// earlier — corrected through the response for the forces it committed
+    /// since — and sends the commit with the next request, so the round trip
+    /// to the vehicles overlaps the track's solve. The answer is the same to
+    /// rounding; the committed accelerations arrive a window later.
+    pub fn run(
+        &mut self,
+        total_steps: u64,
+        on_window: &mut dyn FnMut(&[StepReport]),
+    ) -> Result<(), CouplingError> {
+        let k = self.settings.window_steps.max(1) as u64;
+        let mut sizes = Vec::new();
+        let mut done = 0;
+        while done < total_steps {
+            let this = k.min(total_steps - done);
+            sizes.push(this as usize);
+            done += this;
+        }
+        let span =
+            |w: usize| sizes.get(w).copied().unwrap_or(0) + sizes.get(w + 1).copied().unwrap_or(0);
+        let ahead = self
+            .exact
+            .is_some_and(|l| self.blocks.is_empty() || l >= 2 * k as usize);
+        if !ahead {
+            for w in 0..sizes.len() {
+                let next = sizes.get(w + 1).copied().unwrap_or(0);
+                on_window(&self.window(sizes[w], next)?);
+            }
+            return Ok(());
+        }
+        let tolerance = self.settings.tolerance;
+        // The prediction the next window is solved with: (forces, free
+        // wheels) from the committed step before `prefix`'s steps.
+        let f0 = self.predict(span(0));
+        self.begin_all(&f0, 1)?;
+        let mut trajectory = (f0, self.finish_all(span(0), 1)?);
+        let mut prefix: Vec<Vec<f64>> = Vec::new();
+        // The committed window whose accelerations are still on their way.
+        let mut awaiting: Option<Committed> = None;
+        for (w, &kw) in sizes.iter().enumerate() {
+            let first = self.step + 1;
+            self.track.mark();
+            let mut solves = vec![0usize; kw];
+            let (forces, free) = &trajectory;
+            let (ft, used, mut track, residual) =
+                self.pass(&forces.clone(), &free.clone(), &prefix, kw, &mut solves, 1)?;
+            track.push(self.commit_track(first + kw as u64 - 1, 1)?);
+            // What came during the solve: the last commit's accelerations,
+            // and the prediction the next window is solved with.
+            if let Some(done) = awaiting.take() {
+                let cars = self.finish_commit_all(done.first, done.forces.len(), 1)?;
+                on_window(&Self::reports(done, cars));
+            }
+            // Exchanges this window needed: the first request serves windows 0 and 1.
+            let exchanges = if w == 1 { 0 } else { 1 };
+            if w >= 1 && w + 1 < sizes.len() {
+                trajectory = (
+                    self.in_flight.take().unwrap_or_default(),
+                    self.finish_all(span(w), 1)?,
+                );
+            }
+            self.begin_commit_all(&ft, true, 1)?;
+            self.committed(&ft, exchanges, &solves);
+            prefix = ft.clone();
+            if w + 2 < sizes.len() {
+                // Windows w+1 and w+2 from the state just committed; used for w+2.
+                let f = self.predict(span(w + 1));
+                self.begin_all(&f, 1)?;
+                self.in_flight = Some(f);
+            }
+            awaiting = Some(Committed {
+                first,
+                forces: ft,
+                wheels: used,
+                track,
+                solves,
+                exchanges,
+                residual,
+                tolerance,
+            });
+        }
+        if let Some(done) = awaiting.take() {
+            let cars = self.finish_commit_all(done.first, done.forces.len(), 1)?;
+            on_window(&Self::reports(done, cars));
+        }
+        Ok(())
     }
 
     /// Couple and commit one step (a window of one).

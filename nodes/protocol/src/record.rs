@@ -122,15 +122,16 @@ impl VehicleParticipant for Recorded {
     }
     fn begin_commit(&mut self, f: Option<&[Vec<f64>]>) -> Result<(), ParticipantError> {
         let header = StepHeader::new(self.committed_step + 1, 0);
+        let steps = f.map(|f| f.len()).unwrap_or(self.answered);
         let m = Commit {
             header,
-            steps: self.answered as u32,
+            steps: steps as u32,
             contact_forces_n: f.map(|f| f.iter().flatten().copied().collect()),
         };
         self.write("master_to_vehicle", "commit", encode(&m))?;
         self.inner.begin_commit(f)?;
-        self.committing = Some((header, self.answered));
-        self.committed_step += self.answered as u64;
+        self.committing = Some((header, steps));
+        self.committed_step += steps as u64;
         self.iteration = 0;
         Ok(())
     }

@@ -168,9 +168,11 @@ impl RemoteVehicle {
                 Ok(m) => m,
                 // A well-formed answer to this very request with a NaN or a
                 // wrong count: the model is wrong, waiting will not help.
-                Err(e @ (WireError::NonFinite { .. } | WireError::Count { .. }))
-                    if peek_header(&bytes) == Some(header) =>
-                {
+                Err(
+                    e @ (WireError::NonFinite { .. }
+                    | WireError::Count { .. }
+                    | WireError::Uneven { .. }),
+                ) if peek_header(&bytes) == Some(header) => {
                     self.early = held;
                     return Err(self.fail(format!("answered {when} wrongly: {e}")));
                 }
@@ -276,7 +278,10 @@ impl VehicleParticipant for RemoteVehicle {
         &mut self,
         final_forces_n: Option<&[Vec<f64>]>,
     ) -> Result<(), ParticipantError> {
-        let Some(steps) = self.answered.take() else {
+        // With forces, the steps they cover (a prediction may reach beyond
+        // them, or none be needed); else the prediction answered last.
+        let answered = self.answered.take();
+        let Some(steps) = final_forces_n.map(|f| f.len()).or(answered) else {
             return Err(self.fail(format!(
                 "commit of step {} without an answered advance",
                 self.committed_step + 1

@@ -157,15 +157,12 @@ pub fn serve_vehicle(
                         continue;
                     }
                 }
-                let fits = match &predicted {
-                    Some((h, steps, _)) => {
-                        h.step == m.header.step
-                            && *steps == m.steps
-                            && m.contact_forces_n
-                                .as_ref()
-                                .is_none_or(|f| f.len() == m.steps as usize * n)
-                    }
-                    None => false,
+                let fits = match (&m.contact_forces_n, &predicted) {
+                    // The last prediction, whole.
+                    (None, Some((h, steps, _))) => h.step == m.header.step && *steps == m.steps,
+                    (None, None) => false,
+                    // Forces for the steps to commit: advanced again from the committed state.
+                    (Some(f), _) => f.len() == m.steps as usize * n,
                 };
                 if m.header.step != committed_step + 1 || !fits {
                     eprintln!(

@@ -339,17 +339,12 @@ pub fn drive(
     let mut master = Master::new(track, vehicles, coupling_settings(s), initial)?;
     let mut acc = Accumulator::new(s, cars, keep_history);
     let total = s.run_steps();
-    let k = s.coupling.window_steps.max(1) as u64;
-    let mut done = 0;
-    while done < total {
-        let this = k.min(total - done);
-        let next = k.min(total - done - this);
-        for r in master.window(this as usize, next as usize)? {
-            acc.push(&r);
-            on_step(&r, total);
+    master.run(total, &mut |window| {
+        for r in window {
+            acc.push(r);
+            on_step(r, total);
         }
-        done += this;
-    }
+    })?;
     let wall = clock() - t0;
     let summary = acc.summary(s, &vname, master.track.contact_loss_events, wall);
     Ok(Outcome {

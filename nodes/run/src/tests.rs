@@ -213,9 +213,11 @@ fn the_affine_response_saves_exchanges_without_changing_the_answer() {
         with.coupling_iterations_mean,
         plain.coupling_iterations_mean
     );
-    // An exact (linear) vehicle: one exchange per step; without the
-    // response every iteration asks the vehicle again.
-    assert_eq!(with.round_trips_per_step, 1.0);
+    // An exact (linear) vehicle: one exchange per step (the first serves
+    // two: the master looks a step ahead); without the response every
+    // iteration asks the vehicle again.
+    let steps = with.steps as f64;
+    assert_eq!(with.round_trips_per_step, (steps - 1.0) / steps);
     assert!(
         plain.round_trips_per_step >= 2.0,
         "{}",
@@ -308,8 +310,8 @@ fn windows_converge_to_the_per_step_answer() {
             let windows = one.steps.div_ceil(k as u64) as f64;
             let exchanges = w.round_trips_per_step * w.steps as f64;
             if suspension == "1" {
-                // Exact: one exchange per window.
-                assert_eq!(exchanges, windows, "K = {k}");
+                // Exact: one exchange per window (the first serves two).
+                assert_eq!(exchanges, windows - 1.0, "K = {k}");
             } else {
                 // Iterated, and the exchanges per window grow slowly with K:
                 // at least K/3 times fewer per step than per-step coupling.

@@ -205,6 +205,24 @@ impl Monitor {
             .fold(0.0, f64::max)
     }
 
+    /// Per car, the worst W_z and the largest |a| (m/s²) over its three
+    /// points so far: the running indicators, without the dominant
+    /// frequency's finely padded spectrum (the costly part of `summarize`).
+    pub fn running(&self) -> Vec<(f64, f64)> {
+        let fs = 1.0 / self.dt_s;
+        self.cars
+            .iter()
+            .map(|c| {
+                let wz = c
+                    .iter()
+                    .map(|s| sperling_index(weighted_rms(s.samples(), fs)))
+                    .fold(0.0, f64::max);
+                let acc = c.iter().map(|s| s.max_abs()).fold(0.0, f64::max);
+                (wz, acc)
+            })
+            .collect()
+    }
+
     pub fn summarize(&self) -> Vec<CarIndicators> {
         let fs = 1.0 / self.dt_s;
         self.cars

@@ -96,6 +96,10 @@ fn monitor_summarises_each_car_and_point() {
     assert_eq!(s[0].worst().sperling_wz, s[0].front.sperling_wz);
     assert_eq!(s[1].centre.sperling_wz, 0.0);
     assert!((m.running_max_acc() - 0.3).abs() < 1e-3);
+    // The running indicators are the summary's worst W_z and |a|, per car.
+    for (r, c) in m.running().iter().zip(&s) {
+        assert_eq!(*r, (c.worst().sperling_wz, c.worst().max_acc_ms2));
+    }
 }
 
 #[test]

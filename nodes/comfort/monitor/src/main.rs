@@ -37,6 +37,10 @@ struct Args {
     /// Give up if the track-bridge node has not appeared within this (s).
     #[arg(long, default_value_t = 30.0)]
     startup_timeout_s: f64,
+    /// Lower this node's CPU priority by this (nice): it is off the
+    /// coupling's critical path and must not slow it (0: unchanged).
+    #[arg(long, default_value_t = 10)]
+    nice: i32,
 }
 
 fn main() -> std::process::ExitCode {
@@ -60,6 +64,7 @@ fn run(a: Args) -> Result<(), CliError> {
         )));
     }
     let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
+    railcosim_args::lower_priority(a.nice);
     let run_id = a.bus.run_id.clone();
     let bus = a.bus.open("comfort-monitor")?;
     let started = std::time::Instant::now();

@@ -280,9 +280,10 @@ impl VehicleParticipant for Recorded {
     }
     fn begin_commit(&mut self, f: Option<&[Vec<f64>]>) -> Result<(), ParticipantError> {
         let header = StepHeader::new(self.committed + 1, 0);
+        let steps = f.map(|f| f.len()).unwrap_or(self.answered);
         let asked = encode(&Commit {
             header,
-            steps: self.answered as u32,
+            steps: steps as u32,
             contact_forces_n: f.map(|f| f.iter().flatten().copied().collect()),
         });
         let topic = format!("master_to_vehicle/{}/commit", self.vid);
@@ -290,7 +291,7 @@ impl VehicleParticipant for Recorded {
         let c: Committed = decode(&answer).map_err(|e| self.stop(&e.to_string()))?;
         let cars: Vec<CarAcceleration> = c.cars.iter().map(car_from_wire).collect();
         self.cars = Some(per_step(&cars, c.steps as usize));
-        self.committed += self.answered as u64;
+        self.committed += steps as u64;
         self.iteration = 0;
         Ok(())
     }

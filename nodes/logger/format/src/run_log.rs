@@ -194,12 +194,12 @@ impl RunLog {
             let acc: Vec<_> = s.cars.iter().map(|c| c.triple()).collect();
             mon.push(&acc);
             if step % COMFORT_EVERY_STEPS == 0 {
-                let ind = mon.summarize();
+                let ind = mon.running();
                 let v = serde_json::json!({
                     "t_s": s.t_s,
                     "running": true,
-                    "sperling_wz": ind.iter().map(|c| c.worst().sperling_wz).collect::<Vec<_>>(),
-                    "max_acc_ms2": ind.iter().map(|c| c.worst().max_acc_ms2).collect::<Vec<_>>(),
+                    "sperling_wz": ind.iter().map(|c| c.0).collect::<Vec<_>>(),
+                    "max_acc_ms2": ind.iter().map(|c| c.1).collect::<Vec<_>>(),
                 });
                 self.w.write(&comfort(v))?;
             }

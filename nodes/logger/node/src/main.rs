@@ -31,6 +31,10 @@ struct Args {
     /// Give up if the master's scenario query is not answered within this (s).
     #[arg(long, default_value_t = 30.0)]
     startup_timeout_s: f64,
+    /// Lower this node's CPU priority by this (nice): it is off the
+    /// coupling's critical path and must not slow it (0: unchanged).
+    #[arg(long, default_value_t = 10)]
+    nice: i32,
 }
 
 fn main() -> std::process::ExitCode {
@@ -46,6 +50,7 @@ fn run(a: Args) -> Result<(), CliError> {
             .unwrap_or_else(|| format!("logs/{run_id}.mcap")),
     );
     let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
+    railcosim_args::lower_priority(a.nice);
     let bus = a.bus.open("mcap-logger")?;
     // Only the master's journal: what it sent and accepted, in its order.
     let inbox = bus.subscribe(&keys::journal(&run_id)).map_err(failed)?;

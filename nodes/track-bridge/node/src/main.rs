@@ -20,6 +20,12 @@ use std::cell::RefCell;
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
+/// Steps per message to the monitor and the logger at least (20 ms of
+/// simulated time at the default step): per-step messages cost the master
+/// ~15% at K = 1 in zenoh's threads on a 2-core machine, batches of 64 under 3%
+/// (docs/performance.md).
+const STREAM_BATCH_STEPS: usize = 64;
+
 /// The master's messages since the last flush, for the logger.
 #[derive(Default)]
 struct JournalSink {
@@ -205,7 +211,12 @@ fn run(a: Args) -> Result<(), CliError> {
                 let m = step_message(r, dt);
                 streams.record("to_monitor/step", encode(&m));
                 streams.steps.push(m);
-                if (r.step.is_multiple_of(window) || r.step == total) && publish_error.is_none() {
+                // At a window's end, once a batch holds STREAM_BATCH_STEPS (every
+                // step is in it; the messages are what costs, not the bytes).
+                let batch_full = streams.steps.len() >= STREAM_BATCH_STEPS;
+                if ((r.step.is_multiple_of(window) && batch_full) || r.step == total)
+                    && publish_error.is_none()
+                {
                     if let Err(e) = streams.flush() {
                         publish_error = Some(e);
                     }

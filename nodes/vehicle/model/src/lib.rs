@@ -252,8 +252,11 @@ impl<M: VehicleModel> VehicleParticipant for Participant<M> {
         &mut self,
         final_forces_n: Option<&[Vec<f64>]>,
     ) -> Result<(), ParticipantError> {
+        // With forces: the steps they cover, advanced from the committed
+        // state under them (no prediction needed; one may reach beyond them:
+        // the master's lookahead).
         if let Some(f) = final_forces_n {
-            if f.len() != self.pending.len() {
+            if f.is_empty() {
                 return Err(self.fail(VehicleError::NothingToCommit));
             }
             self.pending = self.run(f)?;
@@ -288,8 +291,9 @@ pub fn build_cars(
     s: &Scenario,
     cars: CarRange,
 ) -> Result<Box<dyn VehicleParticipant>, VehicleError> {
-    // Markov parameters for every step of a coupling window.
-    let lags = s.coupling.window_steps;
+    // Markov parameters over two coupling windows: the master's lookahead
+    // solves a window with a prediction that began a window earlier.
+    let lags = 2 * s.coupling.window_steps;
     Ok(match s.train.model {
         VehicleKind::Sks300 => {
             let train = Sks300Train::for_cars(s, cars)?;
