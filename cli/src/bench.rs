@@ -299,7 +299,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         base.run.dt_s
     );
     outln!(
-        "  {:<18} {:>4} {:>8} {:>6} {:>10} {:>8} {:>8} {:>6} {:>7} {:>7} {:>12}",
+        "  {:<18} {:>4} {:>8} {:>6} {:>10} {:>8} {:>8} {:>6} {:>6} {:>7} {:>7} {:>12}",
         "case",
         "cars",
         "rail m",
@@ -308,6 +308,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         "vehicle",
         "track",
         "iters",
+        "trips",
         "newton",
         "RTF",
         "crossing s"
@@ -316,7 +317,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     for (label, s) in &cases {
         let c = time_case(label, s, a.steps).map_err(CliError::Failed)?;
         outln!(
-            "  {:<18} {:>4} {:>8.0} {:>6} {:>10.1} {:>7.0}% {:>7.0}% {:>6.2} {:>7.2} {:>7.2} {:>12.1}",
+            "  {:<18} {:>4} {:>8.0} {:>6} {:>10.1} {:>7.0}% {:>7.0}% {:>6.2} {:>6.3} {:>7.2} {:>7.2} {:>12.1}",
             c.case,
             c.cars,
             c.rail_length_m,
@@ -325,6 +326,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
             100.0 * c.vehicle_share,
             100.0 * c.track_share,
             c.coupling_iterations_mean,
+            c.round_trips_per_step,
             c.newton_iterations_per_solve,
             c.real_time_factor,
             c.full_crossing_wall_s_estimate
@@ -338,7 +340,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
             c.coupling_residual_max
         );
     }
-    outln!("  RTF = simulated time / wall time (> 1 is faster than real time); vehicle/track = share of wall time inside each participant.");
+    outln!("  RTF = simulated time / wall time (> 1 is faster than real time); vehicle/track = share of wall time inside each participant; iters = track solves per step, trips = exchanges with the vehicle per step.");
     let dist = if a.no_distributed {
         None
     } else {

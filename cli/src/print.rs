@@ -65,11 +65,13 @@ pub fn format_summary(s: &Scenario, r: &Summary) -> String {
     );
     let _ = writeln!(
         o,
-        "  coupling: {:.2} iterations mean, {} max, worst residual {:.2e}, {} steps unconverged",
+        "  coupling: {:.2} iterations mean, {} max, worst residual {:.2e}, {} steps unconverged; windows of {} steps, {:.3} round trips to the vehicles per step",
         r.coupling_iterations_mean,
         r.coupling_iterations_max,
         r.coupling_residual_max,
-        r.coupling_unconverged_steps
+        r.coupling_unconverged_steps,
+        r.coupling_window_steps,
+        r.round_trips_per_step
     );
     let _ = writeln!(
         o,

@@ -145,8 +145,14 @@ impl LogWriter {
             path: ps.clone(),
             source,
         })?;
+        // zstd level 1 in one worker thread: the log is written beside a
+        // running co-simulation, whose cores it must not take (level 3 with a
+        // worker per core cost the master ~10% on 2 cores; the file is ~10%
+        // larger).
         let w = WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
+            .compression_threads(1)
             .chunk_size(Some(4 << 20))
             .profile("railcosim")
             .library(format!("railcosim {}", env!("CARGO_PKG_VERSION")))

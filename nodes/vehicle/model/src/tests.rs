@@ -448,7 +448,8 @@ fn the_markov_parameters_predict_the_linear_response() {
         };
         let mut v = build(&s).unwrap();
         let r = v.response().expect("a linear model offers its response");
-        assert!(r.exact && r.lags == 6);
+        // Two windows of lags (the master's lookahead).
+        assert!(r.exact && r.lags == 12);
         let n = v.wheel_count();
         let f0 = v.static_contact_forces();
         // A start that is not at rest: a few committed steps under other forces.
