@@ -318,10 +318,16 @@ fn replay_names_the_first_difference() {
     c.messages[k].data[at] ^= 1;
     c.messages[k].data[at + 3] ^= 1;
     let t = write(&c, "tampered-more.mcap");
+    // The master notices at once: the next recorded answer's first step
+    // (untouched) is not what the vehicle's exact response predicts from
+    // the changed one.
     let o = railcosim(&["replay", &t.to_string_lossy(), "--node", "track-bridge"]);
     assert_eq!(o.status.code(), Some(1));
-    let out = text(&o.stdout);
-    assert!(out.contains("step 101"), "{out}");
+    let out = format!("{}{}", text(&o.stdout), text(&o.stderr));
+    assert!(
+        out.contains("says its response is exact, but at step 101 wheelset 0 moved"),
+        "{out}"
+    );
 }
 
 #[test]

@@ -215,3 +215,6 @@ pub trait TrackParticipant {
     /// changes when no step was committed since the mark.
     fn rewind(&mut self);
 }
+
+#[cfg(test)]
+mod tests;

@@ -533,7 +533,11 @@ impl<T: TrackParticipant> Master<T> {
                 f
             }
         };
-        self.track.mark();
+        // Only a window of several steps that may be iterated is ever
+        // rewound (the mark copies the track's state).
+        if !exact && k > 1 {
+            self.track.mark();
+        }
         let mut solves = vec![0usize; k];
         let mut exchanges = 0;
         let mut prev_r: Option<Vec<f64>> = None;
@@ -582,7 +586,11 @@ impl<T: TrackParticipant> Master<T> {
                 // the next iterate (a quasi-Newton step).
                 f = ft;
             }
-            self.track.rewind();
+            // A one-step pass commits nothing: the track's next solve of the
+            // step starts from its last answer.
+            if k > 1 {
+                self.track.rewind();
+            }
             self.begin_all(&f, exchanges + 1)?;
         };
         let last = first + k as u64 - 1;
@@ -610,6 +618,69 @@ impl<T: TrackParticipant> Master<T> {
             },
             cars,
         ))
+    }
+
+    /// An exact response predicts the vehicles' answers: `next` (from the
+    /// state after `prefix`'s steps, under its own forces) must match what
+    /// `old` and the response say for the steps of `solved` (the window just
+    /// solved, whose forces in `next` may differ from the ones `old` was made
+    /// with). A vehicle whose response is not what it says would otherwise be
+    /// committed under wrong forces without anyone noticing.
+    fn check_exact(
+        &self,
+        old: &(Vec<Vec<f64>>, Vec<Vec<WheelState>>),
+        prefix: &[Vec<f64>],
+        solved: &[Vec<f64>],
+        next: &(Vec<Vec<f64>>, Vec<Vec<WheelState>>),
+        first: u64,
+    ) -> Result<(), CouplingError> {
+        let (f_old, w_old) = old;
+        let (f_new, w_new) = next;
+        let p = prefix.len();
+        // The forces behind `next`'s steps: the committed prefix, then its own.
+        let actual = |i: usize, j: usize| if i < p { prefix[i][j] } else { f_new[i - p][j] };
+        for (i, w_here) in w_new.iter().enumerate().take(solved.len()) {
+            let at = p + i;
+            for b in &self.blocks {
+                for r in 0..b.wheels {
+                    let mut predicted = w_old[at][b.first + r].w_m;
+                    for l in 0..=at.min(b.lags - 1) {
+                        for c in 0..b.wheels {
+                            let j = b.first + c;
+                            predicted += b.h(l, r, c) * (actual(at - l, j) - f_old[at - l][j]);
+                        }
+                    }
+                    let got = w_here[b.first + r].w_m;
+                    // Rounding of an exact linear model is ~1e-16 of its
+                    // displacements; 1e-9 leaves room and catches a wrong model.
+                    let scale = predicted.abs().max(got.abs()).max(1e-6);
+                    if (got - predicted).abs() > 1e-9 * scale {
+                        let j = b.first + r;
+                        let who = self.vehicle_of(j);
+                        return Err(CouplingError::Response {
+                            vehicle: who,
+                            reason: format!(
+                                "it says its response is exact, but at step {} wheelset {j} moved {got:e} m where the response predicts {predicted:e} m: answer exact = false (or send no response)",
+                                first + i as u64
+                            ),
+                        });
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The name of the vehicle that owns wheelset `j` (master numbering).
+    fn vehicle_of(&self, j: usize) -> String {
+        let mut off = 0;
+        for v in &self.vehicles {
+            off += v.wheel_count();
+            if j < off {
+                return v.name();
+            }
+        }
+        String::new()
     }
 
     /// Couple the whole run, `total_steps` in windows of `window_steps`,
@@ -657,8 +728,8 @@ impl<T: TrackParticipant> Master<T> {
         // The committed window whose accelerations are still on their way.
         let mut awaiting: Option<Committed> = None;
         for (w, &kw) in sizes.iter().enumerate() {
+            // Exact: no window is solved twice, nothing to mark.
             let first = self.step + 1;
-            self.track.mark();
             let mut solves = vec![0usize; kw];
             let (forces, free) = &trajectory;
             let (ft, used, mut track, residual) =
@@ -673,10 +744,14 @@ impl<T: TrackParticipant> Master<T> {
             // Exchanges this window needed: the first request serves windows 0 and 1.
             let exchanges = if w == 1 { 0 } else { 1 };
             if w >= 1 && w + 1 < sizes.len() {
-                trajectory = (
+                let next = (
                     self.in_flight.take().unwrap_or_default(),
                     self.finish_all(span(w), 1)?,
                 );
+                // The new answer's first window is the one just solved: the
+                // response must have predicted it from the old answer.
+                self.check_exact(&trajectory, &prefix, &ft, &next, first)?;
+                trajectory = next;
             }
             self.begin_commit_all(&ft, true, 1)?;
             self.committed(&ft, exchanges, &solves);
