@@ -424,7 +424,7 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
         d.distributed_real_time_factor
     );
     outln!(
-        "  distributed, no log:   {:9.1} µs/step: the MCAP logger costs the master {:+.1}% (target ≤ 5%)",
+        "  distributed, no log:   {:9.1} µs/step: the MCAP logger costs the master {:+.1}% (target ≤ 3%)",
         d.distributed_no_log_step_us,
         100.0 * d.logger_cost_fraction
     );

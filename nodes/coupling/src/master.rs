@@ -698,6 +698,9 @@ impl<T: TrackParticipant> Master<T> {
         total_steps: u64,
         on_window: &mut dyn FnMut(&[StepReport]),
     ) -> Result<(), CouplingError> {
+        if total_steps == 0 {
+            return Ok(());
+        }
         let k = self.settings.window_steps.max(1) as u64;
         let mut sizes = Vec::new();
         let mut done = 0;
