@@ -68,6 +68,18 @@ fn run_refuses_bad_input_with_exit_code_2() {
         "`no` is not a section",
     );
     assert_eq!(railcosim(&["run", "--no-such-flag"]).status.code(), Some(2));
+    assert_refused(
+        &railcosim(&["run", "--coupling-window", "0"]),
+        "coupling.window_steps = 0: allowed 1 to 1000",
+    );
+    assert_refused(
+        &railcosim(&["run", "--quiet", "--no-log", "--link-delay-ms=-5"]),
+        "--link-delay-ms -5: an added round trip is 0 to 60000 ms",
+    );
+    assert_refused(
+        &railcosim(&["bench", "--latency", "nan"]),
+        "--latency NaN: a round trip is a finite number of ms",
+    );
 }
 
 #[test]

@@ -141,6 +141,13 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
     master_args.extend(["--report-every".to_string(), report.to_string()]);
     // Everything that can be refused is checked before the first process starts.
     let ranges = split_train(s.train.cars, a.vehicle_nodes)?;
+    if let Some(ms) = a.link_delay_ms {
+        if !(ms.is_finite() && (0.0..=60_000.0).contains(&ms)) {
+            return Err(CliError::BadInput(anyhow!(
+                "--link-delay-ms {ms}: an added round trip is 0 to 60000 ms"
+            )));
+        }
+    }
     let mut bins = std::collections::BTreeMap::new();
     for name in [
         "track-bridge-node",
