@@ -208,21 +208,16 @@ fn time_case(label: &str, s: &Scenario, steps: u64) -> anyhow::Result<Case> {
     let mut iters = 0u64;
     let mut exchanges = 0u64;
     let mut residual_max: f64 = 0.0;
-    let k = s.coupling.window_steps.max(1) as u64;
-    let mut done = 0;
-    while done < steps {
-        let this = k.min(steps - done);
-        let next = k.min(steps - done - this);
-        for r in master
-            .window(this as usize, next as usize)
-            .context("bench step")?
-        {
-            iters += r.iterations as u64;
-            exchanges += r.exchanges as u64;
-            residual_max = residual_max.max(r.residual);
-        }
-        done += this;
-    }
+    // The run's own loop (windows, lookahead), as `drive` runs it.
+    master
+        .run(steps, &mut |window| {
+            for r in window {
+                iters += r.iterations as u64;
+                exchanges += r.exchanges as u64;
+                residual_max = residual_max.max(r.residual);
+            }
+        })
+        .context("bench step")?;
     let wall = t0.elapsed().as_secs_f64();
     let per = wall / steps as f64;
     Ok(Case {

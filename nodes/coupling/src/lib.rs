@@ -11,9 +11,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod master;
-pub use master::{
-    CouplingError, CouplingSettings, Master, RelaxationKind, StepReport, WindowStats,
-};
+pub use master::{CouplingError, CouplingSettings, Master, RelaxationKind, StepReport};
 
 /// State of one wheelset's contact point at the end of a step, as the vehicle
 /// predicts it.

@@ -86,14 +86,6 @@ pub struct StepReport {
     pub track: TrackReport,
 }
 
-/// Totals of one window, for benchmarks.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct WindowStats {
-    pub windows: u64,
-    pub exchanges: u64,
-    pub solves: u64,
-}
-
 /// A window committed in the track, waiting for the vehicles' accelerations.
 struct Committed {
     first: u64,
@@ -120,6 +112,30 @@ impl Block {
         let w = self.wheels;
         self.h[lag * w * w + r * w + c]
     }
+
+    /// What the response says wheelset r of the block moves at step index
+    /// `at` of a trajectory: Σ H_l[r][c]·(actual(at − l, j) − assumed[at − l][j])
+    /// over the lags `lags` (cut at the block's) and its wheelsets c (j in
+    /// the master's numbering), leaving out column `skip` (m).
+    fn shift(
+        &self,
+        r: usize,
+        at: usize,
+        lags: std::ops::RangeInclusive<usize>,
+        skip: Option<usize>,
+        actual: impl Fn(usize, usize) -> f64,
+        assumed: &[Vec<f64>],
+    ) -> f64 {
+        let mut sum = 0.0;
+        let last = (*lags.end()).min(self.lags.saturating_sub(1));
+        for l in *lags.start()..=last {
+            for c in (0..self.wheels).filter(|&c| Some(c) != skip) {
+                let j = self.first + c;
+                sum += self.h(l, r, c) * (actual(at - l, j) - assumed[at - l][j]);
+            }
+        }
+        sum
+    }
 }
 
 /// The coupling master: owns the participants and the committed contact forces.
@@ -140,7 +156,6 @@ pub struct Master<T: TrackParticipant> {
     /// The next window's advance, sent before the last commit's answer.
     in_flight: Option<Vec<Vec<f64>>>,
     answers: Vec<Option<Vec<Vec<WheelState>>>>,
-    pub stats: WindowStats,
 }
 
 fn relative(a: &[f64], b: &[f64]) -> f64 {
@@ -216,7 +231,6 @@ impl<T: TrackParticipant> Master<T> {
             step: 0,
             in_flight: None,
             answers,
-            stats: WindowStats::default(),
         })
     }
 
@@ -330,13 +344,7 @@ impl<T: TrackParticipant> Master<T> {
             }
             for b in &self.blocks {
                 for r in 0..b.wheels {
-                    let mut shift = 0.0;
-                    for l in 1..=i.min(b.lags.saturating_sub(1)) {
-                        for c in 0..b.wheels {
-                            let j = b.first + c;
-                            shift += b.h(l, r, c) * (ft[i - l][j] - f[i - l][j]);
-                        }
-                    }
+                    let shift = b.shift(r, i, 1..=i, None, |m, j| ft[m][j], f);
                     let w = &mut base[b.first + r];
                     w.w_m += shift;
                     w.compliance_m_per_n = b.h(0, r, r);
@@ -362,11 +370,7 @@ impl<T: TrackParticipant> Master<T> {
                 if self.coupled {
                     for b in &self.blocks {
                         for r in 0..b.wheels {
-                            let mut shift = 0.0;
-                            for c in (0..b.wheels).filter(|&c| c != r) {
-                                let j = b.first + c;
-                                shift += b.h(0, r, c) * (guess[j] - f[i][j]);
-                            }
+                            let shift = b.shift(r, i, 0..=0, Some(r), |_, j| guess[j], f);
                             wheels[b.first + r].w_m += shift;
                         }
                     }
@@ -478,7 +482,7 @@ impl<T: TrackParticipant> Master<T> {
     }
 
     /// The committed window's forces become the predictor's history.
-    fn committed(&mut self, ft: &[Vec<f64>], exchanges: usize, solves: &[usize]) {
+    fn committed(&mut self, ft: &[Vec<f64>]) {
         let k = ft.len();
         self.previous = Some(if k >= 2 {
             ft[k - 2].clone()
@@ -487,9 +491,6 @@ impl<T: TrackParticipant> Master<T> {
         });
         self.forces = ft[k - 1].clone();
         self.step += k as u64;
-        self.stats.windows += 1;
-        self.stats.exchanges += exchanges as u64;
-        self.stats.solves += solves.iter().sum::<usize>() as u64;
     }
 
     /// The reports of a committed window.
@@ -519,7 +520,7 @@ impl<T: TrackParticipant> Master<T> {
     /// Couple the next `k` steps (one window) and commit them; `next`: the
     /// steps of the window after this one (0 at the end of the run), whose
     /// advance goes out with this window's commit.
-    pub fn window(&mut self, k: usize, next: usize) -> Result<Vec<StepReport>, CouplingError> {
+    fn window(&mut self, k: usize, next: usize) -> Result<Vec<StepReport>, CouplingError> {
         let k = k.max(1);
         let s = self.settings;
         let first = self.step + 1;
@@ -598,7 +599,7 @@ impl<T: TrackParticipant> Master<T> {
         // Commit the vehicles: under the converged forces when their
         // response is exact, else their last prediction.
         self.begin_commit_all(&ft, exact, exchanges)?;
-        self.committed(&ft, exchanges, &solves);
+        self.committed(&ft);
         if next > 0 {
             let f_next = self.predict(next);
             self.begin_all(&f_next, 1)?;
@@ -643,13 +644,8 @@ impl<T: TrackParticipant> Master<T> {
             let at = p + i;
             for b in &self.blocks {
                 for r in 0..b.wheels {
-                    let mut predicted = w_old[at][b.first + r].w_m;
-                    for l in 0..=at.min(b.lags - 1) {
-                        for c in 0..b.wheels {
-                            let j = b.first + c;
-                            predicted += b.h(l, r, c) * (actual(at - l, j) - f_old[at - l][j]);
-                        }
-                    }
+                    let predicted =
+                        w_old[at][b.first + r].w_m + b.shift(r, at, 0..=at, None, actual, f_old);
                     let got = w_here[b.first + r].w_m;
                     // Rounding of an exact linear model is ~1e-16 of its
                     // displacements; 1e-9 leaves room and catches a wrong model.
@@ -736,7 +732,7 @@ impl<T: TrackParticipant> Master<T> {
             let mut solves = vec![0usize; kw];
             let (forces, free) = &trajectory;
             let (ft, used, mut track, residual) =
-                self.pass(&forces.clone(), &free.clone(), &prefix, kw, &mut solves, 1)?;
+                self.pass(forces, free, &prefix, kw, &mut solves, 1)?;
             track.push(self.commit_track(first + kw as u64 - 1, 1)?);
             // What came during the solve: the last commit's accelerations,
             // and the prediction the next window is solved with.
@@ -757,7 +753,7 @@ impl<T: TrackParticipant> Master<T> {
                 trajectory = next;
             }
             self.begin_commit_all(&ft, true, 1)?;
-            self.committed(&ft, exchanges, &solves);
+            self.committed(&ft);
             prefix = ft.clone();
             if w + 2 < sizes.len() {
                 // Windows w+1 and w+2 from the state just committed; used for w+2.
@@ -781,11 +777,5 @@ impl<T: TrackParticipant> Master<T> {
             on_window(&Self::reports(done, cars));
         }
         Ok(())
-    }
-
-    /// Couple and commit one step (a window of one).
-    pub fn step(&mut self) -> Result<StepReport, CouplingError> {
-        let mut r = self.window(1, 0)?;
-        Ok(r.remove(0))
     }
 }
