@@ -358,13 +358,12 @@ fn malformed_payloads_are_refused_without_a_crash() {
     let logger = spawn("mcap-logger", &lo);
     let elo = logger.endpoint();
     // A third party on the bus, sending garbage to all of them.
-    let bus = railcosim_bus::open(&railcosim_bus::BusOptions {
-        run_id: id.into(),
-        listen: vec![],
-        connect: vec![em.clone(), ev.clone(), emo.clone(), elo.clone()],
-        config_file: None,
-        lease_ms: 1000,
-    })
+    let bus = railcosim_bus::open(&railcosim_bus::BusOptions::plain(
+        id,
+        vec![],
+        vec![em.clone(), ev.clone(), emo.clone(), elo.clone()],
+        railcosim_bus::Role::Master,
+    ))
     .unwrap();
     // Every node's subscriptions are known here once its token is (each
     // declares its token after its subscriptions).

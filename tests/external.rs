@@ -26,7 +26,7 @@ fn python() -> String {
 fn python_vehicle(extra: &str) -> String {
     let script = repo().join("examples/python-vehicle/railcosim_vehicle.py");
     format!(
-        "{} {} --run-id {{run_id}} --connect {{connect}} {extra}",
+        "{} {} --run-id {{run_id}} --zenoh-config {{zenoh_config}} {extra}",
         python(),
         script.display()
     )
@@ -193,7 +193,7 @@ fn a_train_can_mix_builtin_and_external_cars() {
     a.extend([
         "--vehicle-cmd".into(),
         format!(
-            "{} --run-id {{run_id}} --connect {{connect}} --scenario {{scenario}} --cars 1-1",
+            "{} --run-id {{run_id}} --zenoh-config {{zenoh_config}} --scenario {{scenario}} --cars 1-1",
             PathBuf::from(BIN)
                 .parent()
                 .unwrap()
@@ -258,7 +258,7 @@ fn the_rust_template_equals_the_builtin_moving_force() {
     a.extend([
         "--vehicle-cmd".into(),
         format!(
-            "{} --run-id {{run_id}} --connect {{connect}}",
+            "{} --run-id {{run_id}} --zenoh-config {{zenoh_config}}",
             exe.display()
         ),
     ]);
@@ -331,7 +331,7 @@ fn the_handshake_checks_the_cars_cover_the_train_once() {
     let node = PathBuf::from(BIN).parent().unwrap().join("vehicle-node");
     let v = |cars: &str| {
         format!(
-            "{} --run-id {{run_id}} --connect {{connect}} --scenario {{scenario}} --cars {cars}",
+            "{} --run-id {{run_id}} --zenoh-config {{zenoh_config}} --scenario {{scenario}} --cars {cars}",
             node.display()
         )
     };

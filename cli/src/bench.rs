@@ -649,13 +649,12 @@ pub fn raw_round_trip(
 ) -> anyhow::Result<(f64, f64)> {
     let run_id = format!("bench-{}", std::process::id());
     let listen = vec!["tcp/127.0.0.1:0".to_string()];
-    let bus = railcosim_bus::open(&railcosim_bus::BusOptions {
-        run_id: run_id.clone(),
-        listen: listen.clone(),
-        connect: vec![],
-        config_file: None,
-        lease_ms: 1000,
-    })?;
+    let bus = railcosim_bus::open(&railcosim_bus::BusOptions::plain(
+        &run_id,
+        listen.clone(),
+        vec![],
+        railcosim_bus::Role::Master,
+    ))?;
     let ep = railcosim_bus::resolve_listening(&listen)?.remove(0);
     let root = railcosim_msgs::keys::root(&run_id);
     let ping = bus.publisher(&format!("{root}/bench/ping"))?;

@@ -1,18 +1,31 @@
 //! `railcosim run` (distributed): start the four nodes as child processes on
 //! this machine, on loopback, wait, and report. Any node that fails stops the
-//! others; no process is left behind.
+//! others; no process is left behind: each child runs in its own process
+//! group, killed whole, and dies with this process (PDEATHSIG).
+//!
+//! Secure by default: the nodes get a per-run secret (a password per role in
+//! private Zenoh configuration files, in a private scratch directory made
+//! with a random name, mode 0700, removed at the end), so no other process
+//! can join the run or publish on it. SIGINT/SIGTERM stop the run at the
+//! master's next window and still print what was computed.
 
 use crate::print::format_summary;
 use crate::run::RunArgs;
 use crate::CliError;
 use anyhow::{anyhow, Context};
+use railcosim_bus::security::{write_file, RunSecret};
+use railcosim_bus::Role;
 use railcosim_run::Summary;
 use railcosim_scenario::CarRange;
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStderr, Command, Stdio};
-use std::sync::mpsc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
+
+/// How long the master may take to stop after a forwarded SIGINT/SIGTERM.
+const STOP_TIMEOUT: Duration = Duration::from_secs(15);
 
 /// How long the master may take to report the port it listens on.
 const LISTEN_TIMEOUT: Duration = Duration::from_secs(30);
@@ -31,12 +44,18 @@ fn watch_master(
     stderr: ChildStderr,
     mut bar: railcosim_args::Progress,
     print_every: u64,
+    last_error: Arc<Mutex<Option<String>>>,
 ) -> mpsc::Receiver<String> {
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
         let mut tx = Some(tx);
         for line in std::io::BufReader::new(stderr).lines() {
             let Ok(line) = line else { break };
+            if let Some(e) = line.strip_prefix("error: ") {
+                if let Ok(mut l) = last_error.lock() {
+                    *l = Some(e.to_string());
+                }
+            }
             if let Some(ep) = line.strip_prefix("track-bridge-node: listening on ") {
                 if let Some(tx) = tx.take() {
                     let _ = tx.send(ep.trim().to_string());
@@ -82,14 +101,49 @@ struct Node {
     status: Option<std::process::ExitStatus>,
 }
 
-/// Kill and reap every node still running.
+/// Kill every node's process group (a `--vehicle-cmd` shell's children
+/// too) and reap the nodes.
 fn stop_all(nodes: &mut [Node]) {
     for n in nodes.iter_mut() {
+        // SAFETY: kill(2) on the group this child leads; no memory is touched.
+        unsafe {
+            libc::killpg(n.child.id() as libc::pid_t, libc::SIGKILL);
+        }
         if n.status.is_none() {
-            let _ = n.child.kill();
             n.status = n.child.wait().ok();
         }
     }
+}
+
+/// A child in its own process group (a signal to ours does not reach it:
+/// this process decides how the run stops), killed when this process dies.
+fn own_group(c: &mut Command) -> &mut Command {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: getpid(2) has no preconditions.
+    let parent = unsafe { libc::getpid() };
+    c.process_group(0);
+    // SAFETY: between fork and exec only async-signal-safe calls (prctl,
+    // getppid); a parent that died before prctl is caught by getppid.
+    unsafe {
+        c.pre_exec(move || {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            if libc::getppid() != parent {
+                return Err(std::io::Error::other("railcosim exited"));
+            }
+            Ok(())
+        });
+    }
+    c
+}
+
+/// Write a node's private Zenoh configuration (mode 0600) and return its path.
+fn private_config(dir: &Path, name: &str, v: &serde_json::Value) -> anyhow::Result<String> {
+    let p = dir.join(format!("{name}.json5"));
+    write_file(&p, v.to_string().as_bytes(), true)
+        .with_context(|| format!("writing {}", p.display()))?;
+    p.to_str()
+        .map(str::to_string)
+        .ok_or_else(|| anyhow!("non-UTF-8 temp path"))
 }
 
 /// `railcosim run` without `--in-process`.
@@ -102,8 +156,21 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
             "bad --run-id `{run_id}`: use letters, digits, '-' and '_'"
         )));
     }
-    let dir = std::env::temp_dir().join(format!("railcosim-{run_id}"));
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    // Private: a random name, created exclusively, mode 0700, removed on drop.
+    let scratch = tempfile::Builder::new()
+        .prefix("railcosim-")
+        .permissions(std::os::unix::fs::PermissionsExt::from_mode(0o700))
+        .tempdir()
+        .context("creating a private scratch directory")?;
+    let dir = scratch.path().to_path_buf();
+    let secret = RunSecret::new();
+    let users = dir.join("users.txt");
+    write_file(&users, secret.dictionary().as_bytes(), true).context("writing the run's users")?;
+    let master_config = private_config(
+        &dir,
+        "track-bridge",
+        &secret.zenoh_config(Role::Master, &[], Some(&users)),
+    )?;
     // Every node reads the same resolved scenario, so their digests agree.
     let scenario = dir.join("scenario.toml");
     std::fs::write(&scenario, s.to_toml_string()).context("writing the resolved scenario")?;
@@ -117,6 +184,8 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
     let mut master_args = vec![
         "--run-id".to_string(),
         run_id.clone(),
+        "--zenoh-config".into(),
+        master_config,
         "--listen".into(),
         "tcp/127.0.0.1:0".into(),
         "--scenario".into(),
@@ -173,7 +242,13 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
     };
     // The master first: the others connect to the port it got.
     let (_, mut master) = node("track-bridge-node", master_args);
-    let mut master = master
+    let master_error = Arc::new(Mutex::new(None));
+    let interrupted = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, interrupted.clone())
+            .map_err(|e| CliError::Failed(anyhow!("installing a signal handler: {e}")))?;
+    }
+    let mut master = own_group(&mut master)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -183,6 +258,7 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
         master.stderr.take().expect("piped stderr"),
         railcosim_args::Progress::new(s.run_steps(), a.quiet),
         a.report_every,
+        master_error.clone(),
     );
     let mut nodes: Vec<Node> = vec![Node {
         name: "track-bridge-node".into(),
@@ -222,22 +298,41 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
         .as_ref()
         .map(|p| p.endpoint.clone())
         .unwrap_or_else(|| endpoint.clone());
-    let connect_to = |to: &str, extra: &[String]| -> Vec<String> {
+    // Each role's private configuration: its password, the way to the master.
+    let mut configs = std::collections::BTreeMap::new();
+    for (role, to) in [
+        (Role::Vehicle, &vehicle_endpoint),
+        (Role::Monitor, &endpoint),
+        (Role::Logger, &endpoint),
+    ] {
+        let c = secret.zenoh_config(role, std::slice::from_ref(to), None);
+        match private_config(&dir, role.name(), &c) {
+            Ok(p) => configs.insert(role, p),
+            Err(e) => {
+                stop_all(&mut nodes);
+                return Err(CliError::Failed(e));
+            }
+        };
+    }
+    let connect_to = |role: Role, to: &str, extra: &[String]| -> Vec<String> {
         let mut v = vec![
             "--run-id".to_string(),
             run_id.clone(),
+            "--zenoh-config".into(),
+            configs[&role].clone(),
             "--connect".into(),
             to.to_string(),
         ];
         v.extend(extra.iter().cloned());
         v
     };
-    let connect = |extra: &[String]| connect_to(&endpoint, extra);
+    let connect = |role: Role, extra: &[String]| connect_to(role, &endpoint, extra);
     if a.vehicle_cmd.is_empty() {
         for r in ranges {
             let (name, c) = node(
                 "vehicle-node",
                 connect_to(
+                    Role::Vehicle,
                     &vehicle_endpoint,
                     &[
                         "--scenario".into(),
@@ -251,37 +346,46 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
         }
     } else {
         for cmd in &a.vehicle_cmd {
+            let zc = &configs[&Role::Vehicle];
             let line = cmd
                 .replace("{run_id}", &run_id)
                 .replace("{connect}", &vehicle_endpoint)
+                .replace("{zenoh_config}", zc)
                 .replace("{scenario}", &sc);
             let mut c = Command::new("sh");
             c.arg("-c")
                 .arg(&line)
                 .env("RAILCOSIM_RUN_ID", &run_id)
                 .env("RAILCOSIM_CONNECT", &vehicle_endpoint)
+                .env("RAILCOSIM_ZENOH_CONFIG", zc)
                 .env("RAILCOSIM_SCENARIO", &sc);
             specs.push((format!("vehicle command `{cmd}`"), c));
         }
     }
     specs.push(node(
         "comfort-monitor",
-        connect(&[
-            "--dt".into(),
-            format!("{:e}", s.run.dt_s),
-            "--out".into(),
-            dir.join("comfort.json").to_string_lossy().into_owned(),
-        ]),
+        connect(
+            Role::Monitor,
+            &[
+                "--dt".into(),
+                format!("{:e}", s.run.dt_s),
+                "--out".into(),
+                dir.join("comfort.json").to_string_lossy().into_owned(),
+            ],
+        ),
     ));
     if let Some(p) = &log {
-        specs.push(node("mcap-logger", connect(&["--out".into(), p.clone()])));
+        specs.push(node(
+            "mcap-logger",
+            connect(Role::Logger, &["--out".into(), p.clone()]),
+        ));
     }
     for (name, mut cmd) in specs {
         // The vehicle command's output is the user's to see; the nodes' stdout is not.
         if !name.starts_with("vehicle command") {
             cmd.stdout(Stdio::null());
         }
-        match cmd.stdin(Stdio::null()).spawn() {
+        match own_group(&mut cmd).stdin(Stdio::null()).spawn() {
             Ok(child) => nodes.push(Node {
                 name,
                 child,
@@ -293,14 +397,30 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
             }
         }
     }
-    // Wait: the master's exit decides; any other node failing first stops the run.
+    // Wait: the master's exit decides; any other node failing first stops
+    // the run; a signal to us is forwarded to the master, which ends the run
+    // at its next window and reports it.
+    let mut forwarded: Option<Instant> = None;
     let outcome = loop {
+        if interrupted.load(Ordering::Relaxed) && forwarded.is_none() {
+            // SAFETY: kill(2) on our child; no memory is touched.
+            unsafe {
+                libc::kill(nodes[0].child.id() as libc::pid_t, libc::SIGTERM);
+            }
+            forwarded = Some(Instant::now());
+        }
+        if forwarded.is_some_and(|t| t.elapsed() > STOP_TIMEOUT) {
+            break Err(format!(
+                "track-bridge-node did not stop within {} s of the signal",
+                STOP_TIMEOUT.as_secs()
+            ));
+        }
         let mut failure: Option<String> = None;
         for n in nodes.iter_mut() {
             if n.status.is_none() {
                 if let Ok(Some(st)) = n.child.try_wait() {
                     n.status = Some(st);
-                    if !st.success() {
+                    if !st.success() && forwarded.is_none() {
                         failure.get_or_insert_with(|| {
                             format!("{} exited with {}", n.name, describe(st))
                         });
@@ -316,6 +436,16 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
         }
         std::thread::sleep(Duration::from_millis(20));
     };
+    // The master's own error names the node that failed and why.
+    let blame = |master: &Node, first: String| -> String {
+        match (
+            nodes_failed(master),
+            master_error.lock().ok().and_then(|e| e.clone()),
+        ) {
+            (true, Some(e)) => format!("track-bridge-node: {e}"),
+            _ => first,
+        }
+    };
     match outcome {
         Err(f) => {
             // The master notices a failed participant too, and says which
@@ -329,7 +459,8 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
             }
             stop_all(&mut nodes);
             Err(CliError::Failed(anyhow!(
-                "the distributed run failed: {f} (each node's own message is above)"
+                "the distributed run failed: {}",
+                blame(&nodes[0], f)
             )))
         }
         Ok(()) => {
@@ -354,6 +485,7 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
                 .collect();
             let bad: Vec<String> = nodes
                 .iter()
+                .filter(|n| forwarded.is_none() || n.name != "track-bridge-node")
                 .filter_map(|n| {
                     n.status
                         .filter(|s| !s.success())
@@ -364,7 +496,7 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
             if !bad.is_empty() {
                 return Err(CliError::Failed(anyhow!(
                     "the distributed run failed: {}",
-                    bad.join("; ")
+                    blame(&nodes[0], bad.join("; "))
                 )));
             }
             if !late.is_empty() {
@@ -378,10 +510,20 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
             if let Some(p) = &a.summary_json {
                 std::fs::copy(&summary_path, p).with_context(|| format!("writing {p}"))?;
             }
-            let _ = std::fs::remove_dir_all(&dir);
+            if forwarded.is_some() {
+                return Err(CliError::Failed(anyhow!(
+                    "interrupted: the run stopped at step {} of {} (the summary above is of those steps)",
+                    summary.steps,
+                    s.run_steps()
+                )));
+            }
             Ok(())
         }
     }
+}
+
+fn nodes_failed(n: &Node) -> bool {
+    n.status.is_some_and(|s| !s.success())
 }
 
 /// The train's cars in `n` contiguous ranges, as even as possible.

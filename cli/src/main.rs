@@ -25,6 +25,7 @@ macro_rules! out {
 mod bench;
 mod launch;
 mod logs;
+mod net;
 mod physics;
 mod print;
 mod proxy;
@@ -90,6 +91,10 @@ enum Command {
     Recover(logs::RecoverArgs),
     /// The log's time histories as the CSV files of `run --csv`, and comfort.csv.
     Export(logs::ExportArgs),
+    /// A CA and one certificate per node role, for runs secured with --tls.
+    Certs(net::CertsArgs),
+    /// Zenoh's router, for routed multi-host runs (nodes with --mode client --connect).
+    Router(net::RouterArgs),
     /// The echo end of the bench's raw Zenoh round trip (internal).
     #[command(hide = true)]
     BenchEcho(bench::EchoArgs),
@@ -113,6 +118,8 @@ fn main() -> ExitCode {
         Command::Replay(a) => logs::replay(a),
         Command::Recover(a) => logs::recover(a),
         Command::Export(a) => logs::export(a),
+        Command::Certs(a) => net::certs(a),
+        Command::Router(a) => net::router(a),
     };
     railcosim_args::exit_with(result)
 }

@@ -10,6 +10,7 @@ Wheels and every Commit with the window's car-body accelerations, until the
 End.
 
     python3 railcosim_vehicle.py --run-id RUN --connect tcp/127.0.0.1:7447 [--cars 1-10]
+    python3 railcosim_vehicle.py --run-id {run_id} --zenoh-config {zenoh_config}   (railcosim run --vehicle-cmd)
 
 Needs only `pip install eclipse-zenoh` (and Python >= 3.9).
 """
@@ -205,7 +206,10 @@ class SprungMasses:
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--run-id", required=True)
-    p.add_argument("--connect", required=True, help="the master's endpoint, tcp/HOST:PORT")
+    p.add_argument("--connect", help="the master's endpoint, tcp/HOST:PORT")
+    p.add_argument("--zenoh-config",
+                   help="a Zenoh configuration file: railcosim run's {zenoh_config} "
+                        "(the endpoint and the run's credentials), or yours (TLS, a router)")
     p.add_argument("--cars", default="all", help="A-B (1-based) or all")
     p.add_argument("--vehicle-id", help="key chunk (default cars-A-B)")
     p.add_argument("--timeout-s", type=float, default=30.0)
@@ -214,11 +218,19 @@ def main():
     p.add_argument("--fault-step", type=int, default=10)
     a = p.parse_args()
 
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("connect/endpoints", json.dumps([a.connect]))
+    if a.zenoh_config is None and a.connect is None:
+        p.error("give --connect or --zenoh-config")
+    if a.zenoh_config is not None:
+        conf = zenoh.Config.from_file(a.zenoh_config)
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        # Zenoh's peers listen on every interface unless told otherwise.
+        conf.insert_json5("listen/endpoints", "[]")
+        conf.insert_json5("scouting/gossip/enabled", "false")
+    if a.connect is not None:
+        conf.insert_json5("connect/endpoints", json.dumps([a.connect]))
     conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("transport/shared_memory/enabled", "false")
     session = zenoh.open(conf)
     root = f"railcosim/{a.run_id}"

@@ -27,7 +27,11 @@ struct Args {
     run_id: String,
     /// The track-bridge node's endpoint, e.g. tcp/127.0.0.1:7447.
     #[arg(long)]
-    connect: String,
+    connect: Vec<String>,
+    /// A Zenoh configuration file: what `railcosim run --vehicle-cmd` gives
+    /// as `{zenoh_config}` (endpoint and the run's credentials).
+    #[arg(long)]
+    zenoh_config: Option<String>,
     /// The cars this node owns: A-B (1-based) or all.
     #[arg(long, default_value = "all")]
     cars: String,
@@ -151,11 +155,8 @@ impl VehicleParticipant for MyVehicle {
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
     let session = bus::open(&BusOptions {
-        run_id: a.run_id.clone(),
-        listen: vec![],
-        connect: vec![a.connect.clone()],
-        config_file: None,
-        lease_ms: 1000,
+        config_file: a.zenoh_config.clone(),
+        ..BusOptions::plain(&a.run_id, vec![], a.connect.clone(), bus::Role::Vehicle)
     })?;
     // The master's resolved scenario: parameters and derived geometry.
     let reply = bus::fetch_scenario(&session, &a.run_id, Duration::from_secs(30))?;

@@ -199,9 +199,19 @@ pub struct BusArgs {
     /// Zenoh configuration file (JSON5); the flags above are applied over it.
     #[arg(long)]
     pub zenoh_config: Option<String>,
-    /// Link lease (ms): a hung peer is declared gone after about this long.
+    /// Link lease (ms): a hung peer is declared gone after about this long;
+    /// a link whose round trip exceeds it is dropped.
     #[arg(long, default_value_t = 1000)]
     pub lease_ms: u64,
+    /// Session mode: peer (nodes connect to each other) or client (through
+    /// `railcosim router`). Default: the --zenoh-config file's, else peer.
+    #[arg(long, value_parser = ["peer", "client"])]
+    pub mode: Option<String>,
+    /// TLS with mutual authentication and access control by role: the
+    /// directory `railcosim certs --out DIR` made (ca.pem, <role>.pem,
+    /// <role>.key). Endpoints become tls/HOST:PORT.
+    #[arg(long, value_name = "DIR")]
+    pub tls: Option<std::path::PathBuf>,
 }
 
 impl BusArgs {
@@ -209,23 +219,45 @@ impl BusArgs {
     /// it got on stderr (`<node>: listening on tcp/HOST:PORT`), which
     /// `railcosim run` and the tests read to connect the others.
     pub fn open(&self, node: &str) -> Result<railcosim_bus::ZenohTransport, CliError> {
-        let bus = railcosim_bus::open(&self.options()).map_err(|e| CliError::BadInput(e.into()))?;
-        if self.listen.iter().any(|e| e.ends_with(":0")) {
-            for e in railcosim_bus::resolve_listening(&self.listen).map_err(failed)? {
-                eprintln!("{node}: listening on {e}");
-            }
-        }
+        let o = self.options(node)?;
+        let bus = railcosim_bus::open(&o).map_err(|e| CliError::BadInput(e.into()))?;
+        self.report_listening(node, &o)?;
         Ok(bus)
     }
 
-    pub fn options(&self) -> railcosim_bus::BusOptions {
-        railcosim_bus::BusOptions {
+    /// With a port-0 listener, print the endpoint it got on stderr.
+    pub fn report_listening(
+        &self,
+        node: &str,
+        o: &railcosim_bus::BusOptions,
+    ) -> Result<(), CliError> {
+        if o.listen.iter().any(|e| e.ends_with(":0")) {
+            let listen = railcosim_bus::endpoints(&o.listen, o.tls.is_some()).map_err(failed)?;
+            for e in railcosim_bus::resolve_listening(&listen).map_err(failed)? {
+                eprintln!("{node}: listening on {e}");
+            }
+        }
+        Ok(())
+    }
+
+    /// The bus options of node binary `node` (its role under --tls).
+    pub fn options(&self, node: &str) -> Result<railcosim_bus::BusOptions, CliError> {
+        let role = railcosim_bus::Role::of_node(node).ok_or_else(|| {
+            CliError::BadInput(anyhow::anyhow!("no bus role for a node named `{node}`"))
+        })?;
+        Ok(railcosim_bus::BusOptions {
             run_id: self.run_id.clone(),
             listen: self.listen.clone(),
             connect: self.connect.clone(),
             config_file: self.zenoh_config.clone(),
             lease_ms: self.lease_ms,
-        }
+            mode: self.mode.as_deref().map(|m| match m {
+                "client" => railcosim_bus::Mode::Client,
+                _ => railcosim_bus::Mode::Peer,
+            }),
+            tls: self.tls.clone(),
+            role,
+        })
     }
 }
 

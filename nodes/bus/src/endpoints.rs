@@ -14,8 +14,9 @@ pub fn resolve_listening(requested: &[String]) -> Result<Vec<String>, BusError> 
     requested
         .iter()
         .map(|e| {
-            let addr = e
-                .strip_prefix("tcp/")
+            let (proto, addr) = e
+                .split_once('/')
+                .filter(|(p, _)| *p == "tcp" || *p == "tls")
                 .ok_or_else(|| BusError::Endpoint(e.clone()))?;
             let (host, port) = addr
                 .rsplit_once(':')
@@ -35,7 +36,7 @@ pub fn resolve_listening(requested: &[String]) -> Result<Vec<String>, BusError> 
             ports.sort_unstable();
             ports.dedup();
             match ports.as_slice() {
-                [p] => Ok(format!("tcp/{host}:{p}")),
+                [p] => Ok(format!("{proto}/{host}:{p}")),
                 [] => Err(BusError::Zenoh(format!(
                     "{e}: no listening socket of this process found at {host}"
                 ))),

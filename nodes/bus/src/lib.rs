@@ -8,14 +8,19 @@
 //! lock-step, so the nodes need no async runtime of their own.
 
 mod endpoints;
+mod router;
 mod scenario_query;
+pub mod security;
 
 pub use endpoints::resolve_listening;
 pub use railcosim_protocol::{Transport, TransportError};
+pub use router::{open_router, Router};
 pub use scenario_query::{fetch_scenario, serve_scenario, ScenarioQueryable};
+pub use security::{make_certs, Role};
 
 use railcosim_msgs::keys;
 use railcosim_protocol::transport::{ChannelInlet, Inlet, Outlet, Sample, SampleKind, Token};
+use std::path::PathBuf;
 use std::sync::mpsc::channel;
 use std::time::Duration;
 use zenoh::pubsub::Publisher;
@@ -30,8 +35,12 @@ pub enum BusError {
     RunId(String),
     #[error("--zenoh-config {file}: {reason}")]
     ConfigFile { file: String, reason: String },
-    #[error("bad endpoint `{0}`: expected tcp/HOST:PORT")]
+    #[error("bad endpoint `{0}`: expected tcp/HOST:PORT (or tls/HOST:PORT with --tls)")]
     Endpoint(String),
+    #[error("--tls: {0}")]
+    Tls(String),
+    #[error("--mode {0}: a client connects to a router and does not listen (drop --listen)")]
+    ClientListens(String),
     #[error("{0}")]
     Protocol(#[from] railcosim_protocol::ProtocolError),
     #[error("{0}")]
@@ -46,6 +55,27 @@ fn zt(e: zenoh::Error) -> TransportError {
     TransportError::Failed(e.to_string())
 }
 
+/// Zenoh's session modes that railcosim uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Nodes connect to each other (the master listens, the others connect).
+    Peer,
+    /// Through a router (`railcosim router`): one known endpoint.
+    Client,
+    /// The router itself.
+    Router,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
 /// How a node joins the bus.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BusOptions {
@@ -58,6 +88,29 @@ pub struct BusOptions {
     pub config_file: Option<String>,
     /// Link lease (ms): a peer that hangs is declared gone after this.
     pub lease_ms: u64,
+    /// Session mode; `None`: the configuration file's, else peer.
+    pub mode: Option<Mode>,
+    /// TLS with mutual authentication and access control by role: the
+    /// directory `railcosim certs` made.
+    pub tls: Option<PathBuf>,
+    /// This node's role (its certificate under `tls`).
+    pub role: Role,
+}
+
+impl BusOptions {
+    /// Plain TCP, peer mode, the default lease: tests and tools on loopback.
+    pub fn plain(run_id: &str, listen: Vec<String>, connect: Vec<String>, role: Role) -> Self {
+        BusOptions {
+            run_id: run_id.to_string(),
+            listen,
+            connect,
+            config_file: None,
+            lease_ms: 1000,
+            mode: None,
+            tls: None,
+            role,
+        }
+    }
 }
 
 /// The Zenoh configuration of a node: the file's, with ours over it.
@@ -81,24 +134,68 @@ pub fn config(o: &BusOptions) -> Result<zenoh::Config, BusError> {
         let text = serde_json::to_string(&v).map_err(|e| BusError::Zenoh(e.to_string()))?;
         c.insert_json5(key, &text).map_err(z)
     }
-    set(&mut c, "mode", "peer")?;
+    // A file's mode and gossip stand unless a flag says otherwise (a routed
+    // set-up may need them); without a file: peer, no gossip.
+    let mode = o.mode.or(o.config_file.is_none().then_some(Mode::Peer));
+    if let Some(m) = mode {
+        set(&mut c, "mode", m.name())?;
+    }
+    if o.config_file.is_none() {
+        set(&mut c, "scouting/gossip/enabled", false)?;
+        // Zenoh's peers listen on every interface by default: a node listens
+        // only where it is told to.
+        if o.listen.is_empty() {
+            set(&mut c, "listen/endpoints", Vec::<String>::new())?;
+        }
+    }
     set(&mut c, "scouting/multicast/enabled", false)?;
-    set(&mut c, "scouting/gossip/enabled", false)?;
     set(&mut c, "transport/shared_memory/enabled", false)?;
     set(&mut c, "transport/link/tx/lease", o.lease_ms)?;
     set(&mut c, "transport/link/tx/keep_alive", 4)?;
-    for e in o.listen.iter().chain(&o.connect) {
-        if !e.starts_with("tcp/") || !e[4..].contains(':') {
-            return Err(BusError::Endpoint(e.clone()));
-        }
+    if mode == Some(Mode::Client) && !o.listen.is_empty() {
+        return Err(BusError::ClientListens(o.listen.join(" ")));
     }
-    if !o.listen.is_empty() {
-        set(&mut c, "listen/endpoints", &o.listen)?;
+    let listen = endpoints(&o.listen, o.tls.is_some())?;
+    let connect = endpoints(&o.connect, o.tls.is_some())?;
+    if !listen.is_empty() {
+        set(&mut c, "listen/endpoints", &listen)?;
     }
-    if !o.connect.is_empty() {
-        set(&mut c, "connect/endpoints", &o.connect)?;
+    if !connect.is_empty() {
+        set(&mut c, "connect/endpoints", &connect)?;
+    }
+    if let Some(dir) = &o.tls {
+        let files = security::TlsFiles::of(dir, o.role)?;
+        c.insert_json5("transport/link/tls", &files.zenoh_section().to_string())
+            .map_err(z)?;
+        c.insert_json5(
+            "access_control",
+            &security::access_control(security::IdentifiedBy::CertCommonName).to_string(),
+        )
+        .map_err(z)?;
     }
     Ok(c)
+}
+
+/// Endpoints checked (`tcp/HOST:PORT`, or `tls/…` under TLS, where a `tcp/`
+/// endpoint is taken as TLS: a secured node speaks nothing else).
+pub fn endpoints(given: &[String], tls: bool) -> Result<Vec<String>, BusError> {
+    given
+        .iter()
+        .map(|e| {
+            let (proto, addr) = e
+                .split_once('/')
+                .ok_or_else(|| BusError::Endpoint(e.clone()))?;
+            let ok_proto = proto == "tcp" || (tls && proto == "tls");
+            if !ok_proto || !addr.contains(':') {
+                return Err(BusError::Endpoint(e.clone()));
+            }
+            Ok(if tls {
+                format!("tls/{addr}")
+            } else {
+                e.clone()
+            })
+        })
+        .collect()
 }
 
 /// A node's Zenoh session as the protocol's transport.

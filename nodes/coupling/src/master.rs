@@ -694,8 +694,21 @@ impl<T: TrackParticipant> Master<T> {
         total_steps: u64,
         on_window: &mut dyn FnMut(&[StepReport]),
     ) -> Result<(), CouplingError> {
+        self.run_until(total_steps, on_window, &|| false)
+            .map(|_| ())
+    }
+
+    /// As [`Master::run`], but ends at a window's end once `stop()` says so
+    /// (a user's SIGTERM): every window reported is committed. Returns the
+    /// steps committed.
+    pub fn run_until(
+        &mut self,
+        total_steps: u64,
+        on_window: &mut dyn FnMut(&[StepReport]),
+        stop: &dyn Fn() -> bool,
+    ) -> Result<u64, CouplingError> {
         if total_steps == 0 {
-            return Ok(());
+            return Ok(0);
         }
         let k = self.settings.window_steps.max(1) as u64;
         let mut sizes = Vec::new();
@@ -712,10 +725,13 @@ impl<T: TrackParticipant> Master<T> {
             .is_some_and(|l| self.blocks.is_empty() || l >= 2 * k as usize);
         if !ahead {
             for w in 0..sizes.len() {
+                if stop() {
+                    break;
+                }
                 let next = sizes.get(w + 1).copied().unwrap_or(0);
                 on_window(&self.window(sizes[w], next)?);
             }
-            return Ok(());
+            return Ok(self.step);
         }
         let tolerance = self.settings.tolerance;
         // The prediction the next window is solved with: (forces, free
@@ -727,6 +743,10 @@ impl<T: TrackParticipant> Master<T> {
         // The committed window whose accelerations are still on their way.
         let mut awaiting: Option<Committed> = None;
         for (w, &kw) in sizes.iter().enumerate() {
+            if stop() {
+                // The window in flight is committed and reported below.
+                break;
+            }
             // Exact: no window is solved twice, nothing to mark.
             let first = self.step + 1;
             let mut solves = vec![0usize; kw];
@@ -776,6 +796,6 @@ impl<T: TrackParticipant> Master<T> {
             let cars = self.finish_commit_all(done.first, done.forces.len(), 1)?;
             on_window(&Self::reports(done, cars));
         }
-        Ok(())
+        Ok(self.step)
     }
 }

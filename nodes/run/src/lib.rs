@@ -324,6 +324,19 @@ pub fn drive(
     on_step: &mut dyn FnMut(&StepReport, u64),
     clock: &dyn Fn() -> f64,
 ) -> Result<Outcome, RunError> {
+    drive_until(s, vehicles, keep_history, on_step, clock, &|| false)
+}
+
+/// As [`drive`], ending at a coupling window's end once `stop()` says so;
+/// the summary is then of the steps committed (`steps` below the run's).
+pub fn drive_until(
+    s: &Scenario,
+    vehicles: Vec<Box<dyn VehicleParticipant>>,
+    keep_history: bool,
+    on_step: &mut dyn FnMut(&StepReport, u64),
+    clock: &dyn Fn() -> f64,
+    stop: &dyn Fn() -> bool,
+) -> Result<Outcome, RunError> {
     let t0 = clock();
     // A train split over several participants of one model is still that
     // model: consecutive equal names are one.
@@ -339,12 +352,16 @@ pub fn drive(
     let mut master = Master::new(track, vehicles, coupling_settings(s), initial)?;
     let mut acc = Accumulator::new(s, cars, keep_history);
     let total = s.run_steps();
-    master.run(total, &mut |window| {
-        for r in window {
-            acc.push(r);
-            on_step(r, total);
-        }
-    })?;
+    master.run_until(
+        total,
+        &mut |window| {
+            for r in window {
+                acc.push(r);
+                on_step(r, total);
+            }
+        },
+        stop,
+    )?;
     let wall = clock() - t0;
     let summary = acc.summary(s, &vname, master.track.contact_loss_events, wall);
     Ok(Outcome {

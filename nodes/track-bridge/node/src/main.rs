@@ -18,6 +18,8 @@ use railcosim_protocol::{
 };
 use std::cell::RefCell;
 use std::rc::Rc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// Steps per message to the monitor and the logger at least (20 ms of
@@ -122,6 +124,13 @@ fn run(a: Args) -> Result<(), CliError> {
     let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
     let step_timeout = railcosim_args::seconds("step-timeout-s", a.step_timeout_s)?;
     let run_id = a.bus.run_id.clone();
+    // SIGINT/SIGTERM end the run at the next window's end, reported as
+    // far as it went (`railcosim run` forwards them here).
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())
+            .map_err(|e| failed(anyhow!("installing a signal handler: {e}")))?;
+    }
     let bus = a.bus.open("track-bridge-node")?;
     let hellos = bus
         .subscribe(&keys::vehicle_hello_all(&run_id))
@@ -202,7 +211,7 @@ fn run(a: Args) -> Result<(), CliError> {
         let mut publish_error = None;
         let mut progress = railcosim_args::Progress::new(s.run_steps(), !a.progress);
         let dt = s.run.dt_s;
-        let outcome = railcosim_run::drive(
+        let outcome = railcosim_run::drive_until(
             &s,
             participants,
             a.csv.is_some(),
@@ -227,6 +236,7 @@ fn run(a: Args) -> Result<(), CliError> {
                 progress.update(r.step);
             },
             &clock,
+            &|| stop.load(Ordering::Relaxed),
         )
         .map_err(|e| failed(anyhow!("{e}")))?;
         progress.finish();
@@ -240,11 +250,20 @@ fn run(a: Args) -> Result<(), CliError> {
         Ok(outcome) => {
             let json = serde_json::to_string_pretty(&outcome.summary)
                 .map_err(|e| failed(anyhow!("{e}")))?;
+            // Stopped by a signal: an end like any other (the monitor and the
+            // logger finish what they have), with the reason.
+            let stopped = (outcome.summary.steps < s.run_steps()).then(|| {
+                format!(
+                    "stopped by a signal at step {} of {}",
+                    outcome.summary.steps,
+                    s.run_steps()
+                )
+            });
             let end = End {
                 protocol: PROTOCOL_VERSION,
                 ok: true,
                 steps: outcome.summary.steps,
-                reason: String::new(),
+                reason: stopped.clone().unwrap_or_default(),
                 summary_json: json.clone(),
             };
             streams.record("control/end", encode(&end));
@@ -274,7 +293,10 @@ fn run(a: Args) -> Result<(), CliError> {
             {
                 std::thread::sleep(Duration::from_millis(10));
             }
-            Ok(())
+            match stopped {
+                Some(why) => Err(failed(anyhow!("{why}; the summary is of the steps run"))),
+                None => Ok(()),
+            }
         }
         Err(e) => {
             let (CliError::BadInput(m) | CliError::Failed(m)) = &e;
