@@ -1,41 +1,55 @@
 #!/usr/bin/env bash
 # Nodes of one run on different hosts. Run this script on each host with the
-# role of that host:
+# role of that host; every argument after HOST:PORT goes to that node:
 #
-#   distributed.sh master  LISTEN_HOST:PORT         [scenario flags]   # the track-bridge node
-#   distributed.sh vehicle MASTER_HOST:PORT         [scenario flags]   # a vehicle node
+#   distributed.sh router  LISTEN_HOST:PORT                # railcosim router (ROUTED=1 set-ups)
+#   distributed.sh master  HOST:PORT  [scenario flags]     # the track-bridge node
+#   distributed.sh vehicle HOST:PORT  [scenario flags]     # a vehicle node
 #       (CARS=1-5 distributed.sh vehicle ... : this node owns cars 1-5; start one per
 #        range, e.g. CARS=6-10 on another host; together they must cover the train once)
-#   distributed.sh monitor MASTER_HOST:PORT DT_S                       # the comfort monitor
-#   distributed.sh logger  MASTER_HOST:PORT                            # the logger
+#   distributed.sh monitor HOST:PORT  [flags, e.g. --out comfort.json]   # DT=4e-4: the time step
+#   distributed.sh logger  HOST:PORT  [flags, e.g. --out run.mcap]
+#
+# Peer endpoints (default): the master listens on HOST:PORT, the others
+# connect to it there. ROUTED=1: every node is a client of the router at
+# HOST:PORT (one known endpoint; start the router first).
+# TLS=DIR: mutual TLS and access control by role, with the certificates of
+# `railcosim certs --out DIR` (give each host ca.pem and its role's .pem and
+# .key; keep ca.key off the hosts). Endpoints become tls/HOST:PORT.
 #
 # Every node must load the same scenario (same file, same flags): the
 # handshake compares scenario digests and refuses a mismatch. RUN (the run id)
 # must be the same on every host. The master waits for the monitor and the
-# logger (WAIT=comfort-monitor to run without a logger).
-#
-# Through a Zenoh router instead of peer endpoints: install zenohd
-# (`cargo install zenohd`, or the eclipse-zenoh packages of your
-# distribution), start `zenohd --listen tcp/0.0.0.0:7447` on one host, and
-# point every node at it with --connect tcp/ROUTER:7447 (the master too:
-# ROLE=master with CONNECT=1). TLS and authentication come from Zenoh's own
-# configuration: pass a JSON5 file with --zenoh-config FILE to every node.
+# logger (WAIT=comfort-monitor to run without a logger). B: where the binaries are.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${B:-target/release}
 RUN=${RUN:-shared-run}
-role=${1:?role: master|vehicle|monitor|logger}
+role=${1:?role: router|master|vehicle|monitor|logger}
 where=${2:?HOST:PORT}
 shift 2
+proto=tcp
+sec=()
+if [ -n "${TLS:-}" ]; then proto=tls; sec=(--tls "$TLS"); fi
+ep="$proto/$where"
+if [ "${ROUTED:-0}" = 1 ]; then
+  bus=(--mode client --connect "$ep"); master_bus=("${bus[@]}")
+else
+  bus=(--connect "$ep"); master_bus=(--listen "$ep")
+fi
 case "$role" in
+  router)
+    exec $B/railcosim router --listen "$ep" ${sec[@]+"${sec[@]}"} "$@" ;;
   master)
-    if [ "${CONNECT:-0}" = 1 ]; then bus=(--connect "tcp/$where"); else bus=(--listen "tcp/$where"); fi
-    exec $B/track-bridge-node --run-id "$RUN" "${bus[@]}" --wait-for "${WAIT:-comfort-monitor,mcap-logger}" --summary-json "summary-$RUN.json" --progress "$@" ;;
+    exec $B/track-bridge-node --run-id "$RUN" "${master_bus[@]}" ${sec[@]+"${sec[@]}"} \
+      --wait-for "${WAIT:-comfort-monitor,mcap-logger}" --summary-json "summary-$RUN.json" --progress "$@" ;;
   vehicle)
     # Here --cars names the cars this node owns; the train's size is --train-cars.
     v=(); for a in "$@"; do [ "$a" = --cars ] && a=--train-cars; v+=("$a"); done
-    exec $B/vehicle-node --run-id "$RUN" --connect "tcp/$where" --cars "${CARS:-all}" ${v[@]+"${v[@]}"} ;;
-  monitor) exec $B/comfort-monitor --run-id "$RUN" --connect "tcp/$where" --dt "${1:?DT_S}" --verbose ;;
-  logger)  exec $B/mcap-logger --run-id "$RUN" --connect "tcp/$where" ;;
-  *) echo "unknown role $role" >&2; exit 2 ;;
+    exec $B/vehicle-node --run-id "$RUN" "${bus[@]}" ${sec[@]+"${sec[@]}"} --cars "${CARS:-all}" ${v[@]+"${v[@]}"} ;;
+  monitor)
+    exec $B/comfort-monitor --run-id "$RUN" "${bus[@]}" ${sec[@]+"${sec[@]}"} --dt "${DT:-4e-4}" --verbose "$@" ;;
+  logger)
+    exec $B/mcap-logger --run-id "$RUN" "${bus[@]}" ${sec[@]+"${sec[@]}"} "$@" ;;
+  *) echo "unknown role $role (router, master, vehicle, monitor or logger)" >&2; exit 2 ;;
 esac

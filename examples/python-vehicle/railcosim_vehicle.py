@@ -277,6 +277,7 @@ def main():
     h = hello(99 if a.fault == "protocol" else PROTOCOL, reply["digest"], name, first,
               model.cars, [model.static_n] * len(model.offsets), model.wheels(committed),
               model.markov(lags))
+    print(f"python-vehicle: saying hello as {vid}", file=sys.stderr, flush=True)
     t0 = time.monotonic()
     welcomed = False
     while not welcomed:

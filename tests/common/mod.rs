@@ -1,6 +1,8 @@
 //! Helpers shared by the process-level tests.
 #![allow(dead_code)]
 
+pub mod netns;
+
 use std::path::PathBuf;
 
 /// One car on a short crossing: the front axle 5 m before the bridge, the
@@ -66,6 +68,8 @@ pub struct Proc {
     pub child: std::process::Child,
     lines: std::sync::mpsc::Receiver<String>,
     err: std::sync::Arc<std::sync::Mutex<String>>,
+    out: std::sync::Arc<std::sync::Mutex<String>>,
+    out_reader: Option<std::thread::JoinHandle<()>>,
     reader: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -74,11 +78,21 @@ impl Proc {
         use std::io::BufRead;
         let mut child = cmd
             .stdin(std::process::Stdio::null())
-            .stdout(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
         let stderr = child.stderr.take().unwrap();
+        // Stdout is drained as it comes (a full pipe would block the child).
+        let stdout = child.stdout.take().unwrap();
+        let out = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+        let o2 = out.clone();
+        let out_reader = std::thread::spawn(move || {
+            use std::io::Read;
+            let mut s = String::new();
+            let _ = std::io::BufReader::new(stdout).read_to_string(&mut s);
+            o2.lock().unwrap().push_str(&s);
+        });
         let (tx, lines) = std::sync::mpsc::channel();
         let err = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
         let e2 = err.clone();
@@ -93,6 +107,8 @@ impl Proc {
             child,
             lines,
             err,
+            out,
+            out_reader: Some(out_reader),
             reader: Some(reader),
         }
     }
@@ -130,13 +146,23 @@ impl Proc {
     }
 
     /// Wait for the process to end: its status and all it wrote on stderr.
-    pub fn finish(mut self) -> (std::process::ExitStatus, String) {
+    pub fn finish(self) -> (std::process::ExitStatus, String) {
+        let (st, err, _) = self.finish_with_stdout();
+        (st, err)
+    }
+
+    /// As [`Proc::finish`], with all it wrote on stdout.
+    pub fn finish_with_stdout(mut self) -> (std::process::ExitStatus, String, String) {
         let st = self.child.wait().unwrap();
         if let Some(r) = self.reader.take() {
             let _ = r.join();
         }
+        if let Some(r) = self.out_reader.take() {
+            let _ = r.join();
+        }
+        let out = self.out.lock().unwrap().clone();
         let e = self.err.lock().unwrap().clone();
-        (st, e)
+        (st, e, out)
     }
 }
 

@@ -278,6 +278,28 @@ pub fn failed(e: impl Into<anyhow::Error>) -> CliError {
     CliError::Failed(e.into())
 }
 
+/// A node's result, its error explained where the bus's lease may be the
+/// cause: a lost peer (its token went away) or a start-up that timed out.
+/// A link whose round trip exceeds the lease is dropped by Zenoh; the user
+/// needs to know the value and the flag.
+pub fn with_lease_hint(lease_ms: u64, r: Result<(), CliError>) -> Result<(), CliError> {
+    let hint = |m: anyhow::Error| {
+        let text = format!("{m:#}");
+        if text.contains("liveliness token went away") || text.contains("timed out after") {
+            anyhow::anyhow!(
+                "{text} (the bus's lease is {lease_ms} ms: a link silent for longer, a hung \
+                 peer or a round trip over {lease_ms} ms, is dropped; --lease-ms changes it)"
+            )
+        } else {
+            m
+        }
+    };
+    r.map_err(|e| match e {
+        CliError::BadInput(m) => CliError::BadInput(m),
+        CliError::Failed(m) => CliError::Failed(hint(m)),
+    })
+}
+
 /// Print an error and turn it into the process exit code.
 pub fn exit_with(result: Result<(), CliError>) -> std::process::ExitCode {
     match result {

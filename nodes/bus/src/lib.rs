@@ -218,6 +218,31 @@ impl ZenohTransport {
     }
 }
 
+/// How long closing a session may take. Zenoh's default (10 s) is spent in
+/// full when a peer hangs (SIGSTOP), which made a node report its lost
+/// master 11 s late; a graceful close on a live link takes milliseconds.
+const CLOSE_TIMEOUT: Duration = Duration::from_millis(500);
+
+impl Drop for ZenohTransport {
+    fn drop(&mut self) {
+        // Zenoh's own close timeout is not in its stable API: close on a
+        // thread and wait for it at most CLOSE_TIMEOUT.
+        let session = self.session.clone();
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            let _ = tx.send(session.close().wait());
+        });
+        match rx.recv_timeout(CLOSE_TIMEOUT) {
+            Ok(Err(e)) => tracing::debug!("closing the Zenoh session: {e}"),
+            Err(_) => tracing::debug!(
+                "closing the Zenoh session took over {} ms (a peer hangs)",
+                CLOSE_TIMEOUT.as_millis()
+            ),
+            Ok(Ok(())) => {}
+        }
+    }
+}
+
 struct ZOutlet {
     key: String,
     p: Publisher<'static>,

@@ -39,7 +39,9 @@ struct Args {
 
 fn main() -> std::process::ExitCode {
     railcosim_args::init_logging();
-    railcosim_args::exit_with(run(Args::parse()))
+    let a = Args::parse();
+    let lease_ms = a.bus.lease_ms;
+    railcosim_args::exit_with(railcosim_args::with_lease_hint(lease_ms, run(a)))
 }
 
 fn run(a: Args) -> Result<(), CliError> {
