@@ -4,23 +4,12 @@
 //! answer wrongly. Real nodes, real Zenoh sessions on loopback.
 
 mod common;
-use common::{text, tmp};
+use common::{python, repo, text, tmp};
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn python() -> String {
-    std::env::var("RAILCOSIM_PYTHON").unwrap_or_else(|_| "python3".into())
-}
 
 /// The Python vehicle as a `--vehicle-cmd`, with extra flags.
 fn python_vehicle(extra: &str) -> String {

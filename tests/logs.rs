@@ -3,7 +3,7 @@
 //! bit for bit, `diff` compares runs, a killed logger's file recovers.
 
 mod common;
-use common::{text, tmp};
+use common::{python, text, tmp};
 
 use std::path::Path;
 use std::process::{Output, Stdio};
@@ -49,10 +49,6 @@ fn run_log(dir: &Path, name: &str, extra: &[&str]) -> String {
     a.extend(extra);
     ok(&a);
     p
-}
-
-fn python() -> String {
-    std::env::var("RAILCOSIM_PYTHON").unwrap_or_else(|_| "python3".into())
 }
 
 fn read_with_python(mode: &str, log: &str) -> serde_json::Value {

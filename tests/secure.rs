@@ -7,7 +7,7 @@
 
 mod common;
 use common::netns::Hosts;
-use common::{pids_with, text, tmp, Proc};
+use common::{pids_with, python, repo, text, tmp, Proc};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -24,17 +24,6 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 
 fn bin(name: &str) -> PathBuf {
     PathBuf::from(BIN).parent().unwrap().join(name)
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn python() -> String {
-    std::env::var("RAILCOSIM_PYTHON").unwrap_or_else(|_| "python3".into())
 }
 
 /// One car, class 6, a few thousand steps.
@@ -132,6 +121,17 @@ fn node(hosts: &Hosts, host: usize, name: &str, flags: &[String]) -> Proc {
     Proc::spawn(c)
 }
 
+/// `railcosim router` under TLS on a host, listening on a free port.
+fn tls_router(hosts: &Hosts, host: usize, tls: &str) -> Proc {
+    let listen = format!("tls/{}:0", hosts.addr(host));
+    node(
+        hosts,
+        host,
+        "railcosim",
+        &strings(&["router", "--listen", &listen, "--tls", tls]),
+    )
+}
+
 fn strings(a: &[&str]) -> Vec<String> {
     a.iter().map(|s| s.to_string()).collect()
 }
@@ -164,18 +164,7 @@ fn tls_runs_peer_and_routed_give_the_in_process_bits() {
         let (master_bus, client_bus): (Vec<String>, Vec<String>);
         let master;
         if routed {
-            let r = node(
-                &hosts,
-                router_h,
-                "railcosim",
-                &strings(&[
-                    "router",
-                    "--listen",
-                    &format!("tls/{}:0", hosts.addr(router_h)),
-                    "--tls",
-                    &tls,
-                ]),
-            );
+            let r = tls_router(&hosts, router_h, &tls);
             let ep = r.endpoint();
             _router = Some(r);
             client_bus = strings(&["--mode", "client", "--connect", &ep]);
@@ -265,18 +254,7 @@ fn without_the_right_certificate_no_one_joins_or_publishes() {
     };
     let hosts = Hosts::new("acl", 3);
     let (router_h, run_h, evil_h) = (0, 1, 2);
-    let router = node(
-        &hosts,
-        router_h,
-        "railcosim",
-        &strings(&[
-            "router",
-            "--listen",
-            &format!("tls/{}:0", hosts.addr(router_h)),
-            "--tls",
-            &tls,
-        ]),
-    );
+    let router = tls_router(&hosts, router_h, &tls);
     let ep = router.endpoint();
     let run = "acl";
     let sum = dir.join("acl.json");

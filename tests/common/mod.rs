@@ -30,6 +30,19 @@ pub fn tmp(name: &str) -> PathBuf {
     d
 }
 
+/// The repository's root (examples/, tests/python/).
+pub fn repo() -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// The Python with the PyPI clients (RAILCOSIM_PYTHON, default python3).
+pub fn python() -> String {
+    std::env::var("RAILCOSIM_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
 /// A process's output as text.
 pub fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
