@@ -221,7 +221,7 @@ impl ZenohTransport {
 /// How long closing a session may take. Zenoh's default (10 s) is spent in
 /// full when a peer hangs (SIGSTOP), which made a node report its lost
 /// master 11 s late; a graceful close on a live link takes milliseconds.
-const CLOSE_TIMEOUT: Duration = Duration::from_millis(500);
+const CLOSE_TIMEOUT: Duration = Duration::from_millis(250);
 
 impl Drop for ZenohTransport {
     fn drop(&mut self) {
