@@ -20,7 +20,8 @@
 # Every node must load the same scenario (same file, same flags): the
 # handshake compares scenario digests and refuses a mismatch. RUN (the run id)
 # must be the same on every host. The master waits for the monitor and the
-# logger (WAIT=comfort-monitor to run without a logger). B: where the binaries are.
+# logger (WAIT=comfort-monitor to run without a logger) and writes SUMMARY
+# (default summary-$RUN.json, relative to the repository). B: where the binaries are.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=${B:-target/release}
@@ -42,7 +43,7 @@ case "$role" in
     exec $B/railcosim router --listen "$ep" ${sec[@]+"${sec[@]}"} "$@" ;;
   master)
     exec $B/track-bridge-node --run-id "$RUN" "${master_bus[@]}" ${sec[@]+"${sec[@]}"} \
-      --wait-for "${WAIT:-comfort-monitor,mcap-logger}" --summary-json "summary-$RUN.json" --progress "$@" ;;
+      --wait-for "${WAIT:-comfort-monitor,mcap-logger}" --summary-json "${SUMMARY:-summary-$RUN.json}" --progress "$@" ;;
   vehicle)
     # Here --cars names the cars this node owns; the train's size is --train-cars.
     v=(); for a in "$@"; do [ "$a" = --cars ] && a=--train-cars; v+=("$a"); done

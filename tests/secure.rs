@@ -588,3 +588,43 @@ fn no_process_of_a_run_survives_its_cli() {
         }
     }
 }
+
+/// launch-scripts/distributed.sh as the docs say to use it for a secured,
+/// routed multi-host run (here every "host" is loopback): the router role
+/// first, then master, vehicle, monitor and logger with TLS=DIR and
+/// ROUTED=1; the same bits as the in-process run.
+#[test]
+fn distributed_sh_runs_a_secured_routed_run() {
+    let _serial = serial();
+    let dir = tmp("script");
+    let certs = certs(&dir);
+    let script = repo().join("launch-scripts/distributed.sh");
+    let b = PathBuf::from(BIN).parent().unwrap().to_path_buf();
+    let role = |name: &str, at: &str, extra: &[String]| -> Proc {
+        let mut c = Command::new("bash");
+        c.arg(&script)
+            .args([name, at])
+            .args(extra)
+            .env("B", &b)
+            .env("RUN", "script")
+            .env("TLS", &certs)
+            .env("ROUTED", "1")
+            .env("SUMMARY", dir.join("summary.json"));
+        Proc::spawn(c)
+    };
+    let router = role("router", "127.0.0.1:0", &[]);
+    let at = router.endpoint().trim_start_matches("tls/").to_string();
+    let master = role("master", &at, &scenario());
+    let vehicle = role("vehicle", &at, &scenario());
+    let monitor = role("monitor", &at, &[]);
+    let log = dir.join("script.mcap");
+    let logger = role("logger", &at, &strings(&["--out", &log.to_string_lossy()]));
+    finish_ok(master, "distributed.sh master");
+    finish_ok(vehicle, "distributed.sh vehicle");
+    finish_ok(monitor, "distributed.sh monitor");
+    finish_ok(logger, "distributed.sh logger");
+    assert_eq!(
+        summary(&dir.join("summary.json")),
+        in_process(&dir, &scenario())
+    );
+}
