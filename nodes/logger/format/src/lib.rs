@@ -21,6 +21,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
+mod check;
 pub mod diff;
 pub mod inspect;
 mod plot;
@@ -342,10 +343,13 @@ pub fn read(path: &Path) -> Result<LogContents, LogError> {
             detail: "no MCAP magic at the start".into(),
         });
     }
+    // Only the records that pass the checks reach the MCAP reader.
+    let (sound, damage) = check::sound_prefix(&buf);
+    let buf = &buf[..sound];
     let mut out = LogContents::default();
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
     let opts = mcap::read::Options::IgnoreEndMagic.into();
-    let reader = mcap::read::ChunkFlattener::new_with_options(&buf, opts).map_err(|e| {
+    let reader = mcap::read::ChunkFlattener::new_with_options(buf, opts).map_err(|e| {
         LogError::Unreadable {
             path: ps.clone(),
             detail: e.to_string(),
@@ -383,6 +387,10 @@ pub fn read(path: &Path) -> Result<LogContents, LogError> {
                 break;
             }
         }
+    }
+    if let Some(d) = damage {
+        out.finished = false;
+        out.truncated = Some(format!("{d} (the records before it are read)"));
     }
     if !out.finished && out.truncated.is_none() {
         out.truncated = Some("no footer: the file ends before the logger finished".into());

@@ -162,3 +162,73 @@ fn diff_names_the_summary_field_where_two_ends_differ() {
         d => panic!("{d:?}"),
     }
 }
+
+/// A log is hostile input: every single-bit flip of a real log (at a spread
+/// of offsets through every record) and every huge length written into a
+/// record's length field reads without a panic or an abort; each read
+/// either holds exactly the original messages (a flip in a field nothing
+/// reads, e.g. a timestamp in the summary section) or reports the damage
+/// with its byte offset and keeps a prefix of the original messages.
+#[test]
+fn a_damaged_log_reads_as_far_as_it_is_sound() {
+    let d = std::env::temp_dir().join(format!("railcosim-damage-{}", std::process::id()));
+    let p = d.join("a.mcap");
+    write_steps(&p, 300, 50, true);
+    let good = std::fs::read(&p).unwrap();
+    let original = read(&p).unwrap();
+    assert!(original.complete());
+    let q = d.join("damaged.mcap");
+    let mut cases: Vec<Vec<u8>> = Vec::new();
+    // Bit flips: about 400 offsets through the file, bit (offset mod 8).
+    let stride = (good.len() / 400).max(1);
+    for off in (8..good.len()).step_by(stride) {
+        let mut b = good.clone();
+        b[off] ^= 1 << (off % 8);
+        cases.push(b);
+    }
+    // Huge lengths in every top-level record's length field.
+    let mut i = 8;
+    while i + 9 <= good.len() {
+        let len = u64::from_le_bytes(good[i + 1..i + 9].try_into().unwrap()) as usize;
+        for huge in [u64::MAX, 1 << 62, (good.len() as u64) << 8] {
+            let mut b = good.clone();
+            b[i + 1..i + 9].copy_from_slice(&huge.to_le_bytes());
+            cases.push(b);
+        }
+        i += 9 + len;
+        if i + 8 >= good.len() {
+            break; // the closing magic
+        }
+    }
+    let (mut intact, mut damaged) = (0, 0);
+    for b in &cases {
+        std::fs::write(&q, b).unwrap();
+        let c = match read(&q) {
+            Ok(c) => c,
+            // Unreadable from the start (the header record): named, no panic.
+            Err(e) => {
+                assert!(e.to_string().contains("damaged.mcap"), "{e}");
+                damaged += 1;
+                continue;
+            }
+        };
+        let n = c.messages.len();
+        assert!(n <= original.messages.len());
+        for (a, o) in c.messages.iter().zip(&original.messages) {
+            assert_eq!(a.data, o.data, "a damaged message was read as sound");
+        }
+        if n == original.messages.len() && c.truncated.is_none() {
+            intact += 1;
+        } else {
+            damaged += 1;
+            let why = c.truncated.clone().unwrap_or_default();
+            assert!(!why.is_empty(), "fewer messages and no reason");
+        }
+    }
+    // The flips inside chunks are caught by the CRC: most cases are damage.
+    assert!(
+        damaged > cases.len() / 2,
+        "{damaged} damaged, {intact} intact"
+    );
+    let _ = std::fs::remove_dir_all(d);
+}
