@@ -53,7 +53,22 @@ fn run_refuses_bad_input_with_exit_code_2() {
     );
     assert_refused(
         &railcosim(&["run", "--track-class", "7"]),
-        "unknown variant `7`",
+        "track.irregularity = \"7\": unknown variant `7`",
+    );
+    // Refusals that used to name nothing (issue 14): serde's type errors,
+    // a NaN flag, a negative number taken for a flag.
+    assert_refused(
+        &railcosim(&["run", "--set", "train.cars=-1"]),
+        "train.cars = -1: invalid value",
+    );
+    assert_refused(
+        &railcosim(&["run", "--bridge", "foo"]),
+        "bridge.support = \"foo\": unknown variant",
+    );
+    assert_refused(&railcosim(&["run", "--dt", "nan"]), "run.dt_s = NaN");
+    assert_refused(
+        &railcosim(&["run", "--speed-kmh", "-5"]),
+        "run.speed_kmh = -5",
     );
     assert_refused(
         &railcosim(&["run", "--dt", "0.01"]),

@@ -12,7 +12,8 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub scenario: Option<String>,
     /// Train speed (km/h).
-    #[arg(long)]
+    // A negative value is a value (refused by validation, named), not a flag.
+    #[arg(long, allow_negative_numbers = true)]
     pub speed_kmh: Option<f64>,
     /// Irregularity class: smooth, 4, 5 or 6.
     #[arg(long)]
@@ -27,7 +28,8 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub bridge: Option<String>,
     /// Support flexibility γ_sup = K_ref/K_E-S (implies --bridge elastic when > 0).
-    #[arg(long)]
+    // A negative value is a value (refused by validation, named), not a flag.
+    #[arg(long, allow_negative_numbers = true)]
     pub support_ratio: Option<f64>,
     /// No track: the wheels run on the bridge beam (seed Fig. 9).
     #[arg(long)]
@@ -45,7 +47,8 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Time step (s).
-    #[arg(long)]
+    // A negative value is a value (refused by validation, named), not a flag.
+    #[arg(long, allow_negative_numbers = true)]
     pub dt: Option<f64>,
     /// Steps per coupling window (coupling.window_steps): one exchange with
     /// the vehicles per K steps; 1 is per-step coupling.

@@ -43,6 +43,44 @@ pub enum ScenarioError {
     Invalid(Vec<ValidationIssue>),
 }
 
+/// A type error names the field it is in: deserialized from a table, serde
+/// says only "invalid value: integer `-1`, expected usize"; read again from
+/// the table's text, the error has a position, and the position a field.
+fn schema_error(table: &toml::Table, e: toml::de::Error) -> ScenarioError {
+    let text = toml::to_string(table).unwrap_or_default();
+    let located = toml::from_str::<Scenario>(&text)
+        .err()
+        .and_then(|e2| e2.span().map(|sp| field_at(&text, sp.start)));
+    match located {
+        Some(Some((field, value))) => {
+            ScenarioError::Schema(format!("{field} = {value}: {}", e.message()))
+        }
+        _ => ScenarioError::Schema(e.message().to_string()),
+    }
+}
+
+/// The dotted field and its value text at byte `at` of a TOML text written
+/// by `toml::to_string` (one `key = value` per line under `[section]`s).
+fn field_at(text: &str, at: usize) -> Option<(String, String)> {
+    let line_start = text[..at.min(text.len())].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next()?;
+    let (key, value) = line.split_once('=')?;
+    let section = text[..line_start].lines().rev().find_map(|l| {
+        l.trim()
+            .strip_prefix('[')?
+            .strip_suffix(']')
+            .map(str::to_string)
+    });
+    let key = key.trim();
+    Some((
+        match section {
+            Some(s) => format!("{s}.{key}"),
+            None => key.to_string(),
+        },
+        value.trim().to_string(),
+    ))
+}
+
 impl Scenario {
     /// The embedded default scenario.
     pub fn default_scenario() -> Scenario {
@@ -56,9 +94,9 @@ impl Scenario {
         for o in overrides {
             apply_override(&mut table, o)?;
         }
-        let scenario: Scenario = toml::Value::Table(table)
+        let scenario: Scenario = toml::Value::Table(table.clone())
             .try_into()
-            .map_err(|e: toml::de::Error| ScenarioError::Schema(e.message().to_string()))?;
+            .map_err(|e: toml::de::Error| schema_error(&table, e))?;
         scenario.validate()?;
         Ok(scenario)
     }

@@ -54,6 +54,14 @@ pub(crate) fn apply_override(table: &mut toml::Table, text: &str) -> Result<(), 
 }
 
 fn parse_override_value(raw: &str) -> toml::Value {
+    // Non-finite numbers as Rust and users write them (`--dt nan`), which
+    // TOML spells nan/inf: a number, refused by validation naming the field.
+    match raw.to_ascii_lowercase().as_str() {
+        "nan" | "+nan" | "-nan" => return toml::Value::Float(f64::NAN),
+        "inf" | "+inf" | "infinity" | "+infinity" => return toml::Value::Float(f64::INFINITY),
+        "-inf" | "-infinity" => return toml::Value::Float(f64::NEG_INFINITY),
+        _ => {}
+    }
     let doc = format!("v = {raw}");
     match toml::from_str::<toml::Table>(&doc) {
         Ok(mut t) => t

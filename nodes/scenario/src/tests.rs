@@ -147,3 +147,59 @@ fn elastic_support_needs_a_ratio() {
         "{m}"
     );
 }
+
+/// Every numeric field of the default scenario set to values a careless or
+/// hostile user gives (0, −1, 1e-12, 1e300, NaN, ∞, an integer beyond i64,
+/// a word): each is taken or refused, and every refusal names the field.
+#[test]
+fn every_refusal_of_a_numeric_field_names_it() {
+    fn leaves(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let path = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(t) => leaves(t, &path, out),
+                toml::Value::Integer(_) | toml::Value::Float(_) => out.push(path),
+                _ => {}
+            }
+        }
+    }
+    let table: toml::Table = toml::from_str(crate::DEFAULT_SCENARIO_TOML).unwrap();
+    let mut fields = Vec::new();
+    leaves(&table, "", &mut fields);
+    assert!(fields.len() > 30, "{fields:?}");
+    let values = [
+        "0",
+        "-1",
+        "1e-12",
+        "1e300",
+        "nan",
+        "inf",
+        "99999999999999999999999",
+        "x",
+    ];
+    let mut unnamed = Vec::new();
+    let mut refused = 0;
+    for f in &fields {
+        for v in values {
+            if let Err(e) =
+                Scenario::from_toml_str(crate::DEFAULT_SCENARIO_TOML, &[format!("{f}={v}")])
+            {
+                refused += 1;
+                if !e.to_string().contains(f.as_str()) {
+                    unnamed.push(format!("{f}={v}: {e}"));
+                }
+            }
+        }
+    }
+    assert!(refused > fields.len(), "only {refused} refusals");
+    assert!(
+        unnamed.is_empty(),
+        "{} refusals name another field or none:\n{}",
+        unnamed.len(),
+        unnamed.join("\n")
+    );
+}

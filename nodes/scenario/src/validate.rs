@@ -157,7 +157,10 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
         c.refuse(
             "train.car_spacing_m",
             t.car_spacing_m,
-            format!("must exceed the first-to-last axle distance of a car, {span} m"),
+            format!(
+                "must exceed the first-to-last axle distance of a car, 2 × \
+                 (train.car.half_bogie_distance_m + train.car.half_wheelbase_m) = {span} m"
+            ),
         );
     }
     for (name, r) in [
@@ -300,7 +303,7 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
             0.0,
             p.min_wavelength_m / 4.0,
             true,
-            "m (at least 4 samples per shortest wavelength)",
+            "m (at least 4 samples per shortest wavelength, track.psd.min_wavelength_m)",
         );
     } else {
         c.refuse(
@@ -372,7 +375,7 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
                 "run.dt_s",
                 r.dt_s,
                 format!(
-                    "too large for the wheel-rail contact dynamics ({f_c:.1} Hz): allowed (0, {dt_max:.3e}] s, at least 10 steps per contact period"
+                    "too large for the wheel-rail contact dynamics ({f_c:.1} Hz): allowed (0, {dt_max:.3e}] s, at least 10 steps per contact period (the frequency is set by contact.hertz_constant_n_per_m1_5, train.car.wheelset_mass_kg and the static axle load, from train.car.body_mass_kg and train.car.bogie_mass_kg)"
                 ),
             );
         }
