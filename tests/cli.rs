@@ -66,6 +66,15 @@ fn run_refuses_bad_input_with_exit_code_2() {
         "bridge.support = \"foo\": unknown variant",
     );
     assert_refused(&railcosim(&["run", "--dt", "nan"]), "run.dt_s = NaN");
+    // Bounded work: refused before anything is built, the limit named.
+    assert_refused(
+        &railcosim(&["run", "--set", "track.psd.sample_spacing_m=1e-7"]),
+        "--max-memory-gb",
+    );
+    assert_refused(
+        &railcosim(&["run", "--cars", "1", "--max-steps", "100"]),
+        "at most 100 steps (--max-steps raises it)",
+    );
     assert_refused(
         &railcosim(&["run", "--speed-kmh", "-5"]),
         "run.speed_kmh = -5",

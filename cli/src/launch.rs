@@ -24,6 +24,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// How long the other nodes may take to end after the master has.
+const END_GRACE: Duration = Duration::from_secs(30);
+
 /// How long the master may take to stop after a forwarded SIGINT/SIGTERM.
 const STOP_TIMEOUT: Duration = Duration::from_secs(15);
 
@@ -202,6 +205,7 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
     if let Some(c) = &a.csv {
         master_args.extend(["--csv".to_string(), c.clone()]);
     }
+    master_args.extend(a.scenario.limit_flags());
     let report = if a.report_every > 0 {
         a.report_every
     } else {
@@ -335,11 +339,16 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
                     Role::Vehicle,
                     &vehicle_endpoint,
                     &[
-                        "--scenario".into(),
-                        sc.clone(),
-                        "--cars".into(),
-                        r.to_string(),
-                    ],
+                        [
+                            "--scenario".into(),
+                            sc.clone(),
+                            "--cars".into(),
+                            r.to_string(),
+                        ]
+                        .as_slice(),
+                        a.scenario.limit_flags().as_slice(),
+                    ]
+                    .concat(),
                 ),
             );
             specs.push((format!("{name} (cars {r})"), c));
@@ -464,12 +473,14 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
             )))
         }
         Ok(()) => {
-            // The others end on the master's end message; give them a moment.
+            // The others end on the master's end message. The monitor runs
+            // niced (it only takes CPU the coupling leaves) and may still be
+            // draining its queue on a loaded machine: 5 s was too short there.
             let t0 = Instant::now();
             while nodes
                 .iter_mut()
                 .any(|n| n.status.is_none() && n.child.try_wait().ok().flatten().is_none())
-                && t0.elapsed() < Duration::from_secs(5)
+                && t0.elapsed() < END_GRACE
             {
                 std::thread::sleep(Duration::from_millis(20));
             }
@@ -501,8 +512,9 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
             }
             if !late.is_empty() {
                 return Err(CliError::Failed(anyhow!(
-                    "{} did not stop after the end of the run",
-                    late.join(", ")
+                    "{} did not stop within {} s of the end of the run",
+                    late.join(", "),
+                    END_GRACE.as_secs()
                 )));
             }
             let summary = read_summary(&summary_path)?;

@@ -131,11 +131,15 @@ pub fn rubber(args: &railcosim_args::ScenarioFileArgs, out: &str) -> Result<(), 
 
 pub fn validate(file: &str, set: &[String]) -> Result<(), CliError> {
     let s = Scenario::load(Some(file), set).map_err(|e| CliError::BadInput(e.into()))?;
+    let e = s.estimate();
     outln!(
-        "{file}: valid ({}; digest {}; {} steps)",
+        "{file}: valid ({}; digest {}; {} steps; about {:.0} MB: an irregularity grid of {} samples, {:.0} rail nodes)",
         s.name,
         s.digest(),
-        s.run_steps()
+        s.run_steps(),
+        e.memory_bytes / 1e6,
+        e.irregularity_samples,
+        e.rail_nodes
     );
     Ok(())
 }

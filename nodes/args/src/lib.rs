@@ -57,9 +57,44 @@ pub struct ScenarioArgs {
     /// Any scenario field, e.g. --set coupling.tolerance=1e-10 (applied last).
     #[arg(long = "set", value_name = "FIELD=VALUE")]
     pub set: Vec<String>,
+    /// Refuse a crossing of more time steps than this (default 50 000 000).
+    #[arg(long, value_name = "N")]
+    pub max_steps: Option<u64>,
+    /// Refuse a crossing whose estimated memory exceeds this (GB, default 4).
+    #[arg(long, value_name = "GB")]
+    pub max_memory_gb: Option<f64>,
 }
 
 impl ScenarioArgs {
+    /// The limits of work: the defaults, raised or lowered by the flags.
+    pub fn limits(&self) -> Result<railcosim_scenario::Limits, CliError> {
+        let mut l = railcosim_scenario::Limits::default();
+        if let Some(n) = self.max_steps {
+            l.max_steps = n;
+        }
+        if let Some(g) = self.max_memory_gb {
+            if !(g.is_finite() && g > 0.0 && g <= 1e6) {
+                return Err(CliError::BadInput(anyhow::anyhow!(
+                    "--max-memory-gb {g}: a number of GB in (0, 1e6]"
+                )));
+            }
+            l.max_memory_bytes = (g * 1e9) as u64;
+        }
+        Ok(l)
+    }
+
+    /// The limit flags as given, for a node this process starts.
+    pub fn limit_flags(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if let Some(n) = self.max_steps {
+            v.extend(["--max-steps".to_string(), n.to_string()]);
+        }
+        if let Some(g) = self.max_memory_gb {
+            v.extend(["--max-memory-gb".to_string(), g.to_string()]);
+        }
+        v
+    }
+
     /// The flags as `FIELD=VALUE` overrides, `--set` last.
     pub fn overrides(&self) -> Vec<String> {
         let mut o = Vec::new();
@@ -115,7 +150,7 @@ impl ScenarioArgs {
     }
 
     pub fn load(&self) -> Result<Scenario, CliError> {
-        Scenario::load(self.scenario.as_deref(), &self.overrides())
+        Scenario::load_within(self.scenario.as_deref(), &self.overrides(), &self.limits()?)
             .map_err(|e| CliError::BadInput(e.into()))
     }
 

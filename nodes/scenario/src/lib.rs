@@ -6,6 +6,7 @@
 //! inside; `speed_kmh` is the one edge value and is converted by
 //! [`RunSettings::speed_ms`].
 
+mod budget;
 pub mod digest;
 mod geometry;
 mod overrides;
@@ -15,6 +16,7 @@ pub use geometry::CarRange;
 pub use schema::*;
 pub use validate::ValidationIssue;
 
+pub use budget::{Estimate, Limits};
 use overrides::apply_override;
 
 /// The paper's case (10 SKS300 cars, type-1 suspension, linear track, class 5,
@@ -87,8 +89,18 @@ impl Scenario {
         Self::from_toml_str(DEFAULT_SCENARIO_TOML, &[]).expect("embedded default scenario is valid")
     }
 
-    /// Parse, apply `FIELD=VALUE` overrides, deserialize and validate.
+    /// Parse, apply `FIELD=VALUE` overrides, deserialize and validate
+    /// (within the default limits of work).
     pub fn from_toml_str(text: &str, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        Self::from_toml_str_within(text, overrides, &Limits::default())
+    }
+
+    /// As [`Scenario::from_toml_str`], within `limits`.
+    pub fn from_toml_str_within(
+        text: &str,
+        overrides: &[String],
+        limits: &Limits,
+    ) -> Result<Scenario, ScenarioError> {
         let mut table: toml::Table =
             toml::from_str(text).map_err(|e| ScenarioError::Toml(e.to_string()))?;
         for o in overrides {
@@ -97,20 +109,29 @@ impl Scenario {
         let scenario: Scenario = toml::Value::Table(table.clone())
             .try_into()
             .map_err(|e: toml::de::Error| schema_error(&table, e))?;
-        scenario.validate()?;
+        scenario.validate_within(limits)?;
         Ok(scenario)
     }
 
     /// Read a file (or the embedded default when `path` is None).
     pub fn load(path: Option<&str>, overrides: &[String]) -> Result<Scenario, ScenarioError> {
+        Self::load_within(path, overrides, &Limits::default())
+    }
+
+    /// As [`Scenario::load`], within `limits`.
+    pub fn load_within(
+        path: Option<&str>,
+        overrides: &[String],
+        limits: &Limits,
+    ) -> Result<Scenario, ScenarioError> {
         match path {
-            None => Self::from_toml_str(DEFAULT_SCENARIO_TOML, overrides),
+            None => Self::from_toml_str_within(DEFAULT_SCENARIO_TOML, overrides, limits),
             Some(p) => {
                 let text = std::fs::read_to_string(p).map_err(|err| ScenarioError::Io {
                     path: p.to_string(),
                     err,
                 })?;
-                Self::from_toml_str(&text, overrides)
+                Self::from_toml_str_within(&text, overrides, limits)
             }
         }
     }
@@ -128,7 +149,15 @@ impl Scenario {
     }
 
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let issues = validate::check(self);
+        self.validate_within(&Limits::default())
+    }
+
+    /// Range checks, then (when they pass) the work against `limits`.
+    pub fn validate_within(&self, limits: &Limits) -> Result<(), ScenarioError> {
+        let mut issues = validate::check(self);
+        if issues.is_empty() {
+            issues = self.over_budget(limits);
+        }
         if issues.is_empty() {
             Ok(())
         } else {

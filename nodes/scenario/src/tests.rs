@@ -203,3 +203,48 @@ fn every_refusal_of_a_numeric_field_names_it() {
         unnamed.join("\n")
     );
 }
+
+/// Values that pass every range check but ask for unbounded work are
+/// refused before anything is built, naming the fields that drive the
+/// estimate and the estimate; a user raises the limits explicitly.
+#[test]
+fn work_beyond_the_limits_is_refused_before_it_starts() {
+    let d = crate::DEFAULT_SCENARIO_TOML;
+    let refused = |set: &str, names: &[&str]| {
+        let e = Scenario::from_toml_str(d, &[set.to_string()])
+            .unwrap_err()
+            .to_string();
+        for n in names {
+            assert!(e.contains(n), "{set}: {e}");
+        }
+    };
+    // 3.78e12 steps; an irregularity grid of 3.4e10 samples (549 GB before);
+    // 1e6 m of approach (17 GB before); 1e300 m (the generator spun forever).
+    refused(
+        "run.dt_s=1e-12",
+        &["3.780e12 steps", "run.dt_s", "--max-steps"],
+    );
+    refused(
+        "track.psd.sample_spacing_m=1e-7",
+        &[
+            "3.436e10 samples",
+            "track.psd.sample_spacing_m",
+            "--max-memory-gb",
+        ],
+    );
+    refused("run.approach_m=1e6", &["run.approach_m", "--max-memory-gb"]);
+    refused("run.approach_m=1e300", &["steps", "run.approach_m"]);
+    // The default crossing's estimate: its steps exactly, its grid as the
+    // generator makes it (2^20 samples of 2.5 mm cover ±1310 m ≥ the rail).
+    let s = Scenario::default_scenario();
+    let e = s.estimate();
+    assert_eq!(e.steps, s.run_steps() as f64);
+    assert_eq!(e.irregularity_samples, 1048576.0);
+    // Raised limits take what the defaults refuse.
+    let big = crate::Limits {
+        max_steps: 1_000_000_000,
+        max_memory_bytes: u64::MAX,
+    };
+    let s = Scenario::from_toml_str_within(d, &["run.dt_s=1e-8".into()], &big).unwrap();
+    assert!(s.estimate().steps > crate::Limits::default().max_steps as f64);
+}
