@@ -7,7 +7,7 @@
 
 mod common;
 use common::netns::Hosts;
-use common::{pids_with, python, repo, text, tmp, Proc};
+use common::{pids_with, python, repo, text, tmp, wait_exited, Proc};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -577,15 +577,11 @@ fn no_process_of_a_run_survives_its_cli() {
         }
         // The run's processes end on their own (process groups, PDEATHSIG,
         // a lost master seen within 2 s): wait for the event, bounded.
-        let t0 = Instant::now();
-        while !pids_with(&run).is_empty() {
-            assert!(
-                t0.elapsed() < Duration::from_secs(15),
-                "{exec}{signal}: still running after the CLI: {:?}",
-                pids_with(&run)
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        assert!(
+            wait_exited(&pids_with(&run), Duration::from_secs(15)),
+            "{exec}{signal}: still running after the CLI: {:?}",
+            pids_with(&run)
+        );
     }
 }
 

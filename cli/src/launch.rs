@@ -20,7 +20,7 @@ use railcosim_scenario::CarRange;
 use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStderr, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -247,11 +247,7 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
     // The master first: the others connect to the port it got.
     let (_, mut master) = node("track-bridge-node", master_args);
     let master_error = Arc::new(Mutex::new(None));
-    let interrupted = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, interrupted.clone())
-            .map_err(|e| CliError::Failed(anyhow!("installing a signal handler: {e}")))?;
-    }
+    let interrupted = railcosim_args::stop_flag()?;
     let mut master = own_group(&mut master)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -339,14 +335,13 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
                     Role::Vehicle,
                     &vehicle_endpoint,
                     &[
-                        [
+                        vec![
                             "--scenario".into(),
                             sc.clone(),
                             "--cars".into(),
                             r.to_string(),
-                        ]
-                        .as_slice(),
-                        a.scenario.limit_flags().as_slice(),
+                        ],
+                        a.scenario.limit_flags(),
                     ]
                     .concat(),
                 ),
@@ -447,8 +442,9 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
     };
     // The master's own error names the node that failed and why.
     let blame = |master: &Node, first: String| -> String {
+        let master_failed = master.status.is_some_and(|s| !s.success());
         match (
-            nodes_failed(master),
+            master_failed,
             master_error.lock().ok().and_then(|e| e.clone()),
         ) {
             (true, Some(e)) => format!("track-bridge-node: {e}"),
@@ -532,10 +528,6 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
             Ok(())
         }
     }
-}
-
-fn nodes_failed(n: &Node) -> bool {
-    n.status.is_some_and(|s| !s.success())
 }
 
 /// The train's cars in `n` contiguous ranges, as even as possible.

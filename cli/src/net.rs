@@ -4,10 +4,9 @@
 use crate::CliError;
 use anyhow::anyhow;
 use clap::Args;
+use signal_hook::consts::{SIGINT, SIGTERM};
+use signal_hook::iterator::Signals;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::time::Duration;
 
 #[derive(Args)]
 pub struct CertsArgs {
@@ -59,20 +58,14 @@ pub fn router(a: RouterArgs) -> Result<(), CliError> {
             railcosim_bus::Role::Router,
         )
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone())
-            .map_err(|e| CliError::Failed(anyhow!("installing a signal handler: {e}")))?;
-    }
+    // Blocks on the signals themselves: nothing to poll.
+    let mut signals = Signals::new([SIGINT, SIGTERM])
+        .map_err(|e| CliError::Failed(anyhow!("installing a signal handler: {e}")))?;
     let _router = railcosim_bus::open_router(&o).map_err(|e| CliError::BadInput(e.into()))?;
-    let listen = railcosim_bus::endpoints(&o.listen, o.tls.is_some())
-        .map_err(|e| CliError::BadInput(e.into()))?;
-    for e in railcosim_bus::resolve_listening(&listen).map_err(|e| CliError::Failed(e.into()))? {
+    for e in railcosim_bus::listening(&o).map_err(|e| CliError::Failed(e.into()))? {
         eprintln!("router: listening on {e}");
     }
-    while !stop.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    signals.forever().next();
     eprintln!("router: stopped");
     Ok(())
 }

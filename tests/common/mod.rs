@@ -74,6 +74,33 @@ pub fn pids_with(needle: &str) -> Vec<u32> {
     out
 }
 
+/// Wait until every process in `pids` has exited (not only our children:
+/// a pidfd becomes readable when its process ends); false if one is still
+/// there at `timeout`.
+pub fn wait_exited(pids: &[u32], timeout: std::time::Duration) -> bool {
+    let t0 = std::time::Instant::now();
+    for &pid in pids {
+        // SAFETY: pidfd_open(2) takes a pid and flags and returns a new fd.
+        let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) };
+        if fd < 0 {
+            continue; // already gone (ESRCH)
+        }
+        let mut p = libc::pollfd {
+            fd: fd as libc::c_int,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let left = timeout.saturating_sub(t0.elapsed()).as_millis() as libc::c_int;
+        // SAFETY: one pollfd we own; the fd is closed right after.
+        let ready = unsafe { libc::poll(&mut p, 1, left) };
+        unsafe { libc::close(fd as libc::c_int) };
+        if ready <= 0 {
+            return false;
+        }
+    }
+    true
+}
+
 /// A child process whose stderr is read line by line as it comes, so a test
 /// can wait for an event it reports (the port it listens on, a step
 /// reached) instead of for time. Killed when dropped.

@@ -259,23 +259,12 @@ impl BusArgs {
     pub fn open(&self, node: &str) -> Result<railcosim_bus::ZenohTransport, CliError> {
         let o = self.options(node)?;
         let bus = railcosim_bus::open(&o).map_err(|e| CliError::BadInput(e.into()))?;
-        self.report_listening(node, &o)?;
-        Ok(bus)
-    }
-
-    /// With a port-0 listener, print the endpoint it got on stderr.
-    pub fn report_listening(
-        &self,
-        node: &str,
-        o: &railcosim_bus::BusOptions,
-    ) -> Result<(), CliError> {
         if o.listen.iter().any(|e| e.ends_with(":0")) {
-            let listen = railcosim_bus::endpoints(&o.listen, o.tls.is_some()).map_err(failed)?;
-            for e in railcosim_bus::resolve_listening(&listen).map_err(failed)? {
+            for e in railcosim_bus::listening(&o).map_err(failed)? {
                 eprintln!("{node}: listening on {e}");
             }
         }
-        Ok(())
+        Ok(bus)
     }
 
     /// The bus options of node binary `node` (its role under --tls).
@@ -314,6 +303,17 @@ pub fn init_logging() {
 /// A run or check failed (exit 1).
 pub fn failed(e: impl Into<anyhow::Error>) -> CliError {
     CliError::Failed(e.into())
+}
+
+/// A flag that SIGINT or SIGTERM sets: the process then ends its work at
+/// the next point it can and reports it (instead of dying mid-step).
+pub fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>, CliError> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone())
+            .map_err(|e| failed(anyhow::anyhow!("installing a signal handler: {e}")))?;
+    }
+    Ok(stop)
 }
 
 /// A node's result, its error explained where the bus's lease may be the

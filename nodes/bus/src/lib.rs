@@ -198,6 +198,12 @@ pub fn endpoints(given: &[String], tls: bool) -> Result<Vec<String>, BusError> {
         .collect()
 }
 
+/// The endpoints a session opened with `o` listens on, as bound (a port 0
+/// resolved to the port it got; `tcp/` as `tls/` under TLS).
+pub fn listening(o: &BusOptions) -> Result<Vec<String>, BusError> {
+    resolve_listening(&endpoints(&o.listen, o.tls.is_some())?)
+}
+
 /// A node's Zenoh session as the protocol's transport.
 pub struct ZenohTransport {
     session: Session,

@@ -55,8 +55,7 @@ impl Scenario {
     pub fn estimate(&self) -> Estimate {
         let r = &self.run;
         let span = self.axle_span_m();
-        let dist = r.approach_m + self.bridge.length_m + span + r.settling_m;
-        let steps = (dist / r.speed_ms() / r.dt_s).ceil();
+        let steps = self.run_steps_f64();
         // The rail's extent, as `rail_extent_m` computes it, in f64.
         let x0 = -r.approach_m - span - r.rail_margin_m;
         let x1 = -r.approach_m + steps * r.dt_s * r.speed_ms() + r.rail_margin_m;

@@ -139,9 +139,15 @@ impl Scenario {
     /// Steps of the crossing: from the start until the last wheelset is
     /// `settling_m` past the bridge exit.
     pub fn run_steps(&self) -> u64 {
+        self.run_steps_f64() as u64
+    }
+
+    /// [`Scenario::run_steps`] before it is an integer (no saturation: the
+    /// budget check compares it with its limit).
+    pub fn run_steps_f64(&self) -> f64 {
         let dist =
             self.run.approach_m + self.bridge.length_m + self.axle_span_m() + self.run.settling_m;
-        (dist / self.run.speed_ms() / self.run.dt_s).ceil() as u64
+        (dist / self.run.speed_ms() / self.run.dt_s).ceil()
     }
 
     /// Rail extent (m): from behind the last wheelset at start to ahead of the

@@ -18,8 +18,7 @@ use railcosim_protocol::{
 };
 use std::cell::RefCell;
 use std::rc::Rc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 /// Steps per message to the monitor and the logger at least (20 ms of
@@ -128,11 +127,7 @@ fn run(a: Args) -> Result<(), CliError> {
     let run_id = a.bus.run_id.clone();
     // SIGINT/SIGTERM end the run at the next window's end, reported as
     // far as it went (`railcosim run` forwards them here).
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone())
-            .map_err(|e| failed(anyhow!("installing a signal handler: {e}")))?;
-    }
+    let stop = railcosim_args::stop_flag()?;
     let bus = a.bus.open("track-bridge-node")?;
     let hellos = bus
         .subscribe(&keys::vehicle_hello_all(&run_id))
