@@ -11,7 +11,9 @@
 #![allow(clippy::needless_range_loop)]
 
 mod master;
-pub use master::{CouplingError, CouplingSettings, Master, RelaxationKind, StepReport};
+pub use master::{
+    CouplingError, CouplingSettings, CouplingState, Master, RelaxationKind, StepReport,
+};
 
 /// State of one wheelset's contact point at the end of a step, as the vehicle
 /// predicts it.

@@ -86,6 +86,17 @@ pub struct StepReport {
     pub track: TrackReport,
 }
 
+/// The coupling master's state between two checkpointed segments.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CouplingState {
+    /// Steps committed.
+    pub step: u64,
+    /// Contact forces of the last committed step (N), every wheelset.
+    pub forces_n: Vec<f64>,
+    /// Of the step before it, for the predictor.
+    pub previous_forces_n: Option<Vec<f64>>,
+}
+
 /// A window committed in the track, waiting for the vehicles' accelerations.
 struct Committed {
     first: u64,
@@ -702,6 +713,87 @@ impl<T: TrackParticipant> Master<T> {
     /// (a user's SIGTERM): every window reported is committed. Returns the
     /// steps committed.
     pub fn run_until(
+        &mut self,
+        total_steps: u64,
+        on_window: &mut dyn FnMut(&[StepReport]),
+        stop: &dyn Fn() -> bool,
+    ) -> Result<u64, CouplingError> {
+        self.run_checkpointed(total_steps, 0, on_window, &mut |_| {}, stop)
+    }
+
+    /// Steps between checkpoints for `every` (0: none): rounded up to whole
+    /// windows, so that a checkpoint falls where a window ends.
+    pub fn checkpoint_span(&self, every: u64) -> u64 {
+        let k = self.settings.window_steps.max(1) as u64;
+        every.div_ceil(k) * k
+    }
+
+    /// As [`Master::run_until`] up to `total_steps` committed steps in all
+    /// (a restored master goes on from its step), in segments of
+    /// [`Master::checkpoint_span`]`(every)` steps: between two segments
+    /// nothing is in flight — the vehicles have committed what the track has
+    /// and no advance is out — so [`Master::state`], the track's and the
+    /// vehicles' states are the whole run's state, and `on_checkpoint` sees
+    /// it. The lookahead starts again after each checkpoint: a resumed run
+    /// and an uninterrupted one take the same path, hence the same bits.
+    pub fn run_checkpointed(
+        &mut self,
+        total_steps: u64,
+        every: u64,
+        on_window: &mut dyn FnMut(&[StepReport]),
+        on_checkpoint: &mut dyn FnMut(&Self),
+        stop: &dyn Fn() -> bool,
+    ) -> Result<u64, CouplingError> {
+        let span = match self.checkpoint_span(every) {
+            0 => total_steps,
+            n => n,
+        };
+        while self.step < total_steps && !stop() {
+            // Segments are counted from step 0, not from a restored step.
+            let end = ((self.step / span + 1) * span).min(total_steps);
+            self.run_segment(end - self.step, on_window, stop)?;
+            if self.step < total_steps && self.step == end {
+                on_checkpoint(self);
+            }
+        }
+        Ok(self.step)
+    }
+
+    /// The coupling's own state at a checkpoint (see [`Master::run_checkpointed`]).
+    pub fn state(&self) -> CouplingState {
+        CouplingState {
+            step: self.step,
+            forces_n: self.forces.clone(),
+            previous_forces_n: self.previous.clone(),
+        }
+    }
+
+    /// Continue from a checkpoint's state; the track and the vehicles must
+    /// be brought to the same step by their owners.
+    pub fn restore(&mut self, st: CouplingState) -> Result<(), CouplingError> {
+        let n = self.forces.len();
+        let bad = |got: usize| CouplingError::Shape {
+            step: st.step,
+            what: "the checkpoint's forces".into(),
+            got,
+            expected: n,
+        };
+        if st.forces_n.len() != n {
+            return Err(bad(st.forces_n.len()));
+        }
+        if let Some(p) = st.previous_forces_n.as_ref().filter(|p| p.len() != n) {
+            return Err(bad(p.len()));
+        }
+        self.step = st.step;
+        self.forces = st.forces_n;
+        self.previous = st.previous_forces_n;
+        self.in_flight = None;
+        self.answers.iter_mut().for_each(|a| *a = None);
+        Ok(())
+    }
+
+    /// One segment of `total_steps` from a state with nothing in flight.
+    fn run_segment(
         &mut self,
         total_steps: u64,
         on_window: &mut dyn FnMut(&[StepReport]),

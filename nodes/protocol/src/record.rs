@@ -58,6 +58,26 @@ impl Recorded {
         Ok(r)
     }
 
+    /// Wrap a vehicle brought to `committed_step` by a resume: its
+    /// handshake and the windows before are in the log already.
+    pub fn resumed(
+        inner: Box<dyn VehicleParticipant>,
+        vid: &str,
+        sink: SharedSink,
+        committed_step: u64,
+    ) -> Self {
+        Recorded {
+            vid: vid.to_string(),
+            sink,
+            inner,
+            committed_step,
+            iteration: 0,
+            pending: None,
+            committing: None,
+            answered: 0,
+        }
+    }
+
     fn write(&self, dir: &str, kind: &str, data: Vec<u8>) -> Result<(), ParticipantError> {
         self.sink
             .borrow_mut()

@@ -4,7 +4,9 @@
 //! behind a bus; this crate knows nothing about transport.
 
 mod reply;
+pub mod resume;
 pub use reply::scenario_reply;
+pub use resume::{fast_forward, Restore, WindowInput};
 
 use railcosim_comfort::{CarIndicators, Indicators, Monitor};
 use railcosim_coupling::{
@@ -23,6 +25,8 @@ pub enum RunError {
     Track(TrackError),
     #[error("coupling: {0}")]
     Coupling(CouplingError),
+    #[error("resume: {0}")]
+    Resume(String),
 }
 
 /// Per car: the three points' indicators.
@@ -171,6 +175,66 @@ impl Accumulator {
                 h.residuals.push(r.residual);
             }
         }
+    }
+
+    /// The running totals, for a checkpoint.
+    pub fn totals(&self) -> railcosim_msgs::master_to_logger::RunTotals {
+        railcosim_msgs::master_to_logger::RunTotals {
+            steps: self.steps,
+            iterations_sum: self.iterations_sum,
+            iterations_max: self.iterations_max as u64,
+            exchanges: self.exchanges,
+            residual_max: self.residual_max,
+            unconverged: self.unconverged,
+            deflection_max_m: self.defl_max,
+            acceleration_max_ms2: self.acc_max,
+            out_of_contact_steps: self.out_steps,
+        }
+    }
+
+    /// Back to a checkpoint: its totals, and the comfort samples and the
+    /// histories of the recorded steps before it (all a step report puts in
+    /// them is in the step message).
+    pub fn restore(
+        &mut self,
+        t: &railcosim_msgs::master_to_logger::RunTotals,
+        steps: &[railcosim_msgs::to_monitor::Step],
+    ) -> Result<(), String> {
+        let cars = self.monitor.car_count();
+        for st in steps {
+            if st.cars.len() != cars {
+                return Err(format!(
+                    "step {} has {} cars, the train {cars}",
+                    st.header.step,
+                    st.cars.len()
+                ));
+            }
+            let acc: Vec<(f64, f64, f64)> = st.cars.iter().map(|c| c.triple()).collect();
+            self.monitor.push(&acc);
+            if let Some(h) = &mut self.history {
+                if st.header.step.is_multiple_of(self.history_every as u64) {
+                    h.t_s.push(st.header.step as f64 * self.dt_s);
+                    h.midspan_deflection_m.push(st.midspan_deflection_m);
+                    h.midspan_acc_ms2.push(st.midspan_acc_ms2);
+                    h.cars.push(acc);
+                    h.contact_forces_n.push(st.contact_forces_n.clone());
+                    h.front_x_m.push(st.front_x_m);
+                    h.front_irregularity_m.push(st.front_irregularity_m);
+                    h.iterations.push(st.header.iteration as usize);
+                    h.residuals.push(st.coupling_residual);
+                }
+            }
+        }
+        self.steps = t.steps;
+        self.iterations_sum = t.iterations_sum;
+        self.iterations_max = t.iterations_max as usize;
+        self.exchanges = t.exchanges;
+        self.residual_max = t.residual_max;
+        self.unconverged = t.unconverged;
+        self.defl_max = t.deflection_max_m;
+        self.acc_max = t.acceleration_max_ms2;
+        self.out_steps = t.out_of_contact_steps;
+        Ok(())
     }
 
     pub fn summary(
@@ -337,32 +401,92 @@ pub fn drive_until(
     clock: &dyn Fn() -> f64,
     stop: &dyn Fn() -> bool,
 ) -> Result<Outcome, RunError> {
-    let t0 = clock();
+    drive_with(
+        s,
+        vehicles,
+        Drive {
+            keep_history,
+            on_step,
+            on_checkpoint: &mut |_| {},
+            clock,
+            stop,
+            restore: None,
+        },
+    )
+}
+
+/// How [`drive_with`] drives a run.
+pub struct Drive<'a> {
+    pub keep_history: bool,
+    /// Every committed step, with the run's total.
+    pub on_step: &'a mut dyn FnMut(&StepReport, u64),
+    /// The state at every `run.checkpoint_every` steps (see [`resume`]).
+    pub on_checkpoint: &'a mut dyn FnMut(&railcosim_msgs::master_to_logger::Checkpoint),
+    /// Wall time (s), for the summary's wall-clock fields only.
+    pub clock: &'a dyn Fn() -> f64,
+    /// End at the next window's end (a user's signal).
+    pub stop: &'a dyn Fn() -> bool,
+    /// Start from this checkpoint; the vehicles must be at its step
+    /// ([`fast_forward`]). `on_step` sees the steps after it only.
+    pub restore: Option<&'a Restore>,
+}
+
+/// The one loop of every run: in-process, distributed master, resumed.
+pub fn drive_with(
+    s: &Scenario,
+    vehicles: Vec<Box<dyn VehicleParticipant>>,
+    d: Drive,
+) -> Result<Outcome, RunError> {
+    let t0 = (d.clock)();
     // A train split over several participants of one model is still that
     // model: consecutive equal names are one.
     let mut names: Vec<String> = vehicles.iter().map(|v| v.name()).collect();
     names.dedup();
     let vname = names.join(" + ");
-    let track = build_track(s, &vehicles)?;
     let initial: Vec<f64> = vehicles
         .iter()
         .flat_map(|v| v.static_contact_forces())
         .collect();
+    // The track starts where the train did at step 0 (a resumed run's
+    // vehicles are at the checkpoint already).
+    let track = match d.restore {
+        Some(r) if r.initial_wheels.len() != initial.len() => {
+            return Err(RunError::Resume(format!(
+                "the log's hellos have {} wheelsets, this run's vehicles {}",
+                r.initial_wheels.len(),
+                initial.len()
+            )))
+        }
+        Some(r) => TrackBridge::new(s, &r.initial_wheels, &initial)?,
+        None => build_track(s, &vehicles)?,
+    };
     let cars = vehicles.iter().map(|v| v.car_count()).sum();
     let mut master = Master::new(track, vehicles, coupling_settings(s), initial)?;
-    let mut acc = Accumulator::new(s, cars, keep_history);
+    let mut acc = Accumulator::new(s, cars, d.keep_history);
+    if let Some(r) = d.restore {
+        resume::restore(s, &mut master, &mut acc, r)?;
+    }
     let total = s.run_steps();
-    master.run_until(
+    // The checkpoint needs the totals at the segment's end: the master
+    // reports a window before it reaches its checkpoint.
+    let acc = std::cell::RefCell::new(acc);
+    let on_step = d.on_step;
+    let on_checkpoint = d.on_checkpoint;
+    master.run_checkpointed(
         total,
+        s.run.checkpoint_every as u64,
         &mut |window| {
+            let mut a = acc.borrow_mut();
             for r in window {
-                acc.push(r);
+                a.push(r);
                 on_step(r, total);
             }
         },
-        stop,
+        &mut |m| on_checkpoint(&resume::checkpoint_of(s, m, &acc.borrow())),
+        d.stop,
     )?;
-    let wall = clock() - t0;
+    let acc = acc.into_inner();
+    let wall = (d.clock)() - t0;
     let summary = acc.summary(s, &vname, master.track.contact_loss_events, wall);
     Ok(Outcome {
         summary,

@@ -327,6 +327,18 @@ pub struct RunSettings {
     /// solves the whole modelled rail every step.
     #[serde(default = "default_true")]
     pub moving_window: bool,
+    /// Steps between checkpoints (rounded up to whole coupling windows; 0:
+    /// none): the run's state is logged there and `railcosim resume`
+    /// restarts from the latest (docs/logs.md). At the default step, 500
+    /// steps (0.2 s) bound the work a resume repeats to about 5% of the
+    /// default crossing. It sets where the coupling's lookahead restarts,
+    /// so it is part of the scenario.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: usize,
+}
+
+fn default_checkpoint_every() -> usize {
+    500
 }
 
 fn default_true() -> bool {

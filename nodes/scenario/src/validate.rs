@@ -429,6 +429,12 @@ pub(crate) fn check(s: &Scenario) -> Vec<ValidationIssue> {
     // A window's messages carry K × wheelsets values and its response K
     // matrices per car: 1000 bounds both.
     c.count("coupling.window_steps", k.window_steps, 1, 1000);
+    c.count(
+        "run.checkpoint_every",
+        s.run.checkpoint_every,
+        0,
+        100_000_000,
+    );
     c.range("coupling.tolerance", k.tolerance, 0.0, 1.0, true, "");
     c.range(
         "coupling.relaxation_factor",

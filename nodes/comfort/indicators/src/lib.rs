@@ -197,6 +197,10 @@ impl Monitor {
         self.cars.first().map(|c| c[0].len()).unwrap_or(0)
     }
 
+    pub fn car_count(&self) -> usize {
+        self.cars.len()
+    }
+
     /// Largest |a| over all cars and points so far (m/s²).
     pub fn running_max_acc(&self) -> f64 {
         self.cars

@@ -16,7 +16,7 @@ pub mod irregularity;
 pub mod rail;
 mod system;
 
-pub use system::{irregularity_profile, Location, TrackBridge, TrackState};
+pub use system::{irregularity_profile, Location, TrackBridge, TrackSnapshot, TrackState};
 
 use railcosim_coupling::{ParticipantError, TrackParticipant, TrackReport, WheelState};
 use railcosim_scenario::{BridgeSupport, Scenario};
@@ -41,6 +41,8 @@ pub enum TrackError {
     Solver(railcosim_dynamics::DynamicsError),
     #[error("commit without a preceding solve")]
     NothingToCommit,
+    #[error("restoring a checkpoint: {0}")]
+    Snapshot(String),
 }
 
 impl TrackParticipant for TrackBridge {

@@ -224,3 +224,62 @@ impl TrackBridge {
         Ok(loc.value(t, b))
     }
 }
+
+/// The track-bridge's state between two coupling windows: with the model
+/// built again from the same scenario, [`TrackBridge::restore`] of it goes
+/// on with the same bits (a checkpoint).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackSnapshot {
+    pub committed: TrackState,
+    pub in_contact: Vec<bool>,
+    pub contact_loss_events: u64,
+    pub newton_iterations_max: usize,
+    pub solves: u64,
+    pub newton_iterations_total: u64,
+}
+
+impl TrackBridge {
+    /// The committed state and the counters (nothing else changes over a run).
+    pub fn snapshot(&self) -> TrackSnapshot {
+        TrackSnapshot {
+            committed: self.committed.clone(),
+            in_contact: self.in_contact.clone(),
+            contact_loss_events: self.contact_loss_events,
+            newton_iterations_max: self.newton_iterations_max,
+            solves: self.solves,
+            newton_iterations_total: self.newton_iterations_total,
+        }
+    }
+
+    /// Continue from `s`, taken of a model of the same scenario. The cached
+    /// iteration matrix is dropped: it is rebuilt from the committed state
+    /// at the next solve, as after any step.
+    pub fn restore(&mut self, s: TrackSnapshot) -> Result<(), TrackError> {
+        let dofs = self.n + self.m;
+        let wheels = self.y0.len();
+        let st = &s.committed;
+        let counts = [
+            ("u", st.u.len(), dofs),
+            ("v", st.v.len(), dofs),
+            ("a", st.a.len(), dofs),
+            ("wheels", st.wheels.len(), wheels),
+            ("forces", st.forces.len(), wheels),
+            ("in_contact", s.in_contact.len(), wheels),
+        ];
+        if let Some((what, got, expected)) = counts.iter().find(|(_, g, e)| g != e) {
+            return Err(TrackError::Snapshot(format!(
+                "{what} has {got} values, this model has {expected}: a checkpoint of another scenario"
+            )));
+        }
+        self.committed = s.committed;
+        self.in_contact = s.in_contact;
+        self.contact_loss_events = s.contact_loss_events;
+        self.newton_iterations_max = s.newton_iterations_max;
+        self.solves = s.solves;
+        self.newton_iterations_total = s.newton_iterations_total;
+        self.pending = None;
+        self.marked = None;
+        self.cache = None;
+        Ok(())
+    }
+}
