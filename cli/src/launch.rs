@@ -151,9 +151,10 @@ fn private_config(dir: &Path, name: &str, v: &serde_json::Value) -> anyhow::Resu
 
 /// `railcosim run` without `--in-process`.
 pub fn distributed(a: RunArgs) -> Result<(), CliError> {
-    let s = a.scenario.load()?;
+    let s = a.load_scenario()?;
     let run_id = a.run_id();
     let log = a.log_path(&run_id);
+    a.check_out(log.as_deref())?;
     if !railcosim_msgs::keys::valid_run_id(&run_id) {
         return Err(CliError::BadInput(anyhow!(
             "bad --run-id `{run_id}`: use letters, digits, '-' and '_'"
@@ -204,6 +205,9 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
     ];
     if let Some(c) = &a.csv {
         master_args.extend(["--csv".to_string(), c.clone()]);
+    }
+    if let Some(l) = &a.resume {
+        master_args.extend(["--resume".to_string(), l.display().to_string()]);
     }
     master_args.extend(a.scenario.limit_flags());
     let report = if a.report_every > 0 {

@@ -53,7 +53,24 @@ pub fn inspect(a: InspectArgs) -> Result<(), CliError> {
             outln!("  {k}: {v}");
         }
     }
+    if let Some(r) = &i.resumed_from {
+        let get = |k: &str| r.get(k).cloned().unwrap_or_default();
+        outln!(
+            "  resumed: continues {} (run {}) from its checkpoint at step {}; steps 1-{} are that run's records",
+            get("log"),
+            get("run_id"),
+            get("step"),
+            get("step")
+        );
+    }
     let plural = |n: u64, one: &str| format!("{n} {one}{}", if n == 1 { "" } else { "s" });
+    let (n, last, bytes) = i.checkpoints;
+    if n > 0 {
+        outln!(
+            "  checkpoints: {}, the latest at step {last} ({bytes} bytes in all): railcosim resume restarts there",
+            n
+        );
+    }
     outln!(
         "  time span {:.4} s – {:.4} s, {}, {}",
         i.time_span_s[0],

@@ -51,6 +51,10 @@ struct Cli {
 enum Command {
     /// Run a crossing and print the ride-comfort summary.
     Run(run::RunArgs),
+    /// Continue the run of a log from its latest checkpoint (a lost node, a
+    /// killed run): the same bits as if nothing had happened, in a new log
+    /// that holds the whole run.
+    Resume(run::ResumeArgs),
     /// Natural frequencies and mode descriptions of the vehicle and the bridge.
     Modes {
         #[command(flatten)]
@@ -106,6 +110,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(a) if a.in_process => run::in_process(a),
         Command::Run(a) => launch::distributed(a),
+        Command::Resume(a) if a.run.in_process => run::in_process(a.into_run()),
+        Command::Resume(a) => launch::distributed(a.into_run()),
         Command::Modes { scenario, json } => physics::modes(&scenario, json),
         Command::Rubber { scenario, out } => physics::rubber(&scenario, &out),
         Command::ValidateScenario { file, set } => physics::validate(&file, &set),

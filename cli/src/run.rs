@@ -54,6 +54,9 @@ pub struct RunArgs {
     /// proxy in this process: a remote vehicle on loopback (`bench --latency`).
     #[arg(long, value_name = "MS", conflicts_with = "in_process")]
     pub link_delay_ms: Option<f64>,
+    /// Continue the run of this log (`railcosim resume LOG`).
+    #[arg(skip)]
+    pub resume: Option<std::path::PathBuf>,
     /// Write the run's MCAP log here (default: logs/<run-id>.mcap).
     #[arg(long)]
     pub out: Option<String>,
@@ -69,7 +72,60 @@ pub struct RunArgs {
     pub report_every: u64,
 }
 
+/// `railcosim resume LOG`: the run of LOG continued from its latest
+/// checkpoint, with the flags of `run` (not its scenario: the log's).
+#[derive(Args)]
+pub struct ResumeArgs {
+    /// The log of the run to continue (complete, truncated, or recovered).
+    pub log: std::path::PathBuf,
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+impl ResumeArgs {
+    pub fn into_run(self) -> RunArgs {
+        RunArgs {
+            resume: Some(self.log),
+            ..self.run
+        }
+    }
+}
+
 impl RunArgs {
+    /// The run's scenario: the flags', or a resumed log's.
+    pub fn load_scenario(&self) -> Result<railcosim_scenario::Scenario, CliError> {
+        let Some(log) = &self.resume else {
+            return self.scenario.load();
+        };
+        if self.scenario.scenario.is_some() || !self.scenario.overrides().is_empty() {
+            return Err(CliError::BadInput(anyhow::anyhow!(
+                "resume runs the log's scenario: give no --scenario, --set or scenario flag"
+            )));
+        }
+        let c = railcosim_log::read(log).map_err(|e| CliError::BadInput(e.into()))?;
+        let s = railcosim_log::scenario_of(&c)
+            .map_err(|e| CliError::BadInput(anyhow::anyhow!("{}: {e}", log.display())))?;
+        s.validate_within(&self.scenario.limits()?)
+            .map_err(|e| CliError::BadInput(anyhow::anyhow!("{}: {e}", log.display())))?;
+        Ok(s)
+    }
+
+    /// Refuse to write the resumed log over the one it reads.
+    pub fn check_out(&self, out: Option<&str>) -> Result<(), CliError> {
+        if let (Some(log), Some(out)) = (&self.resume, out) {
+            let same = match (std::fs::canonicalize(log), std::fs::canonicalize(out)) {
+                (Ok(a), Ok(b)) => a == b,
+                _ => false,
+            };
+            if same {
+                return Err(CliError::BadInput(anyhow::anyhow!(
+                    "--out {out} is the log being resumed: write the continuation elsewhere"
+                )));
+            }
+        }
+        Ok(())
+    }
+
     /// The run id: given, or run-<pid>.
     pub fn run_id(&self) -> String {
         self.run_id
@@ -89,54 +145,108 @@ impl RunArgs {
 
 /// The in-process run: the same coupling, the same log, the same bits.
 pub fn in_process(a: RunArgs) -> Result<(), CliError> {
-    let s = a.scenario.load()?;
+    let s = a.load_scenario()?;
     let total = s.run_steps();
     let run_id = a.run_id();
+    a.check_out(a.log_path(&run_id).as_deref())?;
+    let point = match &a.resume {
+        Some(log) => {
+            let c = railcosim_log::read(log).map_err(|e| CliError::BadInput(e.into()))?;
+            let p = railcosim_log::resume_point(&c)
+                .map_err(|e| CliError::BadInput(anyhow::anyhow!("{}: {e}", log.display())))?;
+            let old_id = c
+                .metadata
+                .get(railcosim_log::META_RUN)
+                .and_then(|m| m.get("run_id"))
+                .cloned()
+                .unwrap_or_default();
+            Some((log.display().to_string(), old_id, p))
+        }
+        None => None,
+    };
+    let mut reply = railcosim_run::scenario_reply(&s, a.scenario.given());
+    if let Some((log, run_id, p)) = &point {
+        reply.resumed_from = Some(railcosim_msgs::master_to_nodes::ResumedFrom {
+            log: log.clone(),
+            run_id: run_id.clone(),
+            step: p.step(),
+        });
+    }
     // The same log as the distributed run's: the wire messages the vehicle
     // would exchange with the master, every step, the end.
     let log = match a.log_path(&run_id) {
         Some(p) => Some(Rc::new(RefCell::new(
-            RunLog::create(
-                Path::new(&p),
-                &run_id,
-                &railcosim_run::scenario_reply(&s, a.scenario.given()),
-            )
-            .map_err(railcosim_args::failed)?,
+            RunLog::create(Path::new(&p), &run_id, &reply).map_err(railcosim_args::failed)?,
         ))),
         None => None,
     };
     let mut vehicle = railcosim_vehicle::build(&s)
         .map_err(|e| CliError::BadInput(anyhow::anyhow!("vehicle: {e}")))?;
+    // The in-process vehicle of the whole train, named as the vehicle node names it.
+    let id = VehicleIdentity::new(keys::vehicle_id(1, s.train.cars), 1, s.digest());
+    let from = point.as_ref().map(|p| p.2.step()).unwrap_or(0);
+    if let Some((_, _, p)) = &point {
+        let Some((_, script)) = p.vehicles.get(&id.vid) else {
+            return Err(CliError::BadInput(anyhow::anyhow!(
+                "resume: the log's vehicles are {}; in this process the train is one vehicle, {}: resume it without --in-process",
+                p.vehicles.keys().cloned().collect::<Vec<_>>().join(", "),
+                id.vid
+            )));
+        };
+        railcosim_run::fast_forward(vehicle.as_mut(), script)
+            .map_err(|e| railcosim_args::failed(anyhow::anyhow!("{e}")))?;
+        if let Some(l) = &log {
+            for (topic, data) in &p.records {
+                l.borrow_mut()
+                    .push(topic, data.clone())
+                    .map_err(railcosim_args::failed)?;
+            }
+        }
+    }
     if let Some(l) = &log {
-        // The in-process vehicle of the whole train, named as the vehicle node names it.
-        let id = VehicleIdentity::new(keys::vehicle_id(1, s.train.cars), 1, s.digest());
         let sink: Rc<RefCell<dyn Sink>> = l.clone();
-        vehicle = Box::new(Recorded::new(vehicle, &id, sink).map_err(railcosim_args::failed)?);
+        vehicle = match &point {
+            Some(_) => Box::new(Recorded::resumed(vehicle, &id.vid, sink, from)),
+            None => Box::new(Recorded::new(vehicle, &id, sink).map_err(railcosim_args::failed)?),
+        };
     }
     let mut progress = Progress::new(total, a.quiet);
     let clock = wall_clock();
     let mut log_error = None;
     let dt = s.run.dt_s;
-    let result = railcosim_run::drive(
+    let log2 = log.clone();
+    let result = railcosim_run::drive_with(
         &s,
         vec![vehicle],
-        a.csv.is_some(),
-        &mut |r, _| {
-            if let (Some(l), None) = (&log, &log_error) {
-                if let Err(e) = l
-                    .borrow_mut()
-                    .push("to_monitor/step", encode(&step_message(r, dt)))
-                {
-                    log_error = Some(e);
+        railcosim_run::Drive {
+            keep_history: a.csv.is_some(),
+            on_checkpoint: &mut |c| {
+                if let Some(l) = &log2 {
+                    let _ = l
+                        .borrow_mut()
+                        .push(railcosim_run::resume::CHECKPOINT_TOPIC, encode(c));
                 }
-            }
-            if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
-                eprintln!("railcosim: step {} of {total}", r.step);
-            }
-            progress.update(r.step)
+            },
+            restore: point.as_ref().and_then(|p| p.2.restore.as_ref()),
+            stop: &|| false,
+            on_step: &mut |r, _| {
+                if let (Some(l), None) = (&log, &log_error) {
+                    if let Err(e) = l
+                        .borrow_mut()
+                        .push("to_monitor/step", encode(&step_message(r, dt)))
+                    {
+                        log_error = Some(e);
+                    }
+                }
+                if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
+                    eprintln!("railcosim: step {} of {total}", r.step);
+                }
+                progress.update(r.step)
+            },
+            clock: &clock,
         },
-        &clock,
     );
+    drop(log2);
     let end = match &result {
         Ok(o) => End {
             protocol: PROTOCOL_VERSION,

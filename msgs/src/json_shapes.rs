@@ -55,7 +55,7 @@ pub fn describe<T: Serialize>(name: &str, full: &T, empty: &T) -> String {
 mod tests {
     use super::describe;
     use crate::logger_to_master::LoggerDone;
-    use crate::master_to_nodes::{Derived, Given, ScenarioReply};
+    use crate::master_to_nodes::{Derived, Given, ResumedFrom, ScenarioReply};
     use crate::monitor_to_nodes::{CarComfort, MonitorRunning, MonitorSummary, PointComfort};
 
     /// The block of docs/protocol.md between its json-shapes markers.
@@ -97,6 +97,11 @@ mod tests {
                 axle_offsets_m: vec![0.0],
                 static_axle_load_n: 1.0,
             },
+            resumed_from: some.then(|| ResumedFrom {
+                log: "logs/run-1.mcap".into(),
+                run_id: "run-1".into(),
+                step: 500,
+            }),
         };
         let p = PointComfort {
             max_acc_ms2: 1.0,

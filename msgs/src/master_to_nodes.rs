@@ -17,6 +17,19 @@ pub struct ScenarioReply {
     pub resolved_toml: String,
     pub given: Given,
     pub derived: Derived,
+    /// A resumed run: the log it continues (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resumed_from: Option<ResumedFrom>,
+}
+
+/// The run a resumed run continues: its log, its run id, and the step of
+/// the checkpoint it restarted from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResumedFrom {
+    pub log: String,
+    pub run_id: String,
+    pub step: u64,
 }
 
 /// How the scenario was given to the master.

@@ -23,5 +23,6 @@ pub fn scenario_reply(s: &Scenario, given: Given) -> ScenarioReply {
             axle_offsets_m: s.axle_offsets_m(),
             static_axle_load_n: s.static_axle_load_n(),
         },
+        resumed_from: None,
     }
 }

@@ -36,6 +36,10 @@ pub struct Inspection {
     pub attachments: Vec<Attachment>,
     pub run: BTreeMap<String, String>,
     pub summary: Option<serde_json::Value>,
+    /// A resumed run's: the log it continues (`log`, `run_id`, `step`).
+    pub resumed_from: Option<BTreeMap<String, String>>,
+    /// Checkpoints: how many, the last one's step, bytes in all.
+    pub checkpoints: (u64, u64, u64),
 }
 
 pub fn inspect(c: &LogContents) -> Inspection {
@@ -102,5 +106,11 @@ pub fn inspect(c: &LogContents) -> Inspection {
             .collect(),
         run,
         summary,
+        resumed_from: c.metadata.get(crate::META_RESUME).cloned(),
+        checkpoints: c
+            .topic(railcosim_run::resume::CHECKPOINT_TOPIC)
+            .fold((0, 0, 0), |(n, _, b), m| {
+                (n + 1, m.step, b + m.data.len() as u64)
+            }),
     }
 }

@@ -40,6 +40,8 @@ pub const META_RUN: &str = "railcosim.run";
 pub const META_SCENARIO: &str = "railcosim.scenario";
 pub const META_LOGGER: &str = "railcosim.logger";
 pub const META_SUMMARY: &str = "railcosim.summary";
+/// A resumed run's log: which log and step it continues.
+pub const META_RESUME: &str = "railcosim.resume";
 
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
@@ -78,6 +80,7 @@ pub fn message_type(topic: &str) -> &'static str {
         "committed" => "Committed",
         "step" => "Step",
         "end" => "End",
+        "track-bridge" if topic.starts_with("checkpoint/") => "Checkpoint",
         _ => "Unknown",
     }
 }
@@ -96,6 +99,7 @@ fn layout(ty: &str) -> String {
         "Committed" => Committed::LAYOUT,
         "Step" => Step::LAYOUT,
         "End" => End::LAYOUT,
+        "Checkpoint" => railcosim_msgs::master_to_logger::Checkpoint::LAYOUT,
         _ => "opaque bytes",
     };
     format!(
@@ -439,6 +443,18 @@ pub fn recover(c: &LogContents, out: &Path) -> Result<Option<u64>, LogError> {
     .into();
     rewrite(c, out, logger)?;
     Ok(Some(last))
+}
+
+/// Where the run of log `c` can restart (`railcosim resume`): its latest
+/// complete checkpoint, read from the sound part of the file.
+pub fn resume_point(c: &LogContents) -> Result<railcosim_run::resume::ResumePoint, LogError> {
+    railcosim_run::resume::resume_point(
+        c.messages
+            .iter()
+            .filter(|m| !m.topic.starts_with("plot/"))
+            .map(|m| (m.topic.as_str(), m.data.as_slice())),
+    )
+    .map_err(|e| LogError::Content(format!("resuming: {e}")))
 }
 
 /// The scenario a log was written for (its metadata's resolved TOML).

@@ -82,6 +82,16 @@ impl RunLog {
                 ),
             ]),
         )?;
+        if let Some(r) = &reply.resumed_from {
+            w.metadata(
+                crate::META_RESUME,
+                m(&[
+                    ("log", r.log.clone()),
+                    ("run_id", r.run_id.clone()),
+                    ("step", r.step.to_string()),
+                ]),
+            )?;
+        }
         w.attach(
             "scenario.resolved.toml",
             "application/toml",
@@ -131,6 +141,7 @@ impl RunLog {
         };
         let mut step_msg: Option<Step> = None;
         let mut end: Option<End> = None;
+        let mut checkpoint_step = None;
         match ty {
             "Hello" => {
                 decode::<Hello>(&data).map_err(malformed)?;
@@ -152,6 +163,11 @@ impl RunLog {
             }
             "Step" => step_msg = Some(decode(&data).map_err(malformed)?),
             "End" => end = Some(decode(&data).map_err(malformed)?),
+            "Checkpoint" => {
+                let c: railcosim_msgs::master_to_logger::Checkpoint =
+                    decode(&data).map_err(malformed)?;
+                checkpoint_step = Some(c.step);
+            }
             _ => {}
         }
         if matches!(ty, "Hello" | "Welcome") {
@@ -162,6 +178,7 @@ impl RunLog {
         }
         let step = match (ty, &end) {
             (_, Some(e)) => e.steps,
+            ("Checkpoint", _) => checkpoint_step.unwrap_or(0),
             ("Advance" | "Wheels" | "Commit" | "Committed" | "Step", _) => {
                 peek_header(&data).map(|h| h.step).unwrap_or(0)
             }

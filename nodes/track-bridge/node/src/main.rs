@@ -58,7 +58,7 @@ impl Streams<'_> {
         }
     }
 
-    fn flush(&mut self) -> Result<(), railcosim_protocol::TransportError> {
+    fn flush_steps(&mut self) -> Result<(), railcosim_protocol::TransportError> {
         if !self.steps.is_empty() {
             let batch = Steps {
                 protocol: PROTOCOL_VERSION,
@@ -66,6 +66,11 @@ impl Streams<'_> {
             };
             self.step_pub.put(encode(&batch))?;
         }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), railcosim_protocol::TransportError> {
+        self.flush_steps()?;
         if let Some((j, out)) = &self.journal {
             let records = std::mem::take(&mut j.borrow_mut().records);
             if !records.is_empty() {
@@ -111,6 +116,37 @@ struct Args {
     /// Print "track-bridge-node: step N of M" on stderr every N committed steps (0: never).
     #[arg(long, default_value_t = 0)]
     report_every: u64,
+    /// Continue the run of this log from its latest checkpoint (the
+    /// scenario must be the log's): every vehicle that says hello is brought
+    /// there by its recorded inputs, the monitor by the recorded steps, and
+    /// the new log starts with the old one's records.
+    #[arg(long, value_name = "LOG")]
+    resume: Option<std::path::PathBuf>,
+}
+
+/// Most bytes of records in one journal message while a resume hands the
+/// old log to the logger (a message may hold 16 MiB).
+const RESUME_JOURNAL_BYTES: usize = 4 << 20;
+/// Steps per message while a resume hands the old steps to the monitor.
+const RESUME_STEPS_BATCH: usize = 500;
+
+/// Read `log` for a resume of scenario `s`.
+fn resume_point(
+    log: &std::path::Path,
+    s: &railcosim_scenario::Scenario,
+) -> Result<railcosim_run::resume::ResumePoint, CliError> {
+    let what = log.display();
+    let c = railcosim_log::read(log).map_err(|e| CliError::BadInput(anyhow!("--resume: {e}")))?;
+    let logged = railcosim_log::scenario_of(&c)
+        .map_err(|e| CliError::BadInput(anyhow!("--resume {what}: {e}")))?;
+    if logged.digest() != s.digest() {
+        return Err(CliError::BadInput(anyhow!(
+            "--resume {what}: the log is of scenario {}, this node was given {}: give it the log's (railcosim resume does)",
+            logged.digest(),
+            s.digest()
+        )));
+    }
+    railcosim_log::resume_point(&c).map_err(|e| CliError::BadInput(anyhow!("--resume {what}: {e}")))
 }
 
 fn main() -> std::process::ExitCode {
@@ -122,6 +158,11 @@ fn main() -> std::process::ExitCode {
 
 fn run(a: Args) -> Result<(), CliError> {
     let s = a.scenario.load()?;
+    let point = match &a.resume {
+        Some(log) => Some(resume_point(log, &s)?),
+        None => None,
+    };
+    let from = point.as_ref().map(|p| p.step()).unwrap_or(0);
     let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
     let step_timeout = railcosim_args::seconds("step-timeout-s", a.step_timeout_s)?;
     let run_id = a.bus.run_id.clone();
@@ -132,7 +173,20 @@ fn run(a: Args) -> Result<(), CliError> {
     let hellos = bus
         .subscribe(&keys::vehicle_hello_all(&run_id))
         .map_err(failed)?;
-    let reply = railcosim_run::scenario_reply(&s, a.scenario.given());
+    let mut reply = railcosim_run::scenario_reply(&s, a.scenario.given());
+    if let (Some(log), Some(p)) = (&a.resume, &point) {
+        let c = railcosim_log::read(log).map_err(failed)?;
+        reply.resumed_from = Some(railcosim_msgs::master_to_nodes::ResumedFrom {
+            log: log.display().to_string(),
+            run_id: c
+                .metadata
+                .get(railcosim_log::META_RUN)
+                .and_then(|m| m.get("run_id"))
+                .cloned()
+                .unwrap_or_default(),
+            step: p.step(),
+        });
+    }
     let _scenario_q = railcosim_bus::serve_scenario(&bus, &run_id, &reply).map_err(failed)?;
     // A logger hears the master only (peers do not forward): the master
     // journals what it sent and accepted, in the order it used it, and sends
@@ -160,7 +214,7 @@ fn run(a: Args) -> Result<(), CliError> {
 
     let mut vehicle_nodes: Vec<String> = Vec::new();
     // The last committed step: what a failed run's End reports.
-    let mut reached = 0u64;
+    let mut reached = from;
     let result = (|| -> Result<railcosim_run::Outcome, CliError> {
         // The others first, so that a logger sees the handshake too.
         for node in &a.wait_for {
@@ -182,7 +236,7 @@ fn run(a: Args) -> Result<(), CliError> {
             .map(|v| keys::vehicle_node(v.id()))
             .collect();
         let mut participants: Vec<Box<dyn VehicleParticipant>> = Vec::new();
-        for v in vehicles {
+        for mut v in vehicles {
             let id = VehicleIdentity {
                 protocol: v.hello().protocol,
                 ..VehicleIdentity::new(
@@ -191,14 +245,57 @@ fn run(a: Args) -> Result<(), CliError> {
                     v.hello().scenario_digest.clone(),
                 )
             };
+            if let Some(p) = &point {
+                // The same participant as before, brought to the checkpoint.
+                let vid = v.id().to_string();
+                let Some((hello, script)) = p.vehicles.get(&vid) else {
+                    return Err(failed(anyhow!(
+                        "resume: vehicle {vid} is not in the log (it has {}): a resumed run needs the same vehicles",
+                        p.vehicles.keys().cloned().collect::<Vec<_>>().join(", ")
+                    )));
+                };
+                if *hello != encode(v.hello()) {
+                    return Err(failed(anyhow!(
+                        "resume: vehicle {vid}'s hello ({}) is not the one in the log: a resumed run needs the same model",
+                        v.hello().model
+                    )));
+                }
+                railcosim_run::fast_forward(&mut v, script).map_err(|e| failed(anyhow!("{e}")))?;
+            }
             participants.push(match &streams.journal {
                 // Recorded as the in-process run records: the same log.
+                Some((j, _)) if point.is_some() => {
+                    Box::new(Recorded::resumed(Box::new(v), &id.vid, j.clone(), from))
+                }
                 Some((j, _)) => Box::new(
                     Recorded::new(Box::new(v), &id, j.clone())
                         .map_err(|e| failed(anyhow!("{e}")))?,
                 ),
                 None => Box::new(v),
             });
+        }
+        if let Some(p) = &point {
+            // The monitor and the logger get the run so far, then the rest.
+            if let Some(r) = &p.restore {
+                for chunk in r.steps.chunks(RESUME_STEPS_BATCH) {
+                    streams.steps.extend(chunk.iter().cloned());
+                    streams.flush_steps().map_err(failed)?;
+                }
+            }
+            let mut bytes = 0;
+            for (topic, data) in &p.records {
+                bytes += data.len() + topic.len();
+                streams.record(topic, data.clone());
+                if bytes >= RESUME_JOURNAL_BYTES {
+                    streams.flush().map_err(failed)?;
+                    bytes = 0;
+                }
+            }
+            streams.flush().map_err(failed)?;
+            eprintln!(
+                "track-bridge-node: resumed at step {from} (the log holds {}; the steps after the checkpoint are run again)",
+                p.last_step
+            );
         }
         let window = s.coupling.window_steps.max(1) as u64;
         let clock = {
@@ -208,32 +305,48 @@ fn run(a: Args) -> Result<(), CliError> {
         let mut publish_error = None;
         let mut progress = railcosim_args::Progress::new(s.run_steps(), !a.progress);
         let dt = s.run.dt_s;
-        let outcome = railcosim_run::drive_until(
+        let journal = streams.journal.as_ref().map(|(j, _)| j.clone());
+        let checkpoint_flush = std::cell::Cell::new(false);
+        let outcome = railcosim_run::drive_with(
             &s,
             participants,
-            a.csv.is_some(),
-            &mut |r, total| {
-                reached = r.step;
-                let m = step_message(r, dt);
-                streams.record("to_monitor/step", encode(&m));
-                streams.steps.push(m);
-                // At a window's end, once a batch holds STREAM_BATCH_STEPS (every
-                // step is in it; the messages are what costs, not the bytes).
-                let batch_full = streams.steps.len() >= STREAM_BATCH_STEPS;
-                if ((r.step.is_multiple_of(window) && batch_full) || r.step == total)
-                    && publish_error.is_none()
-                {
-                    if let Err(e) = streams.flush() {
-                        publish_error = Some(e);
+            railcosim_run::Drive {
+                keep_history: a.csv.is_some(),
+                on_checkpoint: &mut |c| {
+                    if let Some(j) = &journal {
+                        let _ = j
+                            .borrow_mut()
+                            .push(railcosim_run::resume::CHECKPOINT_TOPIC, encode(c));
+                        // In the log at once: a run lost after it restarts here.
+                        checkpoint_flush.set(true);
                     }
-                }
-                if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
-                    eprintln!("track-bridge-node: step {} of {total}", r.step);
-                }
-                progress.update(r.step);
+                },
+                restore: point.as_ref().and_then(|p| p.restore.as_ref()),
+                on_step: &mut |r, total| {
+                    reached = r.step;
+                    let m = step_message(r, dt);
+                    streams.record("to_monitor/step", encode(&m));
+                    streams.steps.push(m);
+                    // At a window's end, once a batch holds STREAM_BATCH_STEPS (every
+                    // step is in it; the messages are what costs, not the bytes).
+                    let batch_full = streams.steps.len() >= STREAM_BATCH_STEPS;
+                    if ((r.step.is_multiple_of(window) && batch_full)
+                        || r.step == total
+                        || checkpoint_flush.replace(false))
+                        && publish_error.is_none()
+                    {
+                        if let Err(e) = streams.flush() {
+                            publish_error = Some(e);
+                        }
+                    }
+                    if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
+                        eprintln!("track-bridge-node: step {} of {total}", r.step);
+                    }
+                    progress.update(r.step);
+                },
+                clock: &clock,
+                stop: &|| stop.load(Ordering::Relaxed),
             },
-            &clock,
-            &|| stop.load(Ordering::Relaxed),
         )
         .map_err(|e| failed(anyhow!("{e}")))?;
         progress.finish();
