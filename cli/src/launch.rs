@@ -48,6 +48,7 @@ fn watch_master(
     mut bar: railcosim_args::Progress,
     print_every: u64,
     last_error: Arc<Mutex<Option<String>>>,
+    resumed_at: Arc<Mutex<Option<Instant>>>,
 ) -> mpsc::Receiver<String> {
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
@@ -57,6 +58,11 @@ fn watch_master(
             if let Some(e) = line.strip_prefix("error: ") {
                 if let Ok(mut l) = last_error.lock() {
                     *l = Some(e.to_string());
+                }
+            }
+            if line.starts_with("track-bridge-node: resumed at step ") {
+                if let Ok(mut r) = resumed_at.lock() {
+                    *r = Some(Instant::now());
                 }
             }
             if let Some(ep) = line.strip_prefix("track-bridge-node: listening on ") {
@@ -150,7 +156,144 @@ fn private_config(dir: &Path, name: &str, v: &serde_json::Value) -> anyhow::Resu
 }
 
 /// `railcosim run` without `--in-process`.
-pub fn distributed(a: RunArgs) -> Result<(), CliError> {
+/// One restart of `railcosim run --restart N`.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Restart {
+    /// What failed, as the run reported it.
+    pub cause: String,
+    /// The last step the lost attempt's log holds.
+    pub reached_step: u64,
+    /// The checkpoint the run restarted from.
+    pub resumed_from_step: u64,
+    /// Wall time lost (s): the lost attempt's share after that checkpoint,
+    /// plus the restart until the master was back at it.
+    pub time_lost_s: f64,
+    /// The lost attempt's log, kept.
+    pub lost_log: String,
+}
+
+/// A failure that a restart can mend: a node that died or hung (lost, no
+/// answer, killed by a signal), not a model's error, which would recur.
+fn restartable(cause: &str) -> bool {
+    [
+        "lost (",
+        "lost:",
+        "no answer",
+        "signal",
+        "track-bridge node lost",
+    ]
+    .iter()
+    .any(|k| cause.contains(k))
+}
+
+/// `railcosim run` with `--restart N`: a run that loses a node is resumed
+/// from the latest checkpoint of its log, up to N times; the final log holds
+/// the whole run, each lost attempt's log is kept beside it.
+pub fn with_restarts(a: RunArgs) -> Result<(), CliError> {
+    if a.restart == 0 {
+        return distributed(a, None).map(|_| ());
+    }
+    let run_id = a.run_id();
+    let Some(out) = a.log_path(&run_id) else {
+        return Err(CliError::BadInput(anyhow!(
+            "--restart resumes from the run's log: it cannot be used with --no-log"
+        )));
+    };
+    let mut restarts: Vec<Restart> = Vec::new();
+    let mut current = RunArgs {
+        run_id: Some(run_id),
+        ..a
+    };
+    let mut from_step = 0u64;
+    loop {
+        let t0 = Instant::now();
+        let resumed_at = Arc::new(Mutex::new(None));
+        let result = distributed(current.clone(), Some(resumed_at.clone()));
+        // The restart's share of the time lost: until the master was back.
+        if let (Some(r), Some(at)) = (restarts.last_mut(), *resumed_at.lock().unwrap()) {
+            r.time_lost_s += at.duration_since(t0).as_secs_f64();
+        }
+        let e = match result {
+            Ok(summary_path) => {
+                report_restarts(&restarts, summary_path.as_deref())?;
+                return Ok(());
+            }
+            Err(e @ CliError::BadInput(_)) => return Err(e),
+            Err(CliError::Failed(e)) => e,
+        };
+        let cause = format!("{e:#}")
+            .trim_start_matches("the distributed run failed: ")
+            .to_string();
+        let interrupted = cause.contains("interrupted");
+        if restarts.len() >= current.restart || interrupted || !restartable(&cause) {
+            if !restarts.is_empty() {
+                let _ = report_restarts(&restarts, None);
+            }
+            return Err(CliError::Failed(e));
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        // Keep the lost attempt's log; the next one writes the run's.
+        let lost = format!("{out}.lost-{}.mcap", restarts.len() + 1);
+        std::fs::rename(&out, &lost)
+            .with_context(|| format!("keeping the lost run's log {out} as {lost}"))?;
+        let c = railcosim_log::read(Path::new(&lost)).map_err(|e| CliError::Failed(e.into()))?;
+        let point = railcosim_log::resume_point(&c).map_err(|e| CliError::Failed(e.into()))?;
+        let (reached, checkpoint) = (point.last_step, point.step());
+        let redo = if reached > from_step {
+            wall * (reached - checkpoint.max(from_step)) as f64 / (reached - from_step) as f64
+        } else {
+            wall
+        };
+        eprintln!(
+            "railcosim: restart {} of {}: {cause}; resuming from the checkpoint at step {checkpoint} (the lost run reached step {reached})",
+            restarts.len() + 1,
+            current.restart
+        );
+        restarts.push(Restart {
+            cause,
+            reached_step: reached,
+            resumed_from_step: checkpoint,
+            time_lost_s: redo,
+            lost_log: lost.clone(),
+        });
+        from_step = checkpoint;
+        current.resume = Some(PathBuf::from(lost));
+        current.out = Some(out.clone());
+    }
+}
+
+/// Print the restarts and add them to the summary JSON (key `restarts`).
+fn report_restarts(restarts: &[Restart], summary_json: Option<&str>) -> Result<(), CliError> {
+    for (i, r) in restarts.iter().enumerate() {
+        outln!(
+            "restart {}: {} — resumed from step {} (the lost run reached {}), {:.2} s lost; its log: {}",
+            i + 1,
+            r.cause,
+            r.resumed_from_step,
+            r.reached_step,
+            r.time_lost_s,
+            r.lost_log
+        );
+    }
+    if let Some(p) = summary_json {
+        let text = std::fs::read_to_string(p).with_context(|| format!("reading {p}"))?;
+        let mut v: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("reading {p}"))?;
+        v["restarts"] = serde_json::to_value(restarts).context("restarts")?;
+        std::fs::write(
+            p,
+            serde_json::to_string_pretty(&v).context("summary")? + "\n",
+        )
+        .with_context(|| format!("writing {p}"))?;
+    }
+    Ok(())
+}
+
+/// One distributed run; its summary JSON's path when one was asked for.
+pub fn distributed(
+    a: RunArgs,
+    resumed_at: Option<Arc<Mutex<Option<Instant>>>>,
+) -> Result<Option<String>, CliError> {
     let s = a.load_scenario()?;
     let run_id = a.run_id();
     let log = a.log_path(&run_id);
@@ -263,6 +406,7 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
         railcosim_args::Progress::new(s.run_steps(), a.quiet),
         a.report_every,
         master_error.clone(),
+        resumed_at.unwrap_or_default(),
     );
     let mut nodes: Vec<Node> = vec![Node {
         name: "track-bridge-node".into(),
@@ -529,7 +673,7 @@ pub fn distributed(a: RunArgs) -> Result<(), CliError> {
                     s.run_steps()
                 )));
             }
-            Ok(())
+            Ok(a.summary_json.clone())
         }
     }
 }

@@ -109,9 +109,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) if a.in_process => run::in_process(a),
-        Command::Run(a) => launch::distributed(a),
+        Command::Run(a) => launch::with_restarts(a),
         Command::Resume(a) if a.run.in_process => run::in_process(a.into_run()),
-        Command::Resume(a) => launch::distributed(a.into_run()),
+        Command::Resume(a) => launch::with_restarts(a.into_run()),
         Command::Modes { scenario, json } => physics::modes(&scenario, json),
         Command::Rubber { scenario, out } => physics::rubber(&scenario, &out),
         Command::ValidateScenario { file, set } => physics::validate(&file, &set),

@@ -14,7 +14,7 @@ use std::cell::RefCell;
 use std::path::Path;
 use std::rc::Rc;
 
-#[derive(Args)]
+#[derive(Args, Clone)]
 pub struct RunArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
@@ -54,6 +54,16 @@ pub struct RunArgs {
     /// proxy in this process: a remote vehicle on loopback (`bench --latency`).
     #[arg(long, value_name = "MS", conflicts_with = "in_process")]
     pub link_delay_ms: Option<f64>,
+    /// When a node dies or hangs, resume the run from the latest checkpoint
+    /// of its log, up to N times (the final log holds the whole run; each
+    /// lost attempt's log is kept as OUT.lost-K.mcap).
+    #[arg(
+        long,
+        default_value_t = 0,
+        value_name = "N",
+        conflicts_with = "in_process"
+    )]
+    pub restart: usize,
     /// Continue the run of this log (`railcosim resume LOG`).
     #[arg(skip)]
     pub resume: Option<std::path::PathBuf>,
