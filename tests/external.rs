@@ -104,10 +104,12 @@ fn python_vehicle_matches_the_builtin_sprung_mass() {
     ]);
     let s_py = summary_of(&dir, "py", &b);
     assert_eq!(s_py["vehicle"], "python sprung-mass");
-    // It offers an exact response (one exchange per step, the first serving
-    // two: the master's lookahead), and speaks windows.
+    // It offers an exact response (one exchange per step, the first of each
+    // checkpointed segment of 500 steps serving two: the master's
+    // lookahead), and speaks windows.
     let steps = s_py["steps"].as_f64().unwrap();
-    assert_eq!(s_py["round_trips_per_step"], (steps - 1.0) / steps);
+    let segments = (steps / 500.0).ceil();
+    assert_eq!(s_py["round_trips_per_step"], (steps - segments) / steps);
     let mut w = common.clone();
     w.extend(["--coupling-window".into(), "9".into()]);
     let w_rs = summary_of(&dir, "rs-window", &w);

@@ -257,6 +257,12 @@ pub fn with_restarts(a: RunArgs) -> Result<(), CliError> {
             lost_log: lost.clone(),
         });
         from_step = checkpoint;
+        // The log's scenario from now on (the same one), within the same limits.
+        current.scenario = railcosim_args::ScenarioArgs {
+            max_steps: current.scenario.max_steps,
+            max_memory_gb: current.scenario.max_memory_gb,
+            ..Default::default()
+        };
         current.resume = Some(PathBuf::from(lost));
         current.out = Some(out.clone());
     }

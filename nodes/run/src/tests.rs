@@ -213,11 +213,12 @@ fn the_affine_response_saves_exchanges_without_changing_the_answer() {
         with.coupling_iterations_mean,
         plain.coupling_iterations_mean
     );
-    // An exact (linear) vehicle: one exchange per step (the first serves
-    // two: the master looks a step ahead); without the response every
-    // iteration asks the vehicle again.
+    // An exact (linear) vehicle: one exchange per step (the first of each
+    // checkpointed segment serves two: the master looks a step ahead);
+    // without the response every iteration asks the vehicle again.
     let steps = with.steps as f64;
-    assert_eq!(with.round_trips_per_step, (steps - 1.0) / steps);
+    let segments = with.steps.div_ceil(500) as f64;
+    assert_eq!(with.round_trips_per_step, (steps - segments) / steps);
     assert!(
         plain.round_trips_per_step >= 2.0,
         "{}",
@@ -310,8 +311,15 @@ fn windows_converge_to_the_per_step_answer() {
             let windows = one.steps.div_ceil(k as u64) as f64;
             let exchanges = w.round_trips_per_step * w.steps as f64;
             if suspension == "1" {
-                // Exact: one exchange per window (the first serves two).
-                assert_eq!(exchanges, windows - 1.0, "K = {k}");
+                // Exact: one exchange per window (the first of each
+                // checkpointed segment, 500 steps rounded up to windows, serves two).
+                let span = 500u64.div_ceil(k as u64) * k as u64;
+                let segments = one.steps.div_ceil(span) as f64;
+                assert!(
+                    (exchanges - (windows - segments)).abs() < 1e-6,
+                    "K = {k}: {exchanges} vs {}",
+                    windows - segments
+                );
             } else {
                 // Iterated, and the exchanges per window grow slowly with K:
                 // at least K/3 times fewer per step than per-step coupling.
