@@ -205,10 +205,13 @@ fn a_train_can_mix_builtin_and_external_cars() {
     // (both offer exact responses), the answer within the tolerance.
     a.extend(["--coupling-window".into(), "8".into()]);
     let windowed = summary_of(&dir, "mixed-window", &a);
+    // (The first of each checkpointed segment, 500 steps = 63 windows of 8
+    // rounded up, serves two windows: the lookahead starts again there.)
     let steps = mixed["steps"].as_f64().unwrap();
+    let segments = (steps / 504.0).ceil();
     assert_eq!(
         windowed["round_trips_per_step"].as_f64().unwrap(),
-        ((steps / 8.0).ceil() - 1.0) / steps
+        ((steps / 8.0).ceil() - segments) / steps
     );
     for key in [
         "sperling_wz",

@@ -14,18 +14,11 @@ use std::time::Duration;
 const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
 
 /// 3 cars at 100 km/h on class-6 track: ~9 200 steps, 18 checkpoints.
-const CROSSING: [&str; 10] = [
-    "--cars",
-    "3",
-    "--speed-kmh",
-    "100",
-    "--set",
-    "run.approach_m=5",
-    "--set",
-    "run.settling_m=5",
-    "--track-class",
-    "6",
-];
+fn crossing() -> Vec<String> {
+    let mut v = strings(&["--cars", "3", "--speed-kmh", "100"]);
+    v.extend(strings(&common::SHORT_ENDS));
+    v
+}
 
 /// The master reports every this many steps: the events a test strikes on.
 const REPORT: u64 = 100;
@@ -78,7 +71,7 @@ fn reference(dir: &Path, name: &str, extra: &[&str]) -> (PathBuf, PathBuf) {
     );
     let mut a = strings(&["run", "--quiet", "--out"]);
     a.extend([path(&log), "--summary-json".into(), path(&json)]);
-    a.extend(strings(&CROSSING));
+    a.extend(crossing());
     a.extend(strings(extra));
     let o = railcosim(&a);
     assert!(o.status.success(), "{name}: {}", text(&o.stderr));
@@ -97,7 +90,7 @@ fn start(run_id: &str, log: &Path, json: &Path, extra: &[&str]) -> Proc {
         "--summary-json".into(),
         path(json),
     ]);
-    a.extend(strings(&CROSSING));
+    a.extend(crossing());
     a.extend(strings(extra));
     let mut c = common::cmd(BIN);
     c.args(&a);
@@ -271,4 +264,102 @@ fn restart_survives_two_kills_of_the_vehicle_with_the_same_bits() {
         assert!(x["cause"].as_str().unwrap().contains("vehicle"), "{x}");
         assert!(Path::new(x["lost_log"].as_str().unwrap()).exists(), "{x}");
     }
+}
+
+fn node(name: &str, args: &[String]) -> Proc {
+    let mut c = Command::new(PathBuf::from(BIN).parent().unwrap().join(name));
+    c.args(args);
+    Proc::spawn(c)
+}
+
+/// The Python example vehicle (eclipse-zenoh from PyPI) on run `run_id`.
+fn python_vehicle(run_id: &str, endpoint: &str) -> Proc {
+    let mut c = Command::new(common::python());
+    c.arg(common::repo().join("examples/python-vehicle/railcosim_vehicle.py"))
+        .args(["--run-id", run_id, "--connect", endpoint]);
+    Proc::spawn(c)
+}
+
+#[test]
+fn a_python_vehicle_killed_mid_run_rejoins_with_the_same_bits() {
+    let dir = tmp("resume-rejoin");
+    let mut flags = strings(&[
+        "--vehicle",
+        "sprung-mass",
+        "--cars",
+        "2",
+        "--speed-kmh",
+        "150",
+    ]);
+    flags.extend(strings(&common::SHORT_ENDS));
+    // Uninterrupted, through railcosim run.
+    let script = common::repo().join("examples/python-vehicle/railcosim_vehicle.py");
+    let (whole_log, whole_json) = (dir.join("whole.mcap"), dir.join("whole.json"));
+    let mut a = strings(&["run", "--quiet", "--out"]);
+    a.extend([
+        path(&whole_log),
+        "--summary-json".into(),
+        path(&whole_json),
+        "--vehicle-cmd".into(),
+        format!(
+            "{} {} --run-id {{run_id}} --zenoh-config {{zenoh_config}}",
+            common::python(),
+            script.display()
+        ),
+    ]);
+    a.extend(flags.clone());
+    let o = railcosim(&a);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    // By hand, the master waiting for a lost vehicle to rejoin.
+    let id = "rejoin-py";
+    let (log, json) = (dir.join("rejoin.mcap"), dir.join("rejoin.json"));
+    let mut m = strings(&["--run-id", id, "--listen", "tcp/127.0.0.1:0"]);
+    m.extend(flags.clone());
+    m.extend([
+        "--wait-for".into(),
+        "comfort-monitor,mcap-logger".into(),
+        "--rejoin-timeout-s".into(),
+        "60".into(),
+        "--report-every".into(),
+        REPORT.to_string(),
+        "--summary-json".into(),
+        path(&json),
+    ]);
+    let master = node("track-bridge-node", &m);
+    let ep = master.endpoint();
+    let monitor = node(
+        "comfort-monitor",
+        &strings(&["--run-id", id, "--connect", &ep, "--dt", "4e-4"]),
+    );
+    let logger = node(
+        "mcap-logger",
+        &[
+            strings(&["--run-id", id, "--connect", &ep, "--out"]),
+            vec![path(&log)],
+        ]
+        .concat(),
+    );
+    let first = python_vehicle(id, &ep);
+    let at = random_step(1000, 4500);
+    master.wait_line(
+        &format!("step {at}"),
+        Duration::from_secs(120),
+        step_line(at),
+    );
+    drop(first); // SIGKILL (Proc's drop)
+    master.wait_line("the loss", Duration::from_secs(30), |l| {
+        l.contains("waiting up to 60 s for a vehicle to rejoin")
+    });
+    let second = python_vehicle(id, &ep);
+    master.wait_line("the rejoin", Duration::from_secs(60), |l| {
+        l.contains("track-bridge-node: rejoined at step ")
+    });
+    let (st, err) = master.finish();
+    assert!(st.success(), "{err}");
+    for p in [second, monitor, logger] {
+        let (st, e) = p.finish();
+        assert!(st.success(), "{e}");
+    }
+    assert_eq!(summary(&json), summary(&whole_json));
+    assert_identical(&whole_log, &log);
 }

@@ -16,6 +16,17 @@ pub const ONE_CAR: [&str; 6] = [
     "run.settling_m=5",
 ];
 
+/// Short ends on class-6 track: the front axle 5 m before the bridge, the
+/// last 5 m past it; the ride is felt.
+pub const SHORT_ENDS: [&str; 6] = [
+    "--set",
+    "run.approach_m=5",
+    "--set",
+    "run.settling_m=5",
+    "--track-class",
+    "6",
+];
+
 /// The same on class-6 track: quick, and the ride is felt.
 pub fn one_car_class6() -> Vec<&'static str> {
     ONE_CAR.into_iter().chain(["--track-class", "6"]).collect()

@@ -49,6 +49,12 @@ struct Streams<'a> {
     steps: Vec<Step>,
     step_pub: &'a dyn Outlet,
     journal: Option<(Rc<RefCell<JournalSink>>, &'a dyn Outlet)>,
+    /// Hold everything back until a checkpoint (a lost vehicle may rejoin).
+    hold: bool,
+    /// With `hold`: every record flushed, for the rejoin's resume point.
+    sent: Vec<(String, Vec<u8>)>,
+    /// A logger hears the journal (else it is kept for a rejoin only).
+    relay: bool,
 }
 
 impl Streams<'_> {
@@ -69,11 +75,60 @@ impl Streams<'_> {
         Ok(())
     }
 
+    /// Flush what was held back (in journals of a bounded size).
+    fn flush_held(&mut self) -> Result<(), railcosim_protocol::TransportError> {
+        if !self.hold {
+            return self.flush();
+        }
+        for chunk in std::mem::take(&mut self.steps).chunks(RESUME_STEPS_BATCH) {
+            self.steps = chunk.to_vec();
+            self.flush_steps()?;
+        }
+        if let Some((j, out)) = &self.journal {
+            let records = std::mem::take(&mut j.borrow_mut().records);
+            self.sent
+                .extend(records.iter().map(|r| (r.topic.clone(), r.data.clone())));
+            let mut batch = Vec::new();
+            let mut bytes = 0;
+            let records = if self.relay { records } else { Vec::new() };
+            for r in records {
+                bytes += r.data.len() + r.topic.len();
+                batch.push(r);
+                if bytes >= RESUME_JOURNAL_BYTES {
+                    out.put(encode(&Journal {
+                        protocol: PROTOCOL_VERSION,
+                        records: std::mem::take(&mut batch),
+                    }))?;
+                    bytes = 0;
+                }
+            }
+            if !batch.is_empty() {
+                out.put(encode(&Journal {
+                    protocol: PROTOCOL_VERSION,
+                    records: batch,
+                }))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Drop what was held back since the last checkpoint (it is run again).
+    fn discard_held(&mut self) {
+        self.steps.clear();
+        if let Some((j, _)) = &self.journal {
+            j.borrow_mut().records.clear();
+        }
+    }
+
     fn flush(&mut self) -> Result<(), railcosim_protocol::TransportError> {
         self.flush_steps()?;
         if let Some((j, out)) = &self.journal {
             let records = std::mem::take(&mut j.borrow_mut().records);
-            if !records.is_empty() {
+            if self.hold {
+                self.sent
+                    .extend(records.iter().map(|r| (r.topic.clone(), r.data.clone())));
+            }
+            if !records.is_empty() && self.relay {
                 out.put(encode(&Journal {
                     protocol: PROTOCOL_VERSION,
                     records,
@@ -122,6 +177,63 @@ struct Args {
     /// the new log starts with the old one's records.
     #[arg(long, value_name = "LOG")]
     resume: Option<std::path::PathBuf>,
+    /// When the run's vehicle is lost (killed, hung, no answer), wait this
+    /// long (s) for a new instance to say hello for the same cars, bring it
+    /// to the latest checkpoint by its recorded inputs and go on (0: the run
+    /// stops). The monitor and the logger then get each segment at its
+    /// checkpoint, and the master keeps the run's records in memory.
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    rejoin_timeout_s: f64,
+}
+
+/// The admitted vehicles as the coupling's participants: recorded into the
+/// journal when there is one; with a resume point, checked against the log
+/// and brought to its checkpoint (`from`) first.
+fn participants(
+    vehicles: Vec<railcosim_protocol::RemoteVehicle>,
+    point: Option<&railcosim_run::resume::ResumePoint>,
+    journal: Option<&Rc<RefCell<JournalSink>>>,
+    from: u64,
+) -> Result<Vec<Box<dyn VehicleParticipant>>, CliError> {
+    let mut out: Vec<Box<dyn VehicleParticipant>> = Vec::new();
+    for mut v in vehicles {
+        let id = VehicleIdentity {
+            protocol: v.hello().protocol,
+            ..VehicleIdentity::new(
+                v.id(),
+                v.hello().first_car,
+                v.hello().scenario_digest.clone(),
+            )
+        };
+        if let Some(p) = point {
+            // The same participant as before, brought to the checkpoint.
+            let vid = v.id().to_string();
+            let Some((hello, script)) = p.vehicles.get(&vid) else {
+                return Err(failed(anyhow!(
+                    "resume: vehicle {vid} is not in the log (it has {}): a resumed run needs the same vehicles",
+                    p.vehicles.keys().cloned().collect::<Vec<_>>().join(", ")
+                )));
+            };
+            if *hello != encode(v.hello()) {
+                return Err(failed(anyhow!(
+                    "resume: vehicle {vid}'s hello ({}) is not the one in the log: a resumed run needs the same model",
+                    v.hello().model
+                )));
+            }
+            railcosim_run::fast_forward(&mut v, script).map_err(|e| failed(anyhow!("{e}")))?;
+        }
+        out.push(match journal {
+            // Recorded as the in-process run records: the same log.
+            Some(j) if point.is_some() => {
+                Box::new(Recorded::resumed(Box::new(v), &id.vid, j.clone(), from))
+            }
+            Some(j) => Box::new(
+                Recorded::new(Box::new(v), &id, j.clone()).map_err(|e| failed(anyhow!("{e}")))?,
+            ),
+            None => Box::new(v),
+        });
+    }
+    Ok(out)
 }
 
 /// Most bytes of records in one journal message while a resume hands the
@@ -195,10 +307,14 @@ fn run(a: Args) -> Result<(), CliError> {
     let logger_done = bus.subscribe(&keys::logger_done(&run_id)).map_err(failed)?;
     let step_pub = bus.publisher(&keys::steps(&run_id)).map_err(failed)?;
     let journal_pub = bus.publisher(&keys::journal(&run_id)).map_err(failed)?;
+    let keep_journal = relay || a.rejoin_timeout_s > 0.0;
     let mut streams = Streams {
+        hold: false,
+        sent: Vec::new(),
+        relay,
         steps: Vec::new(),
         step_pub: step_pub.as_ref(),
-        journal: relay.then(|| {
+        journal: keep_journal.then(|| {
             (
                 Rc::new(RefCell::new(JournalSink::default())),
                 journal_pub.as_ref(),
@@ -215,146 +331,171 @@ fn run(a: Args) -> Result<(), CliError> {
     let mut vehicle_nodes: Vec<String> = Vec::new();
     // The last committed step: what a failed run's End reports.
     let mut reached = from;
+    let rejoin = railcosim_args::seconds("rejoin-timeout-s", a.rejoin_timeout_s)?;
+    if !rejoin.is_zero() && s.run.checkpoint_every == 0 {
+        return Err(CliError::BadInput(anyhow!(
+            "--rejoin-timeout-s: a lost vehicle rejoins at the latest checkpoint, and run.checkpoint_every is 0 (no checkpoints)"
+        )));
+    }
+    // With rejoin, the streams hold a segment back until its checkpoint:
+    // after a loss the run goes back there, and the monitor and the logger
+    // must not have seen the steps it runs again.
+    streams.hold = !rejoin.is_zero();
+    let streams = RefCell::new(streams);
+    let mut point = point;
+    let mut hellos = Some(hellos);
     let result = (|| -> Result<railcosim_run::Outcome, CliError> {
         // The others first, so that a logger sees the handshake too.
         for node in &a.wait_for {
             live.wait_for(node, startup).map_err(failed)?;
         }
-        let mut admission = Admission::new(s.train.cars as u32, s.digest());
-        let vehicles = handshake(
-            &bus,
-            &run_id,
-            &mut admission,
-            hellos.as_ref(),
-            startup,
-            step_timeout,
-        )
-        .map_err(failed)?;
-        drop(hellos);
-        vehicle_nodes = vehicles
-            .iter()
-            .map(|v| keys::vehicle_node(v.id()))
-            .collect();
-        let mut participants: Vec<Box<dyn VehicleParticipant>> = Vec::new();
-        for mut v in vehicles {
-            let id = VehicleIdentity {
-                protocol: v.hello().protocol,
-                ..VehicleIdentity::new(
-                    v.id(),
-                    v.hello().first_car,
-                    v.hello().scenario_digest.clone(),
-                )
+        // The old log's records and steps go to the logger and the monitor
+        // once, before a resumed run's first step.
+        let mut hand_over = point.is_some();
+        loop {
+            let rejoining = !hand_over && point.is_some();
+            let sub = match hellos.take() {
+                Some(h) => h,
+                None => bus
+                    .subscribe(&keys::vehicle_hello_all(&run_id))
+                    .map_err(failed)?,
             };
-            if let Some(p) = &point {
-                // The same participant as before, brought to the checkpoint.
-                let vid = v.id().to_string();
-                let Some((hello, script)) = p.vehicles.get(&vid) else {
-                    return Err(failed(anyhow!(
-                        "resume: vehicle {vid} is not in the log (it has {}): a resumed run needs the same vehicles",
-                        p.vehicles.keys().cloned().collect::<Vec<_>>().join(", ")
-                    )));
-                };
-                if *hello != encode(v.hello()) {
-                    return Err(failed(anyhow!(
-                        "resume: vehicle {vid}'s hello ({}) is not the one in the log: a resumed run needs the same model",
-                        v.hello().model
-                    )));
-                }
-                railcosim_run::fast_forward(&mut v, script).map_err(|e| failed(anyhow!("{e}")))?;
-            }
-            participants.push(match &streams.journal {
-                // Recorded as the in-process run records: the same log.
-                Some((j, _)) if point.is_some() => {
-                    Box::new(Recorded::resumed(Box::new(v), &id.vid, j.clone(), from))
-                }
-                Some((j, _)) => Box::new(
-                    Recorded::new(Box::new(v), &id, j.clone())
-                        .map_err(|e| failed(anyhow!("{e}")))?,
-                ),
-                None => Box::new(v),
-            });
-        }
-        if let Some(p) = &point {
-            // The monitor and the logger get the run so far, then the rest.
-            if let Some(r) = &p.restore {
-                for chunk in r.steps.chunks(RESUME_STEPS_BATCH) {
-                    streams.steps.extend(chunk.iter().cloned());
-                    streams.flush_steps().map_err(failed)?;
-                }
-            }
-            let mut bytes = 0;
-            for (topic, data) in &p.records {
-                bytes += data.len() + topic.len();
-                streams.record(topic, data.clone());
-                if bytes >= RESUME_JOURNAL_BYTES {
-                    streams.flush().map_err(failed)?;
-                    bytes = 0;
-                }
-            }
-            streams.flush().map_err(failed)?;
-            eprintln!(
-                "track-bridge-node: resumed at step {from} (the log holds {}; the steps after the checkpoint are run again)",
-                p.last_step
-            );
-        }
-        let window = s.coupling.window_steps.max(1) as u64;
-        let clock = {
-            let t0 = Instant::now();
-            move || t0.elapsed().as_secs_f64()
-        };
-        let mut publish_error = None;
-        let mut progress = railcosim_args::Progress::new(s.run_steps(), !a.progress);
-        let dt = s.run.dt_s;
-        let journal = streams.journal.as_ref().map(|(j, _)| j.clone());
-        let checkpoint_flush = std::cell::Cell::new(false);
-        let outcome = railcosim_run::drive_with(
-            &s,
-            participants,
-            railcosim_run::Drive {
-                keep_history: a.csv.is_some(),
-                on_checkpoint: &mut |c| {
-                    if let Some(j) = &journal {
-                        let _ = j
-                            .borrow_mut()
-                            .push(railcosim_run::resume::CHECKPOINT_TOPIC, encode(c));
-                        // In the log at once: a run lost after it restarts here.
-                        checkpoint_flush.set(true);
+            let mut admission = Admission::new(s.train.cars as u32, s.digest());
+            let vehicles = handshake(
+                &bus,
+                &run_id,
+                &mut admission,
+                sub.as_ref(),
+                if rejoining { rejoin } else { startup },
+                step_timeout,
+            )
+            .map_err(failed)?;
+            drop(sub);
+            vehicle_nodes = vehicles
+                .iter()
+                .map(|v| keys::vehicle_node(v.id()))
+                .collect();
+            let count = vehicles.len();
+            let from = point.as_ref().map(|p| p.step()).unwrap_or(0);
+            let journal = streams.borrow().journal.as_ref().map(|(j, _)| j.clone());
+            let participants = participants(vehicles, point.as_ref(), journal.as_ref(), from)?;
+            if hand_over {
+                hand_over = false;
+                let p = point.as_ref().expect("a resume");
+                let mut st = streams.borrow_mut();
+                if let Some(r) = &p.restore {
+                    for chunk in r.steps.chunks(RESUME_STEPS_BATCH) {
+                        st.steps.extend(chunk.iter().cloned());
+                        st.flush_steps().map_err(failed)?;
                     }
-                },
-                restore: point.as_ref().and_then(|p| p.restore.as_ref()),
-                on_step: &mut |r, total| {
-                    reached = r.step;
-                    let m = step_message(r, dt);
-                    streams.record("to_monitor/step", encode(&m));
-                    streams.steps.push(m);
-                    // At a window's end, once a batch holds STREAM_BATCH_STEPS (every
-                    // step is in it; the messages are what costs, not the bytes).
-                    let batch_full = streams.steps.len() >= STREAM_BATCH_STEPS;
-                    if ((r.step.is_multiple_of(window) && batch_full)
-                        || r.step == total
-                        || checkpoint_flush.replace(false))
-                        && publish_error.is_none()
-                    {
-                        if let Err(e) = streams.flush() {
-                            publish_error = Some(e);
+                }
+                let mut bytes = 0;
+                for (topic, data) in &p.records {
+                    bytes += data.len() + topic.len();
+                    st.record(topic, data.clone());
+                    if bytes >= RESUME_JOURNAL_BYTES {
+                        st.flush().map_err(failed)?;
+                        bytes = 0;
+                    }
+                }
+                st.flush().map_err(failed)?;
+                eprintln!(
+                    "track-bridge-node: resumed at step {from} (the log holds {}; the steps after the checkpoint are run again)",
+                    p.last_step
+                );
+            }
+            if rejoining {
+                eprintln!("track-bridge-node: rejoined at step {from}");
+            }
+            reached = from;
+            let window = s.coupling.window_steps.max(1) as u64;
+            let clock = {
+                let t0 = Instant::now();
+                move || t0.elapsed().as_secs_f64()
+            };
+            let mut publish_error = None;
+            let mut progress = railcosim_args::Progress::new(s.run_steps(), !a.progress);
+            let dt = s.run.dt_s;
+            let flush_error = RefCell::new(None);
+            let outcome = railcosim_run::drive_with(
+                &s,
+                participants,
+                railcosim_run::Drive {
+                    keep_history: a.csv.is_some(),
+                    on_checkpoint: &mut |c| {
+                        let mut st = streams.borrow_mut();
+                        if st.journal.is_some() {
+                            st.record(railcosim_run::resume::CHECKPOINT_TOPIC, encode(c));
                         }
-                    }
-                    if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
-                        eprintln!("track-bridge-node: step {} of {total}", r.step);
-                    }
-                    progress.update(r.step);
+                        // In the log at once: a run lost after it restarts here.
+                        if let Err(e) = st.flush_held() {
+                            flush_error.borrow_mut().get_or_insert(e);
+                        }
+                    },
+                    restore: point.as_ref().and_then(|p| p.restore.as_ref()),
+                    on_step: &mut |r, total| {
+                        reached = r.step;
+                        let m = step_message(r, dt);
+                        let mut st = streams.borrow_mut();
+                        st.record("to_monitor/step", encode(&m));
+                        st.steps.push(m);
+                        // At a window's end, once a batch holds STREAM_BATCH_STEPS (every
+                        // step is in it; the messages are what costs, not the bytes).
+                        let batch_full = st.steps.len() >= STREAM_BATCH_STEPS;
+                        if ((r.step.is_multiple_of(window) && batch_full && !st.hold)
+                            || r.step == total)
+                            && publish_error.is_none()
+                        {
+                            if let Err(e) = st.flush_held() {
+                                publish_error = Some(e);
+                            }
+                        }
+                        if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
+                            eprintln!("track-bridge-node: step {} of {total}", r.step);
+                        }
+                        progress.update(r.step);
+                    },
+                    clock: &clock,
+                    stop: &|| stop.load(Ordering::Relaxed),
                 },
-                clock: &clock,
-                stop: &|| stop.load(Ordering::Relaxed),
-            },
-        )
-        .map_err(|e| failed(anyhow!("{e}")))?;
-        progress.finish();
-        if let Some(e) = publish_error {
-            return Err(failed(e));
+            );
+            progress.finish();
+            let outcome = match outcome {
+                Ok(o) => o,
+                Err(e) => {
+                    let why = e.to_string();
+                    let lost = why.contains("lost (") || why.contains("no answer");
+                    if rejoin.is_zero() || !lost {
+                        return Err(failed(anyhow!("{e}")));
+                    }
+                    if count > 1 {
+                        return Err(failed(anyhow!(
+                            "{e} (a lost vehicle rejoins only when it is the run's one vehicle participant: the others cannot go back to the checkpoint; resume the run from its log instead)"
+                        )));
+                    }
+                    // Back to the latest checkpoint the logger and the monitor have.
+                    let mut st = streams.borrow_mut();
+                    st.discard_held();
+                    let p = railcosim_run::resume::resume_point(
+                        st.sent.iter().map(|(t, d)| (t.as_str(), d.as_slice())),
+                    )
+                    .map_err(|m| failed(anyhow!("rejoin: {m}")))?;
+                    eprintln!(
+                        "track-bridge-node: {e}; waiting up to {} s for a vehicle to rejoin at step {} (--rejoin-timeout-s)",
+                        rejoin.as_secs_f64(),
+                        p.step()
+                    );
+                    point = Some(p);
+                    continue;
+                }
+            };
+            if let Some(e) = publish_error.or(flush_error.into_inner()) {
+                return Err(failed(e));
+            }
+            return Ok(outcome);
         }
-        Ok(outcome)
     })();
+    let mut streams = streams.into_inner();
 
     match result {
         Ok(outcome) => {
