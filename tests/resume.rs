@@ -198,6 +198,24 @@ fn kill_and_resume(
         inspect.contains(": complete") && inspect.contains("resumed: continues "),
         "{inspect}"
     );
+    // The continuation needs the log it continues, and says so.
+    let away = dir.join(format!("{tag}.moved"));
+    std::fs::rename(&log, &away).unwrap();
+    let o = railcosim(&["diff".into(), path(&reference.0), path(&resumed)]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains(&format!(
+            "continues {}",
+            path(
+                &std::fs::canonicalize(dir)
+                    .unwrap()
+                    .join(format!("{tag}.mcap"))
+            )
+        )),
+        "{}",
+        text(&o.stderr)
+    );
+    std::fs::rename(&away, &log).unwrap();
 }
 
 #[test]

@@ -187,8 +187,8 @@ fn restartable(cause: &str) -> bool {
 }
 
 /// `railcosim run` with `--restart N`: a run that loses a node is resumed
-/// from the latest checkpoint of its log, up to N times; the final log holds
-/// the whole run, each lost attempt's log is kept beside it.
+/// from the latest checkpoint of its log, up to N times; each lost attempt's
+/// log is kept beside the final one, which continues them.
 pub fn with_restarts(a: RunArgs) -> Result<(), CliError> {
     if a.restart == 0 {
         return distributed(a, None).map(|_| ());
@@ -236,7 +236,8 @@ pub fn with_restarts(a: RunArgs) -> Result<(), CliError> {
         let lost = format!("{out}.lost-{}.mcap", restarts.len() + 1);
         std::fs::rename(&out, &lost)
             .with_context(|| format!("keeping the lost run's log {out} as {lost}"))?;
-        let c = railcosim_log::read(Path::new(&lost)).map_err(|e| CliError::Failed(e.into()))?;
+        let c =
+            railcosim_log::read_run(Path::new(&lost)).map_err(|e| CliError::Failed(e.into()))?;
         let point = railcosim_log::resume_point(&c).map_err(|e| CliError::Failed(e.into()))?;
         let (reached, checkpoint) = (point.last_step, point.step());
         let redo = if reached > from_step {

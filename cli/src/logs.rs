@@ -13,6 +13,11 @@ fn load(path: &str) -> Result<LogContents, CliError> {
     railcosim_log::read(Path::new(path)).map_err(|e| CliError::BadInput(e.into()))
 }
 
+/// The whole run of a log (with the logs a resumed run continues).
+fn load_run(path: &str) -> Result<LogContents, CliError> {
+    railcosim_log::read_run(Path::new(path)).map_err(|e| CliError::BadInput(e.into()))
+}
+
 /// A library error about the log at `path`, with its exit code: what the
 /// log holds is input (2), a model that fails on it is a failed check (1).
 fn log_error(path: &str, e: LogError) -> CliError {
@@ -56,10 +61,9 @@ pub fn inspect(a: InspectArgs) -> Result<(), CliError> {
     if let Some(r) = &i.resumed_from {
         let get = |k: &str| r.get(k).cloned().unwrap_or_default();
         outln!(
-            "  resumed: continues {} (run {}) from its checkpoint at step {}; steps 1-{} are that run's records",
+            "  resumed: continues {} (run {}) from its checkpoint at step {}: this file holds the steps after it; diff, replay, export and resume read both",
             get("log"),
             get("run_id"),
-            get("step"),
             get("step")
         );
     }
@@ -122,7 +126,7 @@ pub struct DiffArgs {
 }
 
 pub fn diff(a: DiffArgs) -> Result<(), CliError> {
-    let (la, lb) = (load(&a.a)?, load(&a.b)?);
+    let (la, lb) = (load_run(&a.a)?, load_run(&a.b)?);
     let c = railcosim_log::diff::compare_logs(&la, &lb)
         .map_err(|e| log_error(&format!("{} / {}", a.a, a.b), e))?;
     if let Some(((field, x, y), da, db)) = &c.scenario {
@@ -224,7 +228,7 @@ pub struct ExportArgs {
 }
 
 pub fn export(a: ExportArgs) -> Result<(), CliError> {
-    let c = load(&a.log)?;
+    let c = load_run(&a.log)?;
     let written =
         railcosim_log::tables::export(&c, Path::new(&a.csv)).map_err(|e| log_error(&a.log, e))?;
     let list: Vec<String> = written
@@ -245,7 +249,7 @@ pub struct ReplayArgs {
 }
 
 pub fn replay(a: ReplayArgs) -> Result<(), CliError> {
-    let c = load(&a.log)?;
+    let c = load_run(&a.log)?;
     let s = railcosim_log::scenario_of(&c).map_err(|e| log_error(&a.log, e))?;
     let node = match a.node.as_str() {
         "vehicle" => Node::Vehicle,

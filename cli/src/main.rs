@@ -53,7 +53,7 @@ enum Command {
     Run(run::RunArgs),
     /// Continue the run of a log from its latest checkpoint (a lost node, a
     /// killed run): the same bits as if nothing had happened, in a new log
-    /// that holds the whole run.
+    /// that continues it (diff, replay and export read the two as one run).
     Resume(run::ResumeArgs),
     /// Natural frequencies and mode descriptions of the vehicle and the bridge.
     Modes {

@@ -55,8 +55,8 @@ pub struct RunArgs {
     #[arg(long, value_name = "MS", conflicts_with = "in_process")]
     pub link_delay_ms: Option<f64>,
     /// When a node dies or hangs, resume the run from the latest checkpoint
-    /// of its log, up to N times (the final log holds the whole run; each
-    /// lost attempt's log is kept as OUT.lost-K.mcap).
+    /// of its log, up to N times (each lost attempt's log is kept as
+    /// OUT.lost-K.mcap; the final log continues them).
     #[arg(
         long,
         default_value_t = 0,
@@ -112,7 +112,7 @@ impl RunArgs {
                 "resume runs the log's scenario: give no --scenario, --set or scenario flag"
             )));
         }
-        let c = railcosim_log::read(log).map_err(|e| CliError::BadInput(e.into()))?;
+        let c = railcosim_log::read_head(log).map_err(|e| CliError::BadInput(e.into()))?;
         let s = railcosim_log::scenario_of(&c)
             .map_err(|e| CliError::BadInput(anyhow::anyhow!("{}: {e}", log.display())))?;
         s.validate_within(&self.scenario.limits()?)
@@ -161,7 +161,7 @@ pub fn in_process(a: RunArgs) -> Result<(), CliError> {
     a.check_out(a.log_path(&run_id).as_deref())?;
     let point = match &a.resume {
         Some(log) => {
-            let c = railcosim_log::read(log).map_err(|e| CliError::BadInput(e.into()))?;
+            let c = railcosim_log::read_run(log).map_err(|e| CliError::BadInput(e.into()))?;
             let p = railcosim_log::resume_point(&c)
                 .map_err(|e| CliError::BadInput(anyhow::anyhow!("{}: {e}", log.display())))?;
             let old_id = c
@@ -170,7 +170,8 @@ pub fn in_process(a: RunArgs) -> Result<(), CliError> {
                 .and_then(|m| m.get("run_id"))
                 .cloned()
                 .unwrap_or_default();
-            Some((log.display().to_string(), old_id, p))
+            let abs = std::fs::canonicalize(log).unwrap_or_else(|_| log.clone());
+            Some((abs.display().to_string(), old_id, p))
         }
         None => None,
     };
@@ -205,13 +206,6 @@ pub fn in_process(a: RunArgs) -> Result<(), CliError> {
         };
         railcosim_run::fast_forward(vehicle.as_mut(), script)
             .map_err(|e| railcosim_args::failed(anyhow::anyhow!("{e}")))?;
-        if let Some(l) = &log {
-            for (topic, data) in &p.records {
-                l.borrow_mut()
-                    .push(topic, data.clone())
-                    .map_err(railcosim_args::failed)?;
-            }
-        }
     }
     if let Some(l) = &log {
         let sink: Rc<RefCell<dyn Sink>> = l.clone();

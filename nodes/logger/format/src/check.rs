@@ -156,3 +156,17 @@ fn walk_one(file: &[u8], i: usize) -> Result<Option<usize>, Damage> {
         _ => Ok(None),
     }
 }
+
+/// Where the first chunk starts (after the header, metadata and
+/// attachments a run's log begins with), every record before it within the
+/// file: what [`crate::read_head`] reads without decompressing anything.
+pub fn head_len(file: &[u8]) -> usize {
+    let mut i = 8.min(file.len());
+    while i < file.len() && file[i] != OP_CHUNK {
+        match u64_at(&file[i..], 1).and_then(|l| (i as u64 + 9).checked_add(l)) {
+            Some(e) if e <= file.len() as u64 => i = e as usize,
+            _ => break,
+        }
+    }
+    i
+}

@@ -19,7 +19,7 @@ use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 mod check;
 pub mod diff;
@@ -336,6 +336,17 @@ impl LogContents {
 /// Read a log, complete or truncated: records are read in order until the
 /// end, or until the first record that is cut off or damaged.
 pub fn read(path: &Path) -> Result<LogContents, LogError> {
+    read_part(path, false)
+}
+
+/// The records a log starts with, before its first chunk: the metadata (the
+/// scenario, the run, what a resumed run continues) and the attachments,
+/// without the messages (nothing is decompressed).
+pub fn read_head(path: &Path) -> Result<LogContents, LogError> {
+    read_part(path, true)
+}
+
+fn read_part(path: &Path, head_only: bool) -> Result<LogContents, LogError> {
     let ps = path.display().to_string();
     let buf = std::fs::read(path).map_err(|source| LogError::Io {
         path: ps.clone(),
@@ -348,7 +359,11 @@ pub fn read(path: &Path) -> Result<LogContents, LogError> {
         });
     }
     // Only the records that pass the checks reach the MCAP reader.
-    let (sound, damage) = check::sound_prefix(&buf);
+    let (sound, damage) = if head_only {
+        (check::head_len(&buf), None)
+    } else {
+        check::sound_prefix(&buf)
+    };
     let buf = &buf[..sound];
     let mut out = LogContents::default();
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
@@ -443,6 +458,63 @@ pub fn recover(c: &LogContents, out: &Path) -> Result<Option<u64>, LogError> {
     .into();
     rewrite(c, out, logger)?;
     Ok(Some(last))
+}
+
+/// Most logs a chain of resumed runs may have (a loop of logs that name
+/// each other ends here, named).
+pub const MAX_CHAIN: usize = 64;
+
+/// The run of the log at `path`: the log itself, and when it continues
+/// another (a resumed run: metadata `railcosim.resume`), that log's messages
+/// up to the checkpoint it resumed from before its own, and so on back to
+/// the run's first log. Metadata, attachments and the end are the last
+/// log's. `diff`, `replay`, `export` and `resume` read a run this way.
+pub fn read_run(path: &Path) -> Result<LogContents, LogError> {
+    let mut c = read(path)?;
+    let mut at = path.to_path_buf();
+    let mut parts: Vec<Vec<LogMessage>> = Vec::new();
+    let mut resume = c.metadata.get(META_RESUME).cloned();
+    while let Some(r) = resume {
+        if parts.len() >= MAX_CHAIN {
+            return Err(LogError::Content(format!(
+                "{}: more than {MAX_CHAIN} logs continue each other",
+                path.display()
+            )));
+        }
+        let (Some(log), Some(step)) = (
+            r.get("log"),
+            r.get("step").and_then(|x| x.parse::<u64>().ok()),
+        ) else {
+            return Err(LogError::Content(format!(
+                "{}: its railcosim.resume metadata has no log or step",
+                at.display()
+            )));
+        };
+        let older = read(Path::new(log)).map_err(|e| {
+            LogError::Content(format!(
+                "{} continues {log} from step {step}, which cannot be read: {e}",
+                at.display()
+            ))
+        })?;
+        let end = older
+            .messages
+            .iter()
+            .position(|m| m.topic == railcosim_run::resume::CHECKPOINT_TOPIC && m.step == step)
+            .ok_or_else(|| {
+                LogError::Content(format!(
+                    "{} continues {log} from its checkpoint at step {step}, which that log does not hold",
+                    at.display()
+                ))
+            })?;
+        parts.push(older.messages[..=end].to_vec());
+        resume = older.metadata.get(META_RESUME).cloned();
+        at = PathBuf::from(log);
+    }
+    if !parts.is_empty() {
+        let own = std::mem::take(&mut c.messages);
+        c.messages = parts.into_iter().rev().flatten().chain(own).collect();
+    }
+    Ok(c)
 }
 
 /// Where the run of log `c` can restart (`railcosim resume`): its latest

@@ -242,13 +242,22 @@ const RESUME_JOURNAL_BYTES: usize = 4 << 20;
 /// Steps per message while a resume hands the old steps to the monitor.
 const RESUME_STEPS_BATCH: usize = 500;
 
-/// Read `log` for a resume of scenario `s`.
+/// Read the run of `log` for a resume of scenario `s`: where it restarts,
+/// and what the new log says it continues (the log by its absolute path:
+/// the new one names it, and `read_run` joins them).
 fn resume_point(
     log: &std::path::Path,
     s: &railcosim_scenario::Scenario,
-) -> Result<railcosim_run::resume::ResumePoint, CliError> {
+) -> Result<
+    (
+        railcosim_run::resume::ResumePoint,
+        railcosim_msgs::master_to_nodes::ResumedFrom,
+    ),
+    CliError,
+> {
     let what = log.display();
-    let c = railcosim_log::read(log).map_err(|e| CliError::BadInput(anyhow!("--resume: {e}")))?;
+    let c =
+        railcosim_log::read_run(log).map_err(|e| CliError::BadInput(anyhow!("--resume: {e}")))?;
     let logged = railcosim_log::scenario_of(&c)
         .map_err(|e| CliError::BadInput(anyhow!("--resume {what}: {e}")))?;
     if logged.digest() != s.digest() {
@@ -258,7 +267,22 @@ fn resume_point(
             s.digest()
         )));
     }
-    railcosim_log::resume_point(&c).map_err(|e| CliError::BadInput(anyhow!("--resume {what}: {e}")))
+    let p = railcosim_log::resume_point(&c)
+        .map_err(|e| CliError::BadInput(anyhow!("--resume {what}: {e}")))?;
+    let from = railcosim_msgs::master_to_nodes::ResumedFrom {
+        log: std::fs::canonicalize(log)
+            .unwrap_or_else(|_| log.to_path_buf())
+            .display()
+            .to_string(),
+        run_id: c
+            .metadata
+            .get(railcosim_log::META_RUN)
+            .and_then(|m| m.get("run_id"))
+            .cloned()
+            .unwrap_or_default(),
+        step: p.step(),
+    };
+    Ok((p, from))
 }
 
 fn main() -> std::process::ExitCode {
@@ -270,11 +294,12 @@ fn main() -> std::process::ExitCode {
 
 fn run(a: Args) -> Result<(), CliError> {
     let s = a.scenario.load()?;
-    let point = match &a.resume {
-        Some(log) => Some(resume_point(log, &s)?),
-        None => None,
-    };
-    let from = point.as_ref().map(|p| p.step()).unwrap_or(0);
+    // A resume reads the old log while the bus comes up and the other
+    // nodes start (they wait for the scenario query and the welcome).
+    let reading = a.resume.clone().map(|log| {
+        let s = s.clone();
+        std::thread::spawn(move || resume_point(&log, &s))
+    });
     let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
     let step_timeout = railcosim_args::seconds("step-timeout-s", a.step_timeout_s)?;
     let run_id = a.bus.run_id.clone();
@@ -285,20 +310,18 @@ fn run(a: Args) -> Result<(), CliError> {
     let hellos = bus
         .subscribe(&keys::vehicle_hello_all(&run_id))
         .map_err(failed)?;
+    let (point, resumed_from) = match reading {
+        Some(h) => {
+            let (p, f) = h
+                .join()
+                .map_err(|_| failed(anyhow!("reading the log to resume panicked")))??;
+            (Some(p), Some(f))
+        }
+        None => (None, None),
+    };
+    let from = point.as_ref().map(|p| p.step()).unwrap_or(0);
     let mut reply = railcosim_run::scenario_reply(&s, a.scenario.given());
-    if let (Some(log), Some(p)) = (&a.resume, &point) {
-        let c = railcosim_log::read(log).map_err(failed)?;
-        reply.resumed_from = Some(railcosim_msgs::master_to_nodes::ResumedFrom {
-            log: log.display().to_string(),
-            run_id: c
-                .metadata
-                .get(railcosim_log::META_RUN)
-                .and_then(|m| m.get("run_id"))
-                .cloned()
-                .unwrap_or_default(),
-            step: p.step(),
-        });
-    }
+    reply.resumed_from = resumed_from;
     let _scenario_q = railcosim_bus::serve_scenario(&bus, &run_id, &reply).map_err(failed)?;
     // A logger hears the master only (peers do not forward): the master
     // journals what it sent and accepted, in the order it used it, and sends
@@ -389,16 +412,11 @@ fn run(a: Args) -> Result<(), CliError> {
                         st.flush_steps().map_err(failed)?;
                     }
                 }
-                let mut bytes = 0;
-                for (topic, data) in &p.records {
-                    bytes += data.len() + topic.len();
-                    st.record(topic, data.clone());
-                    if bytes >= RESUME_JOURNAL_BYTES {
-                        st.flush().map_err(failed)?;
-                        bytes = 0;
-                    }
+                // The logger writes the continuation only: the log names
+                // the one it continues (railcosim_log::read_run joins them).
+                if st.hold {
+                    st.sent.extend(p.records.iter().cloned());
                 }
-                st.flush().map_err(failed)?;
                 eprintln!(
                     "track-bridge-node: resumed at step {from} (the log holds {}; the steps after the checkpoint are run again)",
                     p.last_step
