@@ -357,14 +357,47 @@ fn malformed_payloads_are_refused_without_a_crash() {
     ]);
     let logger = spawn("mcap-logger", &lo);
     let elo = logger.endpoint();
-    // A third party on the bus, sending garbage to all of them.
-    let bus = railcosim_bus::open(&railcosim_bus::BusOptions::plain(
+    // A third party on the bus, sending garbage to all of them, and a copy
+    // of every message any of them sends, on its key, right after it.
+    let options = railcosim_bus::BusOptions::plain(
         id,
         vec![],
         vec![em.clone(), ev.clone(), emo.clone(), elo.clone()],
         railcosim_bus::Role::Master,
-    ))
-    .unwrap();
+    );
+    let bus = railcosim_bus::open(&options).unwrap();
+    let copier_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let copier = {
+        let stop = copier_stop.clone();
+        let root = railcosim_msgs::keys::root(id);
+        let bus = railcosim_bus::open(&options).unwrap();
+        std::thread::spawn(move || {
+            use std::hash::{BuildHasher, Hasher};
+            let all = bus.subscribe(&format!("{root}/**")).unwrap();
+            let mut outlets: std::collections::BTreeMap<
+                String,
+                Box<dyn railcosim_protocol::Outlet>,
+            > = Default::default();
+            // Our own copies come back to us: copy each (key, bytes) once.
+            let mut copied = std::collections::BTreeSet::new();
+            let seed = std::hash::RandomState::new();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let Some(m) = all.recv_timeout(Duration::from_millis(50)).unwrap() else {
+                    continue;
+                };
+                let mut h = seed.build_hasher();
+                h.write(m.key.as_bytes());
+                h.write(&m.payload);
+                if copied.insert(h.finish()) {
+                    let out = outlets
+                        .entry(m.key.clone())
+                        .or_insert_with(|| bus.publisher(&m.key).unwrap());
+                    out.put(m.payload).unwrap();
+                }
+            }
+            copied.len()
+        })
+    };
     // Every node's subscriptions are known here once its token is (each
     // declares its token after its subscriptions).
     let mut live = railcosim_protocol::Presence::new(&bus, id).unwrap();
@@ -434,6 +467,9 @@ fn malformed_payloads_are_refused_without_a_crash() {
     let (vs, ve) = vehicle.finish();
     let (mons, mne) = monitor.finish();
     let (logs, lge) = logger.finish();
+    copier_stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let copies = copier.join().unwrap();
+    assert!(copies > 1000, "the copier copied only {copies} messages");
     assert!(ms.success(), "master: {me}");
     assert!(vs.success(), "vehicle: {ve}");
     assert!(mons.success(), "monitor: {mne}");
@@ -443,7 +479,10 @@ fn malformed_payloads_are_refused_without_a_crash() {
             && mne.contains("refused a malformed end"),
         "monitor: {mne}"
     );
-    assert!(lge.contains("refused a malformed journal"), "logger: {lge}");
+    assert!(
+        lge.contains("refused a malformed journal") && lge.contains("refused journal 2"),
+        "logger: {lge}"
+    );
     assert!(ve.contains("refused a malformed advance"), "vehicle: {ve}");
     assert!(me.contains("refused a malformed"), "master: {me}");
     assert!(!me.contains("panicked") && !ve.contains("panicked"));
@@ -456,7 +495,17 @@ fn malformed_payloads_are_refused_without_a_crash() {
     ];
     let twin = dir.join("twin.json");
     args.push(twin.to_string_lossy().into());
+    let twin_log = dir.join("twin.mcap");
+    args.extend(["--out".into(), twin_log.to_string_lossy().into()]);
     args.extend(long());
     assert!(railcosim(&args).status.success());
     assert_eq!(summary(&json), summary(&twin));
+    // … and so did the copies: the log holds each message once.
+    let o = railcosim(&[
+        "diff".into(),
+        dir.join("log.json").to_string_lossy().into(),
+        twin_log.to_string_lossy().into(),
+    ]);
+    assert!(o.status.success(), "{}{}", text(&o.stdout), text(&o.stderr));
+    assert!(text(&o.stdout).contains("identical"), "{}", text(&o.stdout));
 }

@@ -397,3 +397,103 @@ fn a_killed_logger_leaves_a_log_that_reads_recovers_and_replays() {
         );
     }
 }
+
+/// `railcosim` under an 8 GB address-space limit: a log that asks for more
+/// is an abort here, not a slow machine.
+fn railcosim_bounded(args: &[&str]) -> Output {
+    let mut c = common::cmd("bash");
+    c.args(["-c", "ulimit -v 8388608 && exec \"$@\"", "bash", BIN]);
+    c.args(args).output().unwrap()
+}
+
+#[test]
+fn facts_in_a_log_are_checked_like_live_input() {
+    use railcosim_msgs::vehicle_to_master::Hello;
+    let dir = tmp("facts");
+    let a = run_log(&dir, "a", &["--in-process"]);
+    let c = railcosim_log::read(Path::new(&a)).unwrap();
+    let write = |c: &railcosim_log::LogContents, name: &str| {
+        let t = dir.join(name);
+        let meta = [("complete".to_string(), "true".to_string())].into();
+        railcosim_log::rewrite(c, &t, meta).unwrap();
+        t.to_string_lossy().into_owned()
+    };
+    let hello_at = c
+        .messages
+        .iter()
+        .position(|m| m.topic.ends_with("/hello"))
+        .unwrap();
+    let hello: Hello = railcosim_msgs::decode(&c.messages[hello_at].data).unwrap();
+    let with_hello = |name: &str, edit: &dyn Fn(&mut Hello)| {
+        let mut c = c.clone();
+        let mut h = hello.clone();
+        edit(&mut h);
+        c.messages[hello_at].data = railcosim_msgs::encode(&h);
+        write(&c, name)
+    };
+    let with_scenario = |name: &str, from: &str, to: &str| {
+        let mut c = c.clone();
+        let toml = c
+            .metadata
+            .get_mut(railcosim_log::META_SCENARIO)
+            .unwrap()
+            .get_mut("resolved_toml")
+            .unwrap();
+        assert!(toml.contains(from), "{from} in {toml}");
+        *toml = toml.replacen(from, to, 1);
+        write(&c, name)
+    };
+    // (log, commands, exit code, what the refusal must say)
+    let beyond = with_hello("beyond.mcap", &|h| h.first_car = 7);
+    let none = with_hello("no-cars.mcap", &|h| h.cars = 0);
+    let model = with_hello("model.mcap", &|h| h.static_forces_n[0] += 1.0);
+    let cars = with_scenario("cars.mcap", "cars = 2\n", "cars = 4294967295\n");
+    let spacing = with_scenario(
+        "spacing.mcap",
+        "sample_spacing_m = 0.0025\n",
+        "sample_spacing_m = 1e-300\n",
+    );
+    let mut empty = c.clone();
+    empty
+        .messages
+        .retain(|m| !m.topic.starts_with("master_to_vehicle"));
+    let empty = write(&empty, "empty.mcap");
+    let all: &[&str] = &["vehicle", "track-bridge"];
+    let cases: Vec<(&str, &[&str], i32, &str)> = vec![
+        (&beyond, all, 2, "cars outside the 2-car train"),
+        (&none, all, 2, "cars outside the 2-car train"),
+        (&cars, all, 2, "train.cars"),
+        (&spacing, all, 2, "track.psd.sample_spacing_m"),
+        (&empty, all, 2, "nothing to replay"),
+    ];
+    for (log, nodes, code, says) in cases {
+        for node in nodes.iter() {
+            let o = railcosim_bounded(&["replay", log, "--node", node]);
+            let out = format!("{}{}", text(&o.stdout), text(&o.stderr));
+            assert_eq!(
+                o.status.code(),
+                Some(code),
+                "replay {log} --node {node}: {out}"
+            );
+            assert!(out.contains(says), "replay {log} --node {node}: {out}");
+            assert!(!out.contains("panicked"), "{out}");
+        }
+        if log != empty {
+            let o = railcosim_bounded(&["resume", log, "--in-process", "--quiet"]);
+            let out = format!("{}{}", text(&o.stdout), text(&o.stderr));
+            assert_eq!(o.status.code(), Some(2), "resume {log}: {out}");
+            assert!(!out.contains("panicked"), "{out}");
+        }
+    }
+    // A hello that differs from the rebuilt one names the hello, not a step
+    // read from bytes that hold none.
+    let o = railcosim_bounded(&["replay", &model, "--node", "vehicle"]);
+    let out = format!("{}{}", text(&o.stdout), text(&o.stderr));
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(out.contains("hello, field static_forces_n[0]"), "{out}");
+    assert!(!out.contains("iteration"), "{out}");
+    let o = railcosim_bounded(&["resume", &model, "--in-process", "--quiet"]);
+    let out = format!("{}{}", text(&o.stdout), text(&o.stderr));
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(out.contains("is not the one in the log"), "{out}");
+}

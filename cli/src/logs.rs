@@ -10,12 +10,27 @@ use railcosim_log::{LogContents, LogError};
 use std::path::Path;
 
 fn load(path: &str) -> Result<LogContents, CliError> {
-    railcosim_log::read(Path::new(path)).map_err(|e| CliError::BadInput(e.into()))
+    railcosim_log::read(Path::new(path))
+        .map(|c| warn_damaged(path, c))
+        .map_err(|e| CliError::BadInput(e.into()))
 }
 
 /// The whole run of a log (with the logs a resumed run continues).
 fn load_run(path: &str) -> Result<LogContents, CliError> {
-    railcosim_log::read_run(Path::new(path)).map_err(|e| CliError::BadInput(e.into()))
+    railcosim_log::read_run(Path::new(path))
+        .map(|c| warn_damaged(path, c))
+        .map_err(|e| CliError::BadInput(e.into()))
+}
+
+/// A damaged log is read as far as it is sound; say where it is not.
+fn warn_damaged(path: &str, c: LogContents) -> LogContents {
+    if c.damaged {
+        eprintln!(
+            "warning: {path}: {}",
+            c.truncated.as_deref().unwrap_or("damaged")
+        );
+    }
+    c
 }
 
 /// A library error about the log at `path`, with its exit code: what the
@@ -39,7 +54,8 @@ pub struct InspectArgs {
 }
 
 pub fn inspect(a: InspectArgs) -> Result<(), CliError> {
-    let c = load(&a.log)?;
+    // Not `load`: a damaged log is shown, then refused below.
+    let c = railcosim_log::read(Path::new(&a.log)).map_err(|e| CliError::BadInput(e.into()))?;
     let i = railcosim_log::inspect::inspect(&c);
     if a.json {
         outln!("{}", serde_json::to_string_pretty(&i).context("JSON")?);
@@ -113,6 +129,14 @@ pub fn inspect(a: InspectArgs) -> Result<(), CliError> {
             s["bridge_midspan_max_deflection_m"],
             s["vehicle"]
         );
+    }
+    if c.damaged {
+        // What could be read is shown above; the file itself is not sound.
+        return Err(CliError::BadInput(anyhow!(
+            "{}: {}",
+            a.log,
+            c.truncated.as_deref().unwrap_or("damaged")
+        )));
     }
     Ok(())
 }

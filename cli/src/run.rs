@@ -197,13 +197,21 @@ pub fn in_process(a: RunArgs) -> Result<(), CliError> {
     let id = VehicleIdentity::new(keys::vehicle_id(1, s.train.cars), 1, s.digest());
     let from = point.as_ref().map(|p| p.2.step()).unwrap_or(0);
     if let Some((_, _, p)) = &point {
-        let Some((_, script)) = p.vehicles.get(&id.vid) else {
+        let Some((hello, script)) = p.vehicles.get(&id.vid) else {
             return Err(CliError::BadInput(anyhow::anyhow!(
                 "resume: the log's vehicles are {}; in this process the train is one vehicle, {}: resume it without --in-process",
                 p.vehicles.keys().cloned().collect::<Vec<_>>().join(", "),
                 id.vid
             )));
         };
+        // As the distributed master checks a vehicle that comes back.
+        if *hello != railcosim_msgs::encode(&railcosim_protocol::hello_of(&id, &*vehicle)) {
+            return Err(railcosim_args::failed(anyhow::anyhow!(
+                "resume: vehicle {}'s hello ({}) is not the one in the log: a resumed run needs the same model",
+                id.vid,
+                vehicle.name()
+            )));
+        }
         railcosim_run::fast_forward(vehicle.as_mut(), script)
             .map_err(|e| railcosim_args::failed(anyhow::anyhow!("{e}")))?;
     }

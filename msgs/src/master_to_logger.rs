@@ -17,12 +17,17 @@ pub struct Record {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Journal {
     pub protocol: u32,
+    /// The journal's number in the run, from 1: the logger writes journal
+    /// n + 1 after n only, so a repeated (or stale) copy is dropped, never
+    /// written twice.
+    pub seq: u64,
     pub records: Vec<Record>,
 }
 
 impl Message for Journal {
     const NAME: &'static str = "Journal";
-    const LAYOUT: &'static str = "protocol u32, records Vec<Record { topic String, data Vec<u8> }>";
+    const LAYOUT: &'static str =
+        "protocol u32, seq u64, records Vec<Record { topic String, data Vec<u8> }>";
     fn protocol(&self) -> u32 {
         self.protocol
     }

@@ -153,9 +153,22 @@ fn walk_one(file: &[u8], i: usize) -> Result<Option<usize>, Damage> {
             let n = walk(&rest[..e as usize], i, false)?;
             Ok(Some(i + n))
         }
+        // No writer of ours makes a record this long (a chunk is cut at
+        // 4 MiB): a length field, not a cut, is what is wrong.
+        _ if len > MAX_RECORD_BYTES => Err(Damage {
+            offset: i,
+            what: format!(
+                "a record of {len} bytes (at most {MAX_RECORD_BYTES}), {} left in the file: its length is damaged",
+                rest.len()
+            ),
+        }),
         _ => Ok(None),
     }
 }
+
+/// Longest top-level record a log may hold (bytes): a chunk of at most
+/// [`MAX_CHUNK_BYTES`] and its header, with room for incompressible data.
+pub const MAX_RECORD_BYTES: u64 = 2 * MAX_CHUNK_BYTES;
 
 /// Where the first chunk starts (after the header, metadata and
 /// attachments a run's log begins with), every record before it within the

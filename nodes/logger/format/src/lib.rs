@@ -290,6 +290,9 @@ pub struct LogContents {
     pub finished: bool,
     /// Where reading stopped early (a truncated or damaged end), if it did.
     pub truncated: Option<String>,
+    /// Reading stopped at a damaged record (a length, a chunk's size or CRC,
+    /// a record longer than its chunk), not at a cut-off end.
+    pub damaged: bool,
 }
 
 impl LogContents {
@@ -409,6 +412,7 @@ fn read_part(path: &Path, head_only: bool) -> Result<LogContents, LogError> {
     }
     if let Some(d) = damage {
         out.finished = false;
+        out.damaged = true;
         out.truncated = Some(format!("{d} (the records before it are read)"));
     }
     if !out.finished && out.truncated.is_none() {
@@ -518,8 +522,10 @@ pub fn read_run(path: &Path) -> Result<LogContents, LogError> {
 }
 
 /// Where the run of log `c` can restart (`railcosim resume`): its latest
-/// complete checkpoint, read from the sound part of the file.
+/// complete checkpoint, read from the sound part of the file. The log's
+/// scenario and hellos are checked as live input first.
 pub fn resume_point(c: &LogContents) -> Result<railcosim_run::resume::ResumePoint, LogError> {
+    replay::vehicles_of(c, &scenario_of(c)?)?;
     railcosim_run::resume::resume_point(
         c.messages
             .iter()

@@ -11,7 +11,7 @@ use railcosim_msgs::vehicle_to_master::{Committed, Hello, Wheels};
 use railcosim_msgs::{decode, encode, StepHeader};
 use railcosim_protocol::{
     car_from_wire, committed_of, hello_of, per_step, response_from_wire, step_message,
-    wheel_from_wire, wheels_of, AffineResponse, VehicleIdentity,
+    wheel_from_wire, wheels_of, Admission, AffineResponse, Decision, VehicleIdentity,
 };
 use railcosim_scenario::{CarRange, Scenario};
 use std::cell::RefCell;
@@ -21,8 +21,9 @@ use std::rc::Rc;
 /// The first difference a replay found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mismatch {
-    pub step: u64,
-    pub iteration: u32,
+    /// The step and iteration of the message, for those that have them (a
+    /// hello has none).
+    pub at: Option<StepHeader>,
     pub channel: String,
     pub field: String,
     pub recorded: String,
@@ -31,10 +32,13 @@ pub struct Mismatch {
 
 impl std::fmt::Display for Mismatch {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if let Some(h) = self.at {
+            write!(f, "step {}, iteration {}, ", h.step, h.iteration)?;
+        }
         write!(
             f,
-            "step {}, iteration {}, channel {}, field {}: recorded {} vs replayed {}",
-            self.step, self.iteration, self.channel, self.field, self.recorded, self.replayed
+            "channel {}, field {}: recorded {} vs replayed {}",
+            self.channel, self.field, self.recorded, self.replayed
         )
     }
 }
@@ -50,6 +54,15 @@ pub enum Node {
 pub type ReplayResult = (u64, Option<Mismatch>);
 
 pub fn replay(c: &LogContents, s: &Scenario, node: Node) -> Result<ReplayResult, LogError> {
+    if !c
+        .messages
+        .iter()
+        .any(|m| message_type(&m.topic) == "Advance")
+    {
+        return Err(LogError::Content(
+            "the log holds nothing to replay: it records no advance (the run ended before its first step)".into(),
+        ));
+    }
     match node {
         Node::Vehicle => replay_vehicles(c, s),
         Node::TrackBridge => replay_track(c, s),
@@ -60,7 +73,13 @@ fn compare(topic: &str, recorded: &[u8], replayed: &[u8]) -> Option<Mismatch> {
     if recorded == replayed {
         return None;
     }
-    let h = railcosim_msgs::peek_header(recorded).unwrap_or(StepHeader::new(0, 0));
+    // Only the step channels begin with a header; a hello's first bytes are
+    // its protocol version and a string.
+    let at = if message_type(topic) == "Hello" {
+        None
+    } else {
+        railcosim_msgs::peek_header(recorded)
+    };
     let (field, a, b) = first_difference(
         &to_json(topic, recorded, false),
         &to_json(topic, replayed, false),
@@ -72,8 +91,7 @@ fn compare(topic: &str, recorded: &[u8], replayed: &[u8]) -> Option<Mismatch> {
         format!("{replayed:?}"),
     ));
     Some(Mismatch {
-        step: h.step,
-        iteration: h.iteration,
+        at,
         channel: topic.into(),
         field,
         recorded: a,
@@ -81,19 +99,37 @@ fn compare(topic: &str, recorded: &[u8], replayed: &[u8]) -> Option<Mismatch> {
     })
 }
 
-/// The vehicles of a log: (vid, hello), in train order.
-fn vehicles_of(c: &LogContents) -> Result<Vec<(String, Hello)>, LogError> {
+/// The vehicles of a log: (vid, hello), in train order. Each hello is
+/// judged by the master's own handshake rules against the logged scenario
+/// (a log is input like a live hello: its cars, wheelsets and digest decide
+/// what is built), and together they must cover the train.
+pub(crate) fn vehicles_of(c: &LogContents, s: &Scenario) -> Result<Vec<(String, Hello)>, LogError> {
+    let mut admission = Admission::new(s.train.cars as u32, s.digest());
     let mut v = Vec::new();
     for m in &c.messages {
         if message_type(&m.topic) == "Hello" {
-            let vid = m.topic.split('/').nth(1).unwrap_or("").to_string();
-            let h: Hello = decode(&m.data)
-                .map_err(|e| LogError::Content(format!("the log's hello on {}: {e}", m.topic)))?;
-            v.push((vid, h));
+            let vid = m.topic.split('/').nth(1).unwrap_or("");
+            match admission.offer(vid, &m.data) {
+                Decision::Admit(h) => v.push((vid.to_string(), h)),
+                Decision::Repeat => {}
+                Decision::Refuse { who, reason } => {
+                    return Err(LogError::Content(format!(
+                        "the log's hello on {} ({who}) would be refused live: {reason}",
+                        m.topic
+                    )))
+                }
+            }
         }
     }
     if v.is_empty() {
         return Err(LogError::Content("the log has no vehicle hello".into()));
+    }
+    if !admission.complete() {
+        return Err(LogError::Content(format!(
+            "the log's hellos leave cars {:?} of the {}-car train without a vehicle",
+            admission.missing_cars(),
+            admission.train_cars()
+        )));
     }
     v.sort_by_key(|(_, h)| h.first_car);
     Ok(v)
@@ -108,7 +144,7 @@ fn replay_vehicles(c: &LogContents, s: &Scenario) -> Result<ReplayResult, LogErr
     }
     let mut vs: BTreeMap<String, V> = BTreeMap::new();
     let mut compared = 0u64;
-    for (vid, h) in vehicles_of(c)? {
+    for (vid, h) in vehicles_of(c, s)? {
         let range = CarRange {
             first: h.first_car as usize,
             last: (h.first_car + h.cars - 1) as usize,
@@ -308,7 +344,7 @@ impl VehicleParticipant for Recorded {
 fn replay_track(c: &LogContents, s: &Scenario) -> Result<ReplayResult, LogError> {
     let state = Rc::new(RefCell::new(TrackReplay::default()));
     let mut vehicles: Vec<Box<dyn VehicleParticipant>> = Vec::new();
-    for (vid, hello) in vehicles_of(c)? {
+    for (vid, hello) in vehicles_of(c, s)? {
         let pairs = |request: &str, answer: &str| -> VecDeque<(Vec<u8>, Vec<u8>)> {
             let (kr, ka) = (
                 format!("master_to_vehicle/{vid}/{request}"),

@@ -232,3 +232,55 @@ fn a_damaged_log_reads_as_far_as_it_is_sound() {
     );
     let _ = std::fs::remove_dir_all(d);
 }
+
+/// The panic inside mcap 0.26 that our structural check guards against,
+/// as small as it gets (upstream-ready: the file below, and the lines it
+/// reaches). A record's length is a u64 from the file;
+/// `sans_io/linear_reader.rs:543` computes `OPCODE_LEN_SIZE + len`, which
+/// for `len` near `u64::MAX` wraps (release) or overflows (debug), so the
+/// reader slices `[9..]` out of a few bytes and panics instead of returning
+/// `McapError::RecordTooLarge`. A record length limit in the options does not
+/// help: `check_len` passes any length when the limit is unset (the
+/// default) and `ChunkFlattener` does not expose one. When this test fails,
+/// mcap has fixed it: our check stays (it also bounds chunk sizes).
+#[test]
+fn a_huge_record_length_panics_inside_mcap_and_not_in_our_reader() {
+    let mut file = mcap::MAGIC.to_vec();
+    file.push(0x01); // a Header record …
+    file.extend_from_slice(&(u64::MAX - 4).to_le_bytes()); // … of 2^64 - 5 bytes
+    file.extend_from_slice(&[0; 16]);
+    let upstream = std::panic::catch_unwind(|| {
+        let r = mcap::read::ChunkFlattener::new_with_options(
+            &file,
+            mcap::read::Options::IgnoreEndMagic.into(),
+        );
+        if let Ok(r) = r {
+            for rec in r {
+                if rec.is_err() {
+                    break;
+                }
+            }
+        }
+    });
+    assert!(
+        upstream.is_err(),
+        "mcap no longer panics on a huge record length: report it fixed, keep our check"
+    );
+    let d = std::env::temp_dir().join(format!("railcosim-huge-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let p = d.join("huge.mcap");
+    std::fs::write(&p, &file).unwrap();
+    // Read as a log damaged from its first record: nothing in it, the offset
+    // and the damage named.
+    let e = match read(&p) {
+        Ok(c) => {
+            assert!(c.messages.is_empty() && c.metadata.is_empty());
+            c.truncated.unwrap_or_default()
+        }
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        e.contains("byte 8") && e.contains("its length is damaged"),
+        "{e}"
+    );
+}

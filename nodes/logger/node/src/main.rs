@@ -65,6 +65,7 @@ fn run(a: Args) -> Result<(), CliError> {
         .token(&keys::alive(&run_id, "mcap-logger"))
         .map_err(failed)?;
     let mut master_seen = false;
+    let mut journals = 0u64;
     loop {
         if let Some(sample) = inbox
             .recv_timeout(Duration::from_millis(100))
@@ -77,6 +78,17 @@ fn run(a: Args) -> Result<(), CliError> {
                     continue;
                 }
             };
+            // In the master's order, each once: a copy is not written twice.
+            if journal.seq != journals + 1 {
+                eprintln!(
+                    "mcap-logger: refused journal {} ({} records): the next is {}",
+                    journal.seq,
+                    journal.records.len(),
+                    journals + 1
+                );
+                continue;
+            }
+            journals += 1;
             for Record { topic, data } in journal.records {
                 match log.push(&topic, data) {
                     Ok(Some(end)) => {

@@ -31,6 +31,26 @@ const STREAM_BATCH_STEPS: usize = 64;
 #[derive(Default)]
 struct JournalSink {
     records: Vec<Record>,
+    /// Journals sent so far (the next one's `seq` is this + 1).
+    sent: u64,
+}
+
+/// Send `records` to the logger as the next journal.
+fn send_journal(
+    j: &RefCell<JournalSink>,
+    out: &dyn Outlet,
+    records: Vec<Record>,
+) -> Result<(), railcosim_protocol::TransportError> {
+    let seq = {
+        let mut j = j.borrow_mut();
+        j.sent += 1;
+        j.sent
+    };
+    out.put(encode(&Journal {
+        protocol: PROTOCOL_VERSION,
+        seq,
+        records,
+    }))
 }
 
 impl Sink for JournalSink {
@@ -95,18 +115,12 @@ impl Streams<'_> {
                 bytes += r.data.len() + r.topic.len();
                 batch.push(r);
                 if bytes >= RESUME_JOURNAL_BYTES {
-                    out.put(encode(&Journal {
-                        protocol: PROTOCOL_VERSION,
-                        records: std::mem::take(&mut batch),
-                    }))?;
+                    send_journal(j, *out, std::mem::take(&mut batch))?;
                     bytes = 0;
                 }
             }
             if !batch.is_empty() {
-                out.put(encode(&Journal {
-                    protocol: PROTOCOL_VERSION,
-                    records: batch,
-                }))?;
+                send_journal(j, *out, batch)?;
             }
         }
         Ok(())
@@ -129,10 +143,7 @@ impl Streams<'_> {
                     .extend(records.iter().map(|r| (r.topic.clone(), r.data.clone())));
             }
             if !records.is_empty() && self.relay {
-                out.put(encode(&Journal {
-                    protocol: PROTOCOL_VERSION,
-                    records,
-                }))?;
+                send_journal(j, *out, records)?;
             }
         }
         Ok(())
