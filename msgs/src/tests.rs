@@ -287,6 +287,7 @@ fn each_layout_names_the_fields_of_its_type() {
     };
     let journal = super::master_to_logger::Journal {
         protocol: PROTOCOL_VERSION,
+        seq: 1,
         records: vec![],
     };
     let checks = [
@@ -306,9 +307,8 @@ fn each_layout_names_the_fields_of_its_type() {
     let j = super::master_to_logger::Journal::LAYOUT;
     assert_eq!(
         layout_names(j.split_once(" {").unwrap().0),
-        vec!["protocol", "records"]
+        serde_names(&journal)
     );
-    assert_eq!(serde_names(&journal), vec!["protocol", "records"]);
     // The shared types too.
     for (ty, names) in [
         ("StepHeader", serde_names(&h)),

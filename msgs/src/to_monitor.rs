@@ -42,6 +42,11 @@ impl Message for Step {
         for (j, f) in self.contact_forces_n.iter().enumerate() {
             finite(Self::NAME, || format!("contact_forces_n[{j}]"), *f)?;
         }
+        finite(
+            Self::NAME,
+            || "coupling_residual".into(),
+            self.coupling_residual,
+        )?;
         finite(Self::NAME, || "front_x_m".into(), self.front_x_m)?;
         finite(
             Self::NAME,
