@@ -406,6 +406,37 @@ fn fuzz_scenario_overrides() {
         .unwrap();
 }
 
+/// `railcosim ARGS` under an 8 GB address-space limit (an input that asks
+/// for more aborts here rather than swapping), killed if it has not ended
+/// within `DEADLINE`: (exit code, stderr).
+fn bounded(args: &[&str]) -> (Option<i32>, String) {
+    const DEADLINE: std::time::Duration = std::time::Duration::from_secs(60);
+    let mut c = common::cmd("bash");
+    c.args(["-c", "ulimit -v 8388608 && exec \"$@\"", "bash", BIN])
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    let mut child = c.spawn().unwrap();
+    let err = child.stderr.take().unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut { err }, &mut s).unwrap();
+        s
+    });
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if start.elapsed() > DEADLINE {
+            let _ = child.kill();
+            panic!("railcosim {args:?} did not end within {DEADLINE:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    (status.code(), reader.join().unwrap())
+}
+
 #[test]
 fn corpus_of_overrides_is_refused_naming_the_field() {
     // Each line `FIELD=VALUE` once validated and then aborted, hung or named
@@ -426,6 +457,12 @@ fn corpus_of_overrides_is_refused_naming_the_field() {
                     f.display()
                 ),
             }
+            // And the command a user types: exit 2, the field named.
+            let (code, err) = bounded(&["run", "--in-process", "--no-log", "--set", line]);
+            assert!(
+                code == Some(2) && err.contains(field),
+                "run --set {line}: {code:?} {err}"
+            );
         }
     }
 }
@@ -491,9 +528,7 @@ fn corpus_of_logs_reads_as_far_as_it_is_sound() {
             vec!["export", &path, "--csv", &out],
             vec!["resume", &path, "--in-process", "--no-log"],
         ] {
-            let o = common::cmd(BIN).args(&args).output().unwrap();
-            let code = o.status.code();
-            let err = text(&o.stderr);
+            let (code, err) = bounded(&args);
             assert!(
                 matches!(code, Some(0..=2)) && !err.contains("panicked"),
                 "{args:?}: exit {code:?}: {err}"
