@@ -27,17 +27,30 @@ pub fn format_summary(s: &Scenario, r: &Summary) -> String {
     }
     let _ = writeln!(o, "  model: {}", r.vehicle);
     let _ = writeln!(o, "  scenario digest {}", r.scenario_digest);
-    let _ = writeln!(o, "  car  point    max acc (m/s²)   W_z    dominant (Hz)");
+    let _ = writeln!(
+        o,
+        "  car  point    max acc (m/s²)   W_z    dominant (Hz)   Wb rms   C_Cz   Wk rms   VDV (m/s^1.75)  EN 1990"
+    );
     for c in &r.cars {
         for (name, p) in [
             ("centre", &c.centre),
             ("front", &c.front),
             ("rear", &c.rear),
         ] {
+            let st = &p.standards;
             let _ = writeln!(
                 o,
-                "  {:>3}  {:<7} {:>14.4} {:>7.3} {:>12.3}",
-                c.car, name, p.max_acc_ms2, p.sperling_wz, p.dominant_freq_hz
+                "  {:>3}  {:<7} {:>14.4} {:>7.3} {:>12.3} {:>10.4} {:>6.4} {:>8.4} {:>10.4}      {}",
+                c.car,
+                name,
+                p.max_acc_ms2,
+                p.sperling_wz,
+                p.dominant_freq_hz,
+                st.en12299_wb_rms_ms2,
+                st.en12299_cc_z_ms2,
+                st.iso2631_wk_rms_ms2,
+                st.iso2631_vdv_ms175,
+                st.en1990_comfort_level.label()
             );
         }
     }
@@ -52,12 +65,49 @@ pub fn format_summary(s: &Scenario, r: &Summary) -> String {
         comfort_label(r.sperling_wz),
         r.dominant_freq_hz
     );
+    let st = &r.standards;
+    let window = if st.en12299_cc_z_full_window {
+        "largest 5 s window"
+    } else {
+        "the whole crossing: shorter than one 5 s window"
+    };
+    let crest = if st.iso2631_crest_factor > railcosim_comfort::standards::CREST_FACTOR_LIMIT {
+        "above 9: the VDV is the measure"
+    } else {
+        "at most 9: the r.m.s. is the measure"
+    };
     let _ = writeln!(
         o,
-        "  bridge midspan: max deflection {:.3} mm, max acceleration {:.4} m/s²",
+        "  standards, train worst: EN 12299 Wb r.m.s. {:.4} m/s², C_Cz {:.4} m/s² ({window}); ISO 2631-1 Wk r.m.s. {:.4} m/s², VDV {:.4} m/s^1.75, crest factor {:.2} ({crest}); EN 1990 A2 passenger comfort: {} (b_v {:.3} m/s²; very good ≤ 1.0, good ≤ 1.3, acceptable ≤ 2.0)",
+        st.en12299_wb_rms_ms2,
+        st.en12299_cc_z_ms2,
+        st.iso2631_wk_rms_ms2,
+        st.iso2631_vdv_ms175,
+        st.iso2631_crest_factor,
+        st.en1990_comfort_level.label(),
+        r.max_acc_ms2
+    );
+    let _ = writeln!(
+        o,
+        "  bridge midspan: max deflection {:.3} mm, max acceleration {:.4} m/s² unfiltered (every mode of the model)",
         r.bridge_midspan_max_deflection_m * 1e3,
         r.bridge_midspan_max_acc_ms2
     );
+    if r.bridge_deck_cutoff_hz > 0.0 {
+        let _ = writeln!(
+            o,
+            "  EN 1990 A2.4.4.2.1 deck acceleration: {:.4} m/s² up to {:.1} Hz, limit {} m/s² ({}): {}",
+            r.bridge_deck_acc_en1990_ms2,
+            r.bridge_deck_cutoff_hz,
+            r.bridge_deck_acc_limit_ms2,
+            if s.track.present {
+                "ballasted track"
+            } else {
+                "no track modelled: direct fastening"
+            },
+            if r.bridge_deck_acc_ok { "ok" } else { "EXCEEDED" }
+        );
+    }
     let _ = writeln!(
         o,
         "  contact losses: {} ({} wheelset-steps out of contact)",

@@ -55,9 +55,22 @@ pub struct Summary {
     /// Dominant frequency where W_z is worst (Hz).
     pub dominant_freq_hz: f64,
     pub worst_car: usize,
+    /// The train's worst of each standard's indicator over all cars and
+    /// points (EN 12299, ISO 2631-1, EN 1990 A2).
+    #[serde(flatten)]
+    pub standards: railcosim_comfort::standards::StandardIndicators,
     pub cars: Vec<CarSummary>,
     pub bridge_midspan_max_deflection_m: f64,
+    /// Peak midspan acceleration, unfiltered: every mode the model has (m/s²).
     pub bridge_midspan_max_acc_ms2: f64,
+    /// EN 1990 A2.4.4.2.1: the peak midspan acceleration with the frequencies
+    /// up to `bridge_deck_cutoff_hz` (zero-phase low pass; 0 for a rigid bridge).
+    pub bridge_deck_acc_en1990_ms2: f64,
+    /// The greatest of 30 Hz, 1.5 × the first and the third mode's frequency (Hz).
+    pub bridge_deck_cutoff_hz: f64,
+    /// 3.5 m/s² on ballasted track (the model's), 5 without a track (direct fastening).
+    pub bridge_deck_acc_limit_ms2: f64,
+    pub bridge_deck_acc_ok: bool,
     /// Times a wheelset lost contact (in → out transitions).
     pub contact_losses: u64,
     /// Wheelset-steps out of contact.
@@ -120,6 +133,8 @@ pub struct Accumulator {
     unconverged: u64,
     defl_max: f64,
     acc_max: f64,
+    /// Midspan acceleration of every step (m/s²): EN 1990's filtered peak.
+    deck_acc: Vec<f64>,
     out_steps: u64,
     steps: u64,
 }
@@ -138,6 +153,7 @@ impl Accumulator {
             unconverged: 0,
             defl_max: 0.0,
             acc_max: 0.0,
+            deck_acc: Vec::new(),
             out_steps: 0,
             steps: 0,
         }
@@ -160,6 +176,7 @@ impl Accumulator {
         }
         self.defl_max = self.defl_max.max(r.track.midspan_deflection_m.abs());
         self.acc_max = self.acc_max.max(r.track.midspan_acc_ms2.abs());
+        self.deck_acc.push(r.track.midspan_acc_ms2);
         self.out_steps += r.track.wheels_out_of_contact as u64;
         if let Some(h) = &mut self.history {
             if r.step.is_multiple_of(self.history_every as u64) {
@@ -211,6 +228,7 @@ impl Accumulator {
             }
             let acc: Vec<(f64, f64, f64)> = st.cars.iter().map(|c| c.triple()).collect();
             self.monitor.push(&acc);
+            self.deck_acc.push(st.midspan_acc_ms2);
             if let Some(h) = &mut self.history {
                 if st.header.step.is_multiple_of(self.history_every as u64) {
                     h.t_s.push(st.header.step as f64 * self.dt_s);
@@ -235,6 +253,30 @@ impl Accumulator {
         self.acc_max = t.acceleration_max_ms2;
         self.out_steps = t.out_of_contact_steps;
         Ok(())
+    }
+
+    /// EN 1990 A2.4.4.2.1's deck check: (filtered peak, cut-off, limit).
+    fn deck_check(&self, s: &Scenario) -> (f64, f64, f64) {
+        use railcosim_comfort::standards as st;
+        let limit = st::en1990_deck_acc_limit_ms2(s.track.present);
+        let Some(modes) = railcosim_track_bridge::bridge::BridgeModes::new(&s.bridge) else {
+            return (0.0, 0.0, limit);
+        };
+        let hz = |w: f64| w / (2.0 * std::f64::consts::PI);
+        // The member's modes, ascending (elastic supports: bounce and pitch
+        // first); with fewer than three, the highest the model has.
+        let f0 = modes.omega.first().copied().map(hz).unwrap_or(0.0);
+        let f3 = modes
+            .omega
+            .get(2)
+            .or(modes.omega.last())
+            .copied()
+            .map(hz)
+            .unwrap_or(0.0);
+        let cutoff = st::en1990_deck_cutoff_hz(f0, f3);
+        let filtered = st::zero_phase_low_pass(&self.deck_acc, 1.0 / self.dt_s, cutoff);
+        let peak = filtered.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+        (peak, cutoff, limit)
     }
 
     pub fn summary(
@@ -263,6 +305,7 @@ impl Accumulator {
             .map(|(i, _)| i)
             .unwrap_or(0);
         let sim_time_s = self.steps as f64 * self.dt_s;
+        let deck = self.deck_check(s);
         Summary {
             scenario_name: s.name.clone(),
             run_description: s.description(),
@@ -276,9 +319,21 @@ impl Accumulator {
                 .map(|w| w.dominant_freq_hz)
                 .unwrap_or(0.0),
             worst_car: worst_car + 1,
+            standards: railcosim_comfort::standards::StandardIndicators::worst(
+                &worst.iter().map(|w| w.standards).collect::<Vec<_>>(),
+            )
+            .unwrap_or(railcosim_comfort::standards::StandardIndicators::of(
+                &[],
+                1.0,
+                0.0,
+            )),
             cars,
             bridge_midspan_max_deflection_m: self.defl_max,
             bridge_midspan_max_acc_ms2: self.acc_max,
+            bridge_deck_acc_en1990_ms2: deck.0,
+            bridge_deck_cutoff_hz: deck.1,
+            bridge_deck_acc_limit_ms2: deck.2,
+            bridge_deck_acc_ok: deck.0 <= deck.2,
             contact_losses,
             contact_loss_steps: self.out_steps,
             coupling_iterations_mean: if self.steps > 0 {

@@ -6,6 +6,8 @@
 // Numerical kernels index vectors the way the equations do.
 #![allow(clippy::needless_range_loop)]
 
+pub mod standards;
+
 use rustfft::{num_complex::Complex, FftPlanner};
 use serde::{Deserialize, Serialize};
 
@@ -103,6 +105,9 @@ pub struct Indicators {
     pub sperling_wz: f64,
     /// Frequency of the spectral peak (Hz).
     pub dominant_freq_hz: f64,
+    /// EN 12299, ISO 2631-1 and EN 1990's indicators (their keys beside these).
+    #[serde(flatten)]
+    pub standards: standards::StandardIndicators,
 }
 
 /// Collects one signal sample by sample.
@@ -135,6 +140,7 @@ impl Signal {
             max_acc_ms2: self.max_abs,
             sperling_wz: sperling_index(weighted_rms(&self.samples, fs_hz)),
             dominant_freq_hz: dominant_frequency(&self.samples, fs_hz, DOMINANT_RESOLUTION_HZ),
+            standards: standards::StandardIndicators::of(&self.samples, fs_hz, self.max_abs),
         }
     }
 }
@@ -153,8 +159,9 @@ pub struct CarIndicators {
 }
 
 impl CarIndicators {
-    /// The worst of the three points: largest max acceleration and W_z; the
-    /// dominant frequency of the point with the largest W_z.
+    /// The worst of the three points: largest max acceleration, W_z and each
+    /// standard's value; the dominant frequency of the point with the largest
+    /// W_z.
     pub fn worst(&self) -> Indicators {
         let pts = [self.centre, self.front, self.rear];
         let wz = pts
@@ -165,6 +172,8 @@ impl CarIndicators {
             max_acc_ms2: pts.iter().map(|p| p.max_acc_ms2).fold(0.0, f64::max),
             sperling_wz: wz.sperling_wz,
             dominant_freq_hz: wz.dominant_freq_hz,
+            standards: standards::StandardIndicators::worst(&pts.map(|p| p.standards))
+                .expect("three points"),
         }
     }
 }
