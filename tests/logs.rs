@@ -497,3 +497,51 @@ fn facts_in_a_log_are_checked_like_live_input() {
     assert_eq!(o.status.code(), Some(1), "{out}");
     assert!(out.contains("is not the one in the log"), "{out}");
 }
+
+#[test]
+fn run_and_export_draw_the_five_figures_of_a_run() {
+    let dir = tmp("plots");
+    let figs = dir.join("run-figs");
+    let a = run_log(
+        &dir,
+        "a",
+        &["--in-process", "--plots", &figs.to_string_lossy()],
+    );
+    let names = [
+        "midspan_deflection",
+        "deck_acceleration",
+        "car_accelerations",
+        "contact_forces",
+        "weighted_spectrum",
+    ];
+    for n in names {
+        let png = std::fs::read(figs.join(format!("{n}.png"))).unwrap();
+        // A PNG of 1000 × 650 (its IHDR), not a blank one: a white page
+        // compresses to a few kB, a drawn chart with text and curves to tens.
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{n}");
+        let (w, h) = (
+            u32::from_be_bytes(png[16..20].try_into().unwrap()),
+            u32::from_be_bytes(png[20..24].try_into().unwrap()),
+        );
+        assert_eq!((w, h), (1000, 650), "{n}");
+        assert!(png.len() > 20_000, "{n}.png is {} bytes", png.len());
+        let svg = std::fs::read_to_string(figs.join(format!("{n}.svg"))).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.matches("<polyline").count() >= 2,
+            "{n}.svg"
+        );
+    }
+    // The same figures from the log alone.
+    let again = dir.join("export-figs");
+    ok(&["export", &a, "--plots", &again.to_string_lossy()]);
+    for n in names {
+        assert_eq!(
+            std::fs::read(figs.join(format!("{n}.png"))).unwrap(),
+            std::fs::read(again.join(format!("{n}.png"))).unwrap(),
+            "{n}.png"
+        );
+    }
+    // --plots needs the log it draws from.
+    let o = railcosim(&["run", "--in-process", "--no-log", "--plots", "x"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+}

@@ -247,19 +247,55 @@ pub struct ExportArgs {
     pub log: String,
     /// Directory for the CSV files: those of `run --csv` (bridge, cars,
     /// contacts, irregularity) and comfort.csv.
+    #[arg(long, required_unless_present = "plots")]
+    pub csv: Option<String>,
+    /// Directory for the run's figures (PNG and SVG): midspan deflection,
+    /// deck acceleration (raw and EN 1990), the worst car's accelerations,
+    /// contact forces, the Sperling-weighted spectrum.
     #[arg(long)]
-    pub csv: String,
+    pub plots: Option<String>,
+}
+
+/// The figures of the run in log `path`, into `dir`.
+pub fn plots(path: &str, dir: &str) -> Result<(), CliError> {
+    let c = load_run(path)?;
+    let s = railcosim_log::scenario_of(&c).map_err(|e| log_error(path, e))?;
+    let mut r = railcosim_studies::run_figures::RunSeries::default();
+    for m in c.topic("to_monitor/step") {
+        let st: railcosim_msgs::to_monitor::Step = railcosim_msgs::decode(&m.data)
+            .map_err(|e| CliError::BadInput(anyhow!("{path}: step {}: {e}", m.step)))?;
+        r.t_s.push(st.t_s);
+        r.midspan_deflection_m.push(st.midspan_deflection_m);
+        r.midspan_acc_ms2.push(st.midspan_acc_ms2);
+        r.cars.push(st.cars.iter().map(|c| c.triple()).collect());
+        r.contact_forces_n.push(st.contact_forces_n);
+    }
+    let written = railcosim_studies::run_figures::write_run_figures(&r, &s, Path::new(dir))
+        .map_err(|e| match e {
+            railcosim_studies::StudyError::Input(m) => CliError::BadInput(anyhow!("{path}: {m}")),
+            other => CliError::Failed(anyhow!("{other}")),
+        })?;
+    for w in written {
+        outln!("wrote {}.png and .svg", w.display());
+    }
+    Ok(())
 }
 
 pub fn export(a: ExportArgs) -> Result<(), CliError> {
+    if let Some(dir) = &a.plots {
+        plots(&a.log, dir)?;
+    }
+    let Some(csv) = &a.csv else {
+        return Ok(());
+    };
     let c = load_run(&a.log)?;
     let written =
-        railcosim_log::tables::export(&c, Path::new(&a.csv)).map_err(|e| log_error(&a.log, e))?;
+        railcosim_log::tables::export(&c, Path::new(csv)).map_err(|e| log_error(&a.log, e))?;
     let list: Vec<String> = written
         .iter()
         .map(|(name, rows)| format!("{name} ({rows} rows)"))
         .collect();
-    outln!("{}: {}", a.csv, list.join(", "));
+    outln!("{}: {}", csv, list.join(", "));
     Ok(())
 }
 

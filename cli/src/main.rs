@@ -108,10 +108,20 @@ fn main() -> ExitCode {
     railcosim_args::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run(a) if a.in_process => run::in_process(a),
-        Command::Run(a) => launch::with_restarts(a),
-        Command::Resume(a) if a.run.in_process => run::in_process(a.into_run()),
-        Command::Resume(a) => launch::with_restarts(a.into_run()),
+        Command::Run(a) => run::with_plots(a, |a| {
+            if a.in_process {
+                run::in_process(a)
+            } else {
+                launch::with_restarts(a)
+            }
+        }),
+        Command::Resume(a) => run::with_plots(a.into_run(), |a| {
+            if a.in_process {
+                run::in_process(a)
+            } else {
+                launch::with_restarts(a)
+            }
+        }),
         Command::Modes { scenario, json } => physics::modes(&scenario, json),
         Command::Rubber { scenario, out } => physics::rubber(&scenario, &out),
         Command::ValidateScenario { file, set } => physics::validate(&file, &set),

@@ -24,6 +24,11 @@ pub struct RunArgs {
     /// Write time histories (bridge.csv, cars.csv, contacts.csv, irregularity.csv) here.
     #[arg(long)]
     pub csv: Option<String>,
+    /// Write the run's figures (PNG and SVG) here, from its log: midspan
+    /// deflection, deck acceleration (raw and EN 1990), the worst car's
+    /// accelerations, contact forces, the Sperling-weighted spectrum.
+    #[arg(long, conflicts_with = "no_log")]
+    pub plots: Option<String>,
     /// Run every participant in this process instead of as four nodes over Zenoh.
     #[arg(long)]
     pub in_process: bool,
@@ -150,6 +155,20 @@ impl RunArgs {
                 .clone()
                 .unwrap_or_else(|| format!("logs/{run_id}.mcap"))
         })
+    }
+}
+
+/// Run `go(a)`, then draw its figures from its log when `--plots` asks.
+pub fn with_plots(
+    a: RunArgs,
+    go: impl FnOnce(RunArgs) -> Result<(), CliError>,
+) -> Result<(), CliError> {
+    let plots = a.plots.clone();
+    let log = a.log_path(&a.run_id());
+    go(a)?;
+    match (plots, log) {
+        (Some(dir), Some(log)) => crate::logs::plots(&log, &dir),
+        _ => Ok(()),
     }
 }
 

@@ -119,6 +119,28 @@ pub struct History {
     pub residuals: Vec<f64>,
 }
 
+/// EN 1990 A2.4.4.2.1 for the bridge of `s`: the cut-off of the deck
+/// acceleration (Hz; None for a rigid bridge) and its limit (m/s²).
+pub fn deck_cutoff_and_limit(s: &Scenario) -> (Option<f64>, f64) {
+    use railcosim_comfort::standards as st;
+    let limit = st::en1990_deck_acc_limit_ms2(s.track.present);
+    let Some(modes) = railcosim_track_bridge::bridge::BridgeModes::new(&s.bridge) else {
+        return (None, limit);
+    };
+    let hz = |w: f64| w / (2.0 * std::f64::consts::PI);
+    // The member's modes, ascending (elastic supports: bounce and pitch
+    // first); with fewer than three, the highest the model has.
+    let f0 = modes.omega.first().copied().map(hz).unwrap_or(0.0);
+    let f3 = modes
+        .omega
+        .get(2)
+        .or(modes.omega.last())
+        .copied()
+        .map(hz)
+        .unwrap_or(0.0);
+    (Some(st::en1990_deck_cutoff_hz(f0, f3)), limit)
+}
+
 /// Running totals over the steps: shared by every way a run is driven.
 #[derive(Debug, Clone)]
 pub struct Accumulator {
@@ -257,24 +279,15 @@ impl Accumulator {
 
     /// EN 1990 A2.4.4.2.1's deck check: (filtered peak, cut-off, limit).
     fn deck_check(&self, s: &Scenario) -> (f64, f64, f64) {
-        use railcosim_comfort::standards as st;
-        let limit = st::en1990_deck_acc_limit_ms2(s.track.present);
-        let Some(modes) = railcosim_track_bridge::bridge::BridgeModes::new(&s.bridge) else {
+        let (cutoff, limit) = deck_cutoff_and_limit(s);
+        let Some(cutoff) = cutoff else {
             return (0.0, 0.0, limit);
         };
-        let hz = |w: f64| w / (2.0 * std::f64::consts::PI);
-        // The member's modes, ascending (elastic supports: bounce and pitch
-        // first); with fewer than three, the highest the model has.
-        let f0 = modes.omega.first().copied().map(hz).unwrap_or(0.0);
-        let f3 = modes
-            .omega
-            .get(2)
-            .or(modes.omega.last())
-            .copied()
-            .map(hz)
-            .unwrap_or(0.0);
-        let cutoff = st::en1990_deck_cutoff_hz(f0, f3);
-        let filtered = st::zero_phase_low_pass(&self.deck_acc, 1.0 / self.dt_s, cutoff);
+        let filtered = railcosim_comfort::standards::zero_phase_low_pass(
+            &self.deck_acc,
+            1.0 / self.dt_s,
+            cutoff,
+        );
         let peak = filtered.iter().fold(0.0f64, |m, a| m.max(a.abs()));
         (peak, cutoff, limit)
     }

@@ -8,6 +8,7 @@ pub mod conclusions;
 pub mod grid;
 pub mod plot;
 pub mod rubber;
+pub mod run_figures;
 pub mod study;
 pub mod sweep;
 
