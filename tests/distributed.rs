@@ -200,13 +200,16 @@ fn nodes_started_in_any_order_give_the_same_result() {
     assert!(vehicle.finish().0.success());
     assert!(monitor.finish().0.success());
     assert_eq!(summary(&json), inproc);
-    // The monitor's per-car W_z equals the master's.
+    // The monitor's indicators equal the master's, every one of every point.
     let mon: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("mon.json")).unwrap()).unwrap();
-    assert_eq!(
-        mon["cars"][0]["centre"]["sperling_wz"],
-        inproc["cars"][0]["centre"]["sperling_wz"]
-    );
+    for p in ["centre", "front", "rear"] {
+        let m = mon["cars"][0][p].as_object().unwrap();
+        assert_eq!(m.len(), 8, "{m:?}");
+        for (k, v) in m {
+            assert_eq!(*v, inproc["cars"][0][p][k], "{p}.{k}");
+        }
+    }
 }
 
 /// Kill (or stop) one node of a `railcosim run` once the run has reached

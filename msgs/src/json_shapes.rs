@@ -107,12 +107,17 @@ mod tests {
             max_acc_ms2: 1.0,
             sperling_wz: 2.0,
             dominant_freq_hz: 3.0,
+            en12299_wb_rms_ms2: 0.1,
+            en12299_cc_z_ms2: 0.2,
+            iso2631_wk_rms_ms2: 0.3,
+            iso2631_vdv_ms175: 0.4,
+            en1990_comfort_level: "very good".into(),
         };
         let summary = MonitorSummary {
             steps: 1,
             cars: vec![CarComfort {
-                centre: p,
-                front: p,
+                centre: p.clone(),
+                front: p.clone(),
                 rear: p,
             }],
         };

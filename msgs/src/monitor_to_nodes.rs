@@ -15,16 +15,26 @@ pub struct MonitorRunning {
 }
 
 /// Comfort indicators at one point of a car body.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PointComfort {
     pub max_acc_ms2: f64,
     pub sperling_wz: f64,
     pub dominant_freq_hz: f64,
+    /// EN 12299: r.m.s. of the Wb-weighted acceleration (m/s²).
+    pub en12299_wb_rms_ms2: f64,
+    /// EN 12299: largest 5 s r.m.s. of the Wb-weighted acceleration (m/s²).
+    pub en12299_cc_z_ms2: f64,
+    /// ISO 2631-1: r.m.s. of the Wk-weighted acceleration (m/s²).
+    pub iso2631_wk_rms_ms2: f64,
+    /// ISO 2631-1: vibration dose value (m/s^1.75).
+    pub iso2631_vdv_ms175: f64,
+    /// EN 1990 A2: `very good`, `good`, `acceptable` or `beyond`.
+    pub en1990_comfort_level: String,
 }
 
 /// One car: body centre, over the front and over the rear bogie.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CarComfort {
     pub centre: PointComfort,

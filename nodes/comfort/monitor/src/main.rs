@@ -51,10 +51,16 @@ fn main() -> std::process::ExitCode {
 }
 
 fn point(i: &Indicators) -> PointComfort {
+    let st = &i.standards;
     PointComfort {
         max_acc_ms2: i.max_acc_ms2,
         sperling_wz: i.sperling_wz,
         dominant_freq_hz: i.dominant_freq_hz,
+        en12299_wb_rms_ms2: st.en12299_wb_rms_ms2,
+        en12299_cc_z_ms2: st.en12299_cc_z_ms2,
+        iso2631_wk_rms_ms2: st.iso2631_wk_rms_ms2,
+        iso2631_vdv_ms175: st.iso2631_vdv_ms175,
+        en1990_comfort_level: st.en1990_comfort_level.label().into(),
     }
 }
 
