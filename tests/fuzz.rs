@@ -423,17 +423,12 @@ fn bounded(args: &[&str]) -> (Option<i32>, String) {
         std::io::Read::read_to_string(&mut { err }, &mut s).unwrap();
         s
     });
-    let start = std::time::Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            break st;
-        }
-        if start.elapsed() > DEADLINE {
-            let _ = child.kill();
-            panic!("railcosim {args:?} did not end within {DEADLINE:?}");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    };
+    // Its exit, waited for on a pidfd (an event, not a poll).
+    if !common::wait_exited(&[child.id()], DEADLINE) {
+        let _ = child.kill();
+        panic!("railcosim {args:?} did not end within {DEADLINE:?}");
+    }
+    let status = child.wait().unwrap();
     (status.code(), reader.join().unwrap())
 }
 

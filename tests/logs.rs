@@ -27,17 +27,12 @@ fn ok(args: &[&str]) -> String {
 }
 
 /// Two cars, ~2550 steps.
-const SHORT: [&str; 9] = [
-    "--cars",
-    "2",
-    "--set",
-    "run.approach_m=5",
-    "--set",
-    "run.settling_m=5",
-    "--track-class",
-    "6",
-    "--quiet",
-];
+fn short() -> Vec<&'static str> {
+    let mut a = vec!["--cars", "2"];
+    a.extend(common::SHORT_ENDS);
+    a.push("--quiet");
+    a
+}
 
 fn run_log(dir: &Path, name: &str, extra: &[&str]) -> String {
     let p = dir
@@ -45,7 +40,7 @@ fn run_log(dir: &Path, name: &str, extra: &[&str]) -> String {
         .to_string_lossy()
         .into_owned();
     let mut a = vec!["run", "--out", &p];
-    a.extend(SHORT);
+    a.extend(short());
     a.extend(extra);
     ok(&a);
     p
@@ -174,7 +169,7 @@ fn export_writes_the_files_of_run_csv() {
     let mut args = vec!["run", "--in-process", "--out", &log];
     let d = direct.to_string_lossy().into_owned();
     args.extend(["--csv", &d]);
-    args.extend(SHORT);
+    args.extend(short());
     ok(&args);
     let exported = dir.join("exported");
     ok(&["export", &log, "--csv", &exported.to_string_lossy()]);

@@ -104,24 +104,23 @@ enum Command {
     BenchEcho(bench::EchoArgs),
 }
 
+/// A run in this process or as nodes, then its figures if `--plots` asks.
+fn run_or_launch(a: run::RunArgs) -> Result<(), CliError> {
+    run::with_plots(a, |a| {
+        if a.in_process {
+            run::in_process(a)
+        } else {
+            launch::with_restarts(a)
+        }
+    })
+}
+
 fn main() -> ExitCode {
     railcosim_args::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run(a) => run::with_plots(a, |a| {
-            if a.in_process {
-                run::in_process(a)
-            } else {
-                launch::with_restarts(a)
-            }
-        }),
-        Command::Resume(a) => run::with_plots(a.into_run(), |a| {
-            if a.in_process {
-                run::in_process(a)
-            } else {
-                launch::with_restarts(a)
-            }
-        }),
+        Command::Run(a) => run_or_launch(a),
+        Command::Resume(a) => run_or_launch(a.into_run()),
         Command::Modes { scenario, json } => physics::modes(&scenario, json),
         Command::Rubber { scenario, out } => physics::rubber(&scenario, &out),
         Command::ValidateScenario { file, set } => physics::validate(&file, &set),

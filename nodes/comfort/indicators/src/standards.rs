@@ -133,10 +133,7 @@ fn in_frequency(samples: &[f64], fs_hz: f64, h: impl Fn(f64) -> Complex<f64>) ->
         return Vec::new();
     }
     let len = (2 * n).next_power_of_two();
-    let mut buf: Vec<Complex<f64>> = samples.iter().map(|&x| Complex::new(x, 0.0)).collect();
-    buf.resize(len, Complex::new(0.0, 0.0));
-    let mut planner = FftPlanner::new();
-    planner.plan_fft_forward(len).process(&mut buf);
+    let mut buf = crate::fft(samples, len);
     let df = fs_hz / len as f64;
     for (k, c) in buf.iter_mut().enumerate() {
         *c *= if k <= len / 2 {
@@ -145,7 +142,7 @@ fn in_frequency(samples: &[f64], fs_hz: f64, h: impl Fn(f64) -> Complex<f64>) ->
             h((len - k) as f64 * df).conj()
         };
     }
-    planner.plan_fft_inverse(len).process(&mut buf);
+    FftPlanner::new().plan_fft_inverse(len).process(&mut buf);
     buf[..n].iter().map(|c| c.re / len as f64).collect()
 }
 
