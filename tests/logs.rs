@@ -511,14 +511,14 @@ fn run_and_export_draw_the_five_figures_of_a_run() {
     ];
     for n in names {
         let png = std::fs::read(figs.join(format!("{n}.png"))).unwrap();
-        // A PNG of 1000 × 650 (its IHDR), not a blank one: a white page
+        // A PNG of 1200 × 650 (its IHDR), not a blank one: a white page
         // compresses to a few kB, a drawn chart with text and curves to tens.
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{n}");
         let (w, h) = (
             u32::from_be_bytes(png[16..20].try_into().unwrap()),
             u32::from_be_bytes(png[20..24].try_into().unwrap()),
         );
-        assert_eq!((w, h), (1000, 650), "{n}");
+        assert_eq!((w, h), (1200, 650), "{n}");
         assert!(png.len() > 20_000, "{n}.png is {} bytes", png.len());
         let svg = std::fs::read_to_string(figs.join(format!("{n}.svg"))).unwrap();
         assert!(

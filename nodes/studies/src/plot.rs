@@ -1,9 +1,14 @@
 //! Line charts as PNG and SVG (plotters), with an embedded font so that a
-//! fresh machine needs no system fonts.
+//! fresh machine needs no system fonts. One look should tell a curve's
+//! class (its colour) and its model (its line style); reference levels are
+//! labelled where they are drawn, bands (Sperling's scale) shaded and named
+//! at the edge, and the legend sits beside the data, never on it.
 
 use crate::StudyError;
 
 type Result<T> = std::result::Result<T, String>;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -20,31 +25,101 @@ fn register_font() {
     });
 }
 
+/// How a curve is drawn: a colour and a line style.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Style {
+    pub color: RGBColor,
+    pub dash: Dash,
+}
+
+/// Line styles, so that two models of one class differ at a glance (and a
+/// curve under another stays visible).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dash {
+    Solid,
+    Dashed,
+    Dotted,
+}
+
+/// Colours that stay apart for the colour-blind (Okabe & Ito 2008), black first.
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 0, 0),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 114, 178),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(120, 120, 120),
+];
+
+impl Style {
+    /// The `i`-th palette colour, solid.
+    pub fn nth(i: usize) -> Style {
+        Style {
+            color: PALETTE[i % PALETTE.len()],
+            dash: Dash::Solid,
+        }
+    }
+}
+
 /// One named curve.
 pub struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
+    /// None: the palette colour of its position, solid.
+    pub style: Option<Style>,
 }
 
-/// A horizontal reference line (e.g. a comfort limit).
+impl Series {
+    pub fn new(name: impl Into<String>, points: Vec<(f64, f64)>) -> Series {
+        Series {
+            name: name.into(),
+            points,
+            style: None,
+        }
+    }
+
+    pub fn styled(mut self, s: Style) -> Series {
+        self.style = Some(s);
+        self
+    }
+}
+
+/// A horizontal reference line (e.g. a comfort limit), labelled on the plot.
 pub struct Limit {
     pub name: String,
     pub y: f64,
 }
 
+/// A shaded horizontal band [from, to) with its name at the right edge.
+pub struct Band {
+    pub name: String,
+    pub from: f64,
+    pub to: f64,
+    pub color: RGBColor,
+}
+
+#[derive(Default)]
 pub struct Chart<'a> {
     pub title: &'a str,
     pub x_label: &'a str,
     pub y_label: &'a str,
     pub series: Vec<Series>,
     pub limits: Vec<Limit>,
+    pub bands: Vec<Band>,
+    /// A logarithmic y axis (for curves that span decades, one near zero);
+    /// points with y ≤ 0 are left out.
+    pub log_y: bool,
 }
 
+/// The data's extent, with the limits (so that a limit is always in view)
+/// but not the bands (a band only shades the part that is in view).
 fn bounds(c: &Chart) -> ((f64, f64), (f64, f64)) {
     let pts = c.series.iter().flat_map(|s| s.points.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for &(x, y) in pts {
-        if x.is_finite() && y.is_finite() {
+        if x.is_finite() && y.is_finite() && (!c.log_y || y > 0.0) {
             x0 = x0.min(x);
             x1 = x1.max(x);
             y0 = y0.min(y);
@@ -52,125 +127,263 @@ fn bounds(c: &Chart) -> ((f64, f64), (f64, f64)) {
         }
     }
     for l in &c.limits {
-        y0 = y0.min(l.y);
-        y1 = y1.max(l.y);
+        if !c.log_y || l.y > 0.0 {
+            y0 = y0.min(l.y);
+            y1 = y1.max(l.y);
+        }
     }
     if x0 > x1 {
-        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.1, 1.0);
     }
     if x1 - x0 <= 0.0 {
         x1 = x0 + 1.0;
+    }
+    if c.log_y {
+        // Half a decade of room above and below.
+        let (l0, l1) = (y0.log10(), y1.max(y0 * 10.0).log10());
+        return ((x0, x1), (10f64.powf(l0 - 0.15), 10f64.powf(l1 + 0.15)));
     }
     let pad = 0.05 * (y1 - y0).max(1e-12);
     ((x0, x1), (y0 - pad, y1 + pad))
 }
 
-/// Where the legend hides least: of the corners and edge middles, the box
-/// (sized by its entries, in units of the plot area) that the curves cross
-/// least, sampled along each segment; a limit line through it counts less,
-/// since the legend's background lets it show.
-fn legend_position(c: &Chart, (x0, x1): (f64, f64), (y0, y1): (f64, f64)) -> SeriesLabelPosition {
-    use SeriesLabelPosition as P;
-    let entries = (c.series.len() + c.limits.len()) as f64;
-    // Plot area ≈ 870 × 520 px; an entry ≈ 17 px high, the box ≈ 230 px wide.
-    let (w, h) = (0.27, ((entries * 17.0 + 14.0) / 520.0).min(0.95));
-    let unit = |x: f64, y: f64| ((x - x0) / (x1 - x0), (y - y0) / (y1 - y0));
-    let mut pts = Vec::new();
-    for s in &c.series {
-        for seg in s.points.windows(2) {
-            for k in 0..=16 {
-                let t = k as f64 / 16.0;
-                let (x, y) = (
-                    seg[0].0 + t * (seg[1].0 - seg[0].0),
-                    seg[0].1 + t * (seg[1].1 - seg[0].1),
-                );
-                pts.push(unit(x, y));
-            }
-        }
+/// Width of the legend beside the plot (px), from its longest entry.
+fn legend_width(c: &Chart) -> u32 {
+    let chars = c
+        .series
+        .iter()
+        .map(|s| s.name.chars().count())
+        .max()
+        .unwrap_or(0);
+    if chars == 0 {
+        0
+    } else {
+        (chars as u32 * 8 + 60).clamp(120, 340)
     }
-    let limits: Vec<f64> = c.limits.iter().map(|l| unit(x0, l.y).1).collect();
-    let spans = |a: f64, size: f64| match a {
-        a if a < 0.0 => (0.0, size),
-        a if a > 0.0 => (1.0 - size, 1.0),
-        _ => (0.5 - size / 2.0, 0.5 + size / 2.0),
-    };
-    // (position, horizontal side, vertical side), in order of preference.
-    let candidates = [
-        (P::UpperLeft, -1.0, 1.0),
-        (P::UpperRight, 1.0, 1.0),
-        (P::LowerRight, 1.0, -1.0),
-        (P::LowerLeft, -1.0, -1.0),
-        (P::MiddleRight, 1.0, 0.0),
-        (P::MiddleLeft, -1.0, 0.0),
-        (P::UpperMiddle, 0.0, 1.0),
-        (P::LowerMiddle, 0.0, -1.0),
-    ];
-    let mut best = (f64::MAX, P::MiddleRight);
-    for (pos, sx, sy) in candidates {
-        let ((u0, u1), (v0, v1)) = (spans(sx, w), spans(sy, h));
-        let inside = pts
-            .iter()
-            .filter(|(u, v)| (u0..=u1).contains(u) && (v0..=v1).contains(v))
-            .count() as f64;
-        let crossed = limits.iter().filter(|v| (v0..=v1).contains(*v)).count() as f64;
-        let score = inside + 4.0 * crossed;
-        if score < best.0 {
-            best = (score, pos);
-        }
-    }
-    best.1
 }
+
+fn err<E: std::fmt::Debug>(e: E) -> String {
+    format!("{e:?}")
+}
+
+/// Width of the column right of the plot that names the bands and limits (px).
+fn label_width(c: &Chart) -> u32 {
+    let chars = c
+        .bands
+        .iter()
+        .map(|b| b.name.chars().count())
+        .chain(c.limits.iter().map(|l| l.name.chars().count()))
+        .max()
+        .unwrap_or(0);
+    if chars == 0 {
+        16
+    } else {
+        (chars as u32 * 7 + 16).min(260)
+    }
+}
+
+fn style_of(c: &Chart, i: usize) -> Style {
+    c.series[i].style.unwrap_or_else(|| Style::nth(i + 1))
+}
+
+/// A curve's pen: with broken lines in the chart, solid ones are wide and
+/// light so that a broken line on top of one stays visible.
+fn stroke(c: &Chart, st: Style) -> ShapeStyle {
+    let mixed = c
+        .series
+        .iter()
+        .enumerate()
+        .any(|(i, _)| style_of(c, i).dash != Dash::Solid);
+    match (st.dash, mixed) {
+        (Dash::Solid, true) => st.color.mix(0.45).stroke_width(4),
+        _ => st.color.stroke_width(2),
+    }
+}
+
+/// Text in a band's colour, dark enough to read on white.
+fn darker(c: RGBColor) -> RGBColor {
+    let d = |v: u8| (v as f64 * 0.6) as u8;
+    RGBColor(d(c.0), d(c.1), d(c.2))
+}
+
+const WIDTH: u32 = 1200;
+const HEIGHT: u32 = 650;
 
 fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, c: &Chart) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE).map_err(|e| format!("{e:?}"))?;
+    root.fill(&WHITE).map_err(err)?;
+    let (w, _) = root.dim_in_pixel();
+    let lw = legend_width(c);
+    let (plot_area, legend_area) = root.split_horizontally(w.saturating_sub(lw));
     let ((x0, x1), (y0, y1)) = bounds(c);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(c.title, ("sans-serif", 22))
+    let mut b = ChartBuilder::on(&plot_area);
+    b.caption(c.title, ("sans-serif", 22))
         .margin(12)
+        .margin_right(label_width(c))
         .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| format!("{e:?}"))?;
+        .y_label_area_size(70);
+    // The legend's first entry level with the top of the plot.
+    let top = if c.log_y {
+        let chart = b
+            .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+            .map_err(err)?;
+        body(chart, c, (x0, x1), (y0, y1), &plot_area)?
+    } else {
+        let chart = b.build_cartesian_2d(x0..x1, y0..y1).map_err(err)?;
+        body(chart, c, (x0, x1), (y0, y1), &plot_area)?
+    };
+    legend(&legend_area, c, top)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// Mesh, bands, curves, limits and their labels; returns the plot's top (px).
+fn body<DB, Y>(
+    mut chart: ChartContext<'_, DB, Cartesian2d<RangedCoordf64, Y>>,
+    c: &Chart,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+) -> Result<i32>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    std::ops::Range<f64>: AsRangedCoord,
+{
     chart
         .configure_mesh()
         .x_desc(c.x_label)
         .y_desc(c.y_label)
         .label_style(("sans-serif", 14))
+        .light_line_style(BLACK.mix(0.04))
+        .bold_line_style(BLACK.mix(0.15))
         .draw()
-        .map_err(|e| format!("{e:?}"))?;
-    for (i, s) in c.series.iter().enumerate() {
-        let color = Palette99::pick(i).to_rgba();
-        chart
-            .draw_series(LineSeries::new(
-                s.points.iter().copied(),
-                color.stroke_width(2),
+        .map_err(err)?;
+    let label_style = |color: RGBColor| {
+        ("sans-serif", 12)
+            .into_font()
+            .color(&color)
+            .pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
             ))
-            .map_err(|e| format!("{e:?}"))?
-            .label(s.name.clone())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
-    }
-    for l in &c.limits {
-        let style = BLACK.mix(0.6).stroke_width(1);
+    };
+    // Labels go in the column right of the plot, at their height; one that
+    // would overlap the one below it moves up.
+    let mut labels: Vec<(i32, String, RGBColor)> = Vec::new();
+    let right = chart.backend_coord(&(x1, y0)).0 + 6;
+    let mid = |a: f64, b: f64| {
+        if c.log_y {
+            (a * b).sqrt()
+        } else {
+            0.5 * (a + b)
+        }
+    };
+    for band in &c.bands {
+        let (lo, hi) = (band.from.max(y0), band.to.min(y1));
+        if hi <= lo {
+            continue;
+        }
         chart
-            .draw_series(LineSeries::new(vec![(x0, l.y), (x1, l.y)], style))
-            .map_err(|e| format!("{e:?}"))?
-            .label(l.name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            .draw_series(std::iter::once(Rectangle::new(
+                [(x0, lo), (x1, hi)],
+                band.color.mix(0.16).filled(),
+            )))
+            .map_err(err)?;
+        let y = chart.backend_coord(&(x1, mid(lo, hi))).1;
+        labels.push((y, band.name.clone(), darker(band.color)));
     }
-    chart
-        .configure_series_labels()
-        .position(legend_position(c, (x0, x1), (y0, y1)))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()
-        .map_err(|e| format!("{e:?}"))?;
-    root.present().map_err(|e| format!("{e:?}"))?;
+    // Solid curves first, broken ones over them: where a model's curve
+    // lies on another's, the dashes show on the wider, lighter line.
+    let mut order: Vec<usize> = (0..c.series.len()).collect();
+    order.sort_by_key(|&i| style_of(c, i).dash != Dash::Solid);
+    for i in order {
+        let s = &c.series[i];
+        let st = style_of(c, i);
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|p| p.0.is_finite() && p.1.is_finite() && (!c.log_y || p.1 > 0.0))
+            .collect();
+        let line = stroke(c, st);
+        match st.dash {
+            Dash::Solid => chart.draw_series(LineSeries::new(pts, line)).map(|_| ()),
+            Dash::Dashed => chart
+                .draw_series(DashedLineSeries::new(pts, 10, 6, line))
+                .map(|_| ()),
+            Dash::Dotted => chart
+                .draw_series(DashedLineSeries::new(pts, 3, 4, line))
+                .map(|_| ()),
+        }
+        .map_err(err)?;
+    }
+    let grey = RGBColor(60, 60, 60);
+    for l in &c.limits {
+        if (c.log_y && l.y <= 0.0) || l.y < y0 || l.y > y1 {
+            continue;
+        }
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(x0, l.y), (x1, l.y)],
+                4,
+                3,
+                grey.stroke_width(1),
+            ))
+            .map_err(err)?;
+        let y = chart.backend_coord(&(x1, l.y)).1;
+        labels.push((y, l.name.clone(), grey));
+    }
+    labels.sort_by_key(|l| std::cmp::Reverse(l.0));
+    let mut floor = i32::MAX;
+    for (y, name, color) in labels {
+        let y = y.min(floor - 13);
+        floor = y;
+        area.draw(&Text::new(name, (right, y), label_style(color)))
+            .map_err(err)?;
+    }
+    Ok(chart.backend_coord(&(x0, y1)).1)
+}
+
+/// The legend: one line per curve, in its colour and style.
+fn legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    c: &Chart,
+    top: i32,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    if c.series.is_empty() || legend_width(c) == 0 {
+        return Ok(());
+    }
+    let font =
+        ("sans-serif", 13)
+            .into_font()
+            .color(&BLACK)
+            .pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
+            ));
+    for (i, s) in c.series.iter().enumerate() {
+        let st = style_of(c, i);
+        let y = top + 8 + 20 * i as i32;
+        let line = stroke(c, st);
+        let pieces: &[(i32, i32)] = match st.dash {
+            Dash::Solid => &[(0, 30)],
+            Dash::Dashed => &[(0, 10), (16, 26)],
+            Dash::Dotted => &[(0, 3), (7, 10), (14, 17), (21, 24), (28, 31)],
+        };
+        for &(a, b) in pieces {
+            area.draw(&PathElement::new(vec![(8 + a, y), (8 + b, y)], line))
+                .map_err(err)?;
+        }
+        area.draw(&Text::new(s.name.clone(), (46, y), font.clone()))
+            .map_err(err)?;
+    }
     Ok(())
 }
 
@@ -179,10 +392,16 @@ pub fn write(stem: &Path, c: &Chart) -> std::result::Result<(), StudyError> {
     register_font();
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
-    draw(BitMapBackend::new(&png, (1000, 650)).into_drawing_area(), c)
-        .map_err(|e| StudyError::Failed(format!("drawing {}: {e}", png.display())))?;
-    draw(SVGBackend::new(&svg, (1000, 650)).into_drawing_area(), c)
-        .map_err(|e| StudyError::Failed(format!("drawing {}: {e}", svg.display())))?;
+    draw(
+        BitMapBackend::new(&png, (WIDTH, HEIGHT)).into_drawing_area(),
+        c,
+    )
+    .map_err(|e| StudyError::Failed(format!("drawing {}: {e}", png.display())))?;
+    draw(
+        SVGBackend::new(&svg, (WIDTH, HEIGHT)).into_drawing_area(),
+        c,
+    )
+    .map_err(|e| StudyError::Failed(format!("drawing {}: {e}", svg.display())))?;
     Ok(())
 }
 
@@ -190,15 +409,9 @@ pub fn write(stem: &Path, c: &Chart) -> std::result::Result<(), StudyError> {
 mod tests {
     use super::*;
 
-    fn chart(points: Vec<(f64, f64)>, limits: Vec<f64>) -> Chart<'static> {
+    fn chart(points: Vec<(f64, f64)>, limits: Vec<f64>, log_y: bool) -> Chart<'static> {
         Chart {
-            title: "",
-            x_label: "",
-            y_label: "",
-            series: vec![Series {
-                name: "a".into(),
-                points,
-            }],
+            series: vec![Series::new("a", points)],
             limits: limits
                 .into_iter()
                 .map(|y| Limit {
@@ -206,25 +419,23 @@ mod tests {
                     y,
                 })
                 .collect(),
+            log_y,
+            ..Default::default()
         }
     }
 
-    fn position(c: &Chart) -> SeriesLabelPosition {
-        let (x, y) = bounds(c);
-        legend_position(c, x, y)
+    #[test]
+    fn a_limit_is_always_in_view() {
+        let (_, (y0, y1)) = bounds(&chart(vec![(0.0, 0.1), (1.0, 0.2)], vec![1.0], false));
+        assert!(y0 < 0.1 && y1 > 1.0, "{y0} {y1}");
     }
 
     #[test]
-    fn the_legend_goes_where_the_curves_are_not() {
-        // A rising diagonal leaves the upper-left corner free.
-        let c = chart(vec![(0.0, 0.0), (1.0, 1.0)], vec![]);
-        assert!(matches!(position(&c), SeriesLabelPosition::UpperLeft));
-        // A falling one: the upper-right corner.
-        let c = chart(vec![(0.0, 1.0), (1.0, 0.0)], vec![]);
-        assert!(matches!(position(&c), SeriesLabelPosition::UpperRight));
-        // A curve along the top and a limit line along the bottom: the
-        // free middle of the plot.
-        let c = chart(vec![(0.0, 1.0), (1.0, 1.0)], vec![0.0]);
-        assert!(matches!(position(&c), SeriesLabelPosition::MiddleRight));
+    fn a_log_axis_spans_the_positive_points_only() {
+        // The zero is left out; 1e-3 .. 2 with room either side.
+        let c = chart(vec![(0.0, 0.0), (1.0, 1e-3), (2.0, 2.0)], vec![], true);
+        let (_, (y0, y1)) = bounds(&c);
+        assert!(y0 > 0.0 && y0 < 1e-3 && y0 > 1e-4, "{y0}");
+        assert!(y1 > 2.0 && y1 < 20.0, "{y1}");
     }
 }

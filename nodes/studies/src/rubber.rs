@@ -85,15 +85,14 @@ pub fn write(s: &Scenario, dir: &Path) -> Result<Vec<RubberReport>, StudyError> 
                     format!("{fo:e}"),
                 ]);
             }
-            series.push(Series {
-                name: format!("{f} Hz"),
-                points: l
-                    .displacement_m
+            series.push(Series::new(
+                format!("{f} Hz"),
+                l.displacement_m
                     .iter()
                     .zip(&l.force_n)
                     .map(|(x, fo)| (x * 1e3, fo / 1e3))
                     .collect(),
-            });
+            ));
         }
         let stem = dir.join(format!("rubber_loops_{which}"));
         plot::write(
@@ -104,6 +103,7 @@ pub fn write(s: &Scenario, dir: &Path) -> Result<Vec<RubberReport>, StudyError> 
                 y_label: "force (kN)",
                 series,
                 limits: Vec::new(),
+                ..Default::default()
             },
         )?;
         reports.push(RubberReport {

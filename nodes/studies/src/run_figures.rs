@@ -74,26 +74,24 @@ pub fn write_run_figures(
             title: "Bridge midspan deflection",
             x_label: "time (s)",
             y_label: "deflection (mm)",
-            series: vec![Series {
-                name: "midspan".into(),
-                points: thin(&r.t_s, &mm),
-            }],
+            series: vec![Series::new("midspan".to_string(), thin(&r.t_s, &mm))],
             limits: vec![],
+            ..Default::default()
         },
     )?;
 
     // 2. Deck acceleration: raw, and EN 1990's (zero-phase low pass at its cut-off).
     let (cutoff, limit) = railcosim_run::deck_cutoff_and_limit(s);
-    let mut series = vec![Series {
-        name: "unfiltered (every mode of the model)".into(),
-        points: thin(&r.t_s, &r.midspan_acc_ms2),
-    }];
+    let mut series = vec![Series::new(
+        "unfiltered (every mode of the model)".to_string(),
+        thin(&r.t_s, &r.midspan_acc_ms2),
+    )];
     if let Some(fc) = cutoff {
         let f = standards::zero_phase_low_pass(&r.midspan_acc_ms2, fs, fc);
-        series.push(Series {
-            name: format!("EN 1990 A2: up to {fc:.1} Hz"),
-            points: thin(&r.t_s, &f),
-        });
+        series.push(Series::new(
+            format!("EN 1990 A2: up to {fc:.1} Hz"),
+            thin(&r.t_s, &f),
+        ));
     }
     out(
         "deck_acceleration",
@@ -112,6 +110,7 @@ pub fn write_run_figures(
                     y: -limit,
                 },
             ],
+            ..Default::default()
         },
     )?;
 
@@ -147,15 +146,13 @@ pub fn write_run_figures(
             series: ["centre", "front bogie", "rear bogie"]
                 .iter()
                 .enumerate()
-                .map(|(k, name)| Series {
-                    name: name.to_string(),
-                    points: thin(&r.t_s, &point(k)),
-                })
+                .map(|(k, name)| Series::new(name.to_string(), thin(&r.t_s, &point(k))))
                 .collect(),
             limits: vec![Limit {
                 name: "1 m/s²: EN 1990 'very good'".into(),
                 y: 1.0,
             }],
+            ..Default::default()
         },
     )?;
 
@@ -185,19 +182,17 @@ pub fn write_run_figures(
             x_label: "time (s)",
             y_label: "contact force (kN)",
             series: vec![
-                Series {
-                    name: "leading wheelset".into(),
-                    points: thin(&r.t_s, &lead),
-                },
-                Series {
-                    name: "smallest of all wheelsets".into(),
-                    points: thin(&r.t_s, &least),
-                },
+                Series::new("leading wheelset".to_string(), thin(&r.t_s, &lead)),
+                Series::new(
+                    "smallest of all wheelsets".to_string(),
+                    thin(&r.t_s, &least),
+                ),
             ],
             limits: vec![Limit {
                 name: "0 kN: contact lost".into(),
                 y: 0.0,
             }],
+            ..Default::default()
         },
     )?;
 
@@ -234,16 +229,11 @@ pub fn write_run_figures(
             x_label: "frequency (Hz)",
             y_label: "weighted amplitude (m/s²)",
             series: vec![
-                Series {
-                    name: format!("W_z {:.2}", pts[k].sperling_wz),
-                    points: spectrum,
-                },
-                Series {
-                    name: format!("dominant {fd:.2} Hz"),
-                    points: vec![(fd, 0.0), (fd, top)],
-                },
+                Series::new(format!("W_z {:.2}", pts[k].sperling_wz), spectrum),
+                Series::new(format!("dominant {fd:.2} Hz"), vec![(fd, 0.0), (fd, top)]),
             ],
             limits: vec![],
+            ..Default::default()
         },
     )?;
     Ok(written)

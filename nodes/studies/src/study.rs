@@ -6,9 +6,10 @@
 
 use crate::conclusions::Check;
 use crate::grid::{Table, ALIASES};
-use crate::plot::{self, Chart, Limit, Series};
+use crate::plot::{self, Band, Chart, Dash, Limit, Series, Style, PALETTE};
 use crate::sweep::SweepSpec;
 use crate::{io, write_csv, StudyError};
+use plotters::style::RGBColor;
 use railcosim_scenario::{Scenario, TrackClass};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -46,8 +47,7 @@ type StudyArgs = StudySpec;
 /// A parameter study: the sweep, and the figures drawn from it.
 struct Sweep {
     id: &'static str,
-    /// (figure, y column, y label, title)
-    figures: &'static [(&'static str, &'static str, &'static str, &'static str)],
+    figures: &'static [Figure],
     /// The curve axis (first) and the x axis (second) as --vary specs.
     curves: String,
     x: String,
@@ -58,8 +58,91 @@ struct Sweep {
     fixed: Vec<String>,
 }
 
+/// One figure of a sweep: a summary column against the sweep's x.
+struct Figure {
+    id: &'static str,
+    /// The sweep column plotted (a summary name).
+    y: &'static str,
+    label: &'static str,
+    title: &'static str,
+    log_y: bool,
+}
+
+const fn fig(
+    id: &'static str,
+    y: &'static str,
+    label: &'static str,
+    title: &'static str,
+) -> Figure {
+    Figure {
+        id,
+        y,
+        label,
+        title,
+        log_y: false,
+    }
+}
+
 const ACC: &str = "max_acc_ms2";
 const WZ: &str = "sperling_wz";
+const WB: &str = "en12299_wb_rms_ms2";
+const CC: &str = "en12299_cc_z_ms2";
+const WK: &str = "iso2631_wk_rms_ms2";
+const VDV: &str = "iso2631_vdv_ms175";
+const DECK: &str = "bridge_deck_acc_en1990_ms2";
+const ACC_LABEL: &str = "maximum car-body acceleration (m/s²)";
+
+/// Fig. 7 on a log axis: the smooth track's curve sits near zero.
+const FIG7: Figure = Figure {
+    log_y: true,
+    ..fig(
+        "fig7",
+        ACC,
+        ACC_LABEL,
+        "Fig. 7: maximum acceleration vs speed, suspension type 1",
+    )
+};
+
+/// The speed curves of Figs 7-8 by the standards' indicators.
+const SPEED_FIGURES: &[Figure] = &[
+    FIG7,
+    fig(
+        "fig8",
+        WZ,
+        "Sperling W_z",
+        "Fig. 8: comfort index vs speed, suspension type 1",
+    ),
+    fig(
+        "fig7-wb",
+        WB,
+        "Wb-weighted r.m.s. acceleration (m/s²)",
+        "EN 12299: Wb-weighted r.m.s. vs speed, suspension type 1",
+    ),
+    fig(
+        "fig7-cc",
+        CC,
+        "C_Cz (m/s²)",
+        "EN 12299: continuous comfort C_Cz vs speed, suspension type 1",
+    ),
+    fig(
+        "fig7-wk",
+        WK,
+        "Wk-weighted r.m.s. acceleration (m/s²)",
+        "ISO 2631-1: Wk-weighted r.m.s. vs speed, suspension type 1",
+    ),
+    fig(
+        "fig7-vdv",
+        VDV,
+        "VDV (m/s^1.75)",
+        "ISO 2631-1: vibration dose value vs speed, suspension type 1",
+    ),
+    fig(
+        "fig7-deck",
+        DECK,
+        "deck acceleration, EN 1990 cut-off (m/s²)",
+        "EN 1990 A2: bridge deck acceleration vs speed",
+    ),
+];
 
 fn speeds(a: &StudyArgs) -> String {
     if a.quick {
@@ -83,10 +166,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         Sweep {
             id: "speed-type1",
             legend: "{} track",
-            figures: &[
-                ("fig7", ACC, "maximum car-body acceleration (m/s²)", "Fig. 7: maximum acceleration vs speed, suspension type 1"),
-                ("fig8", WZ, "Sperling W_z", "Fig. 8: comfort index vs speed, suspension type 1"),
-            ],
+            figures: SPEED_FIGURES,
             curves: pick(
                 "track=smooth/linear,5/linear,5/nonlinear",
                 "track=smooth/linear,4/linear,5/linear,6/linear,smooth/nonlinear,4/nonlinear,5/nonlinear,6/nonlinear",
@@ -98,7 +178,7 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         Sweep {
             id: "passing",
             legend: "{}",
-            figures: &[("fig9", WZ, "Sperling W_z", "Fig. 9: bridge-passing (no track) vs sleeper-passing (rigid bridge), smooth")],
+            figures: const { &[fig("fig9", WZ, "Sperling W_z", "Fig. 9: bridge-passing (no track) vs sleeper-passing (rigid bridge), smooth")] },
             curves: "case=bridge-passing,sleeper-passing".into(),
             x: pick("speed_kmh=200,300", "speed_kmh=100,200,300"),
             x_label: "train speed (km/h)",
@@ -107,10 +187,10 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         Sweep {
             id: "type2",
             legend: "suspension type {}",
-            figures: &[
-                ("fig10", ACC, "maximum car-body acceleration (m/s²)", "Fig. 10: rubber secondary suspension (type 2) vs equivalent linear (type 1)"),
-                ("fig11", WZ, "Sperling W_z", "Fig. 11: rubber secondary suspension (type 2) vs equivalent linear (type 1)"),
-            ],
+            figures: const { &[
+                fig("fig10", ACC, ACC_LABEL, "Fig. 10: rubber secondary suspension (type 2) vs equivalent linear (type 1)"),
+                fig("fig11", WZ, "Sperling W_z", "Fig. 11: rubber secondary suspension (type 2) vs equivalent linear (type 1)"),
+            ] },
             curves: pick("suspension=1,2", "suspension=1,2"),
             x: speeds(a),
             x_label: "train speed (km/h)",
@@ -119,10 +199,10 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         Sweep {
             id: "type3",
             legend: "suspension type {}",
-            figures: &[
-                ("fig12", ACC, "maximum car-body acceleration (m/s²)", "Fig. 12: rubber primary suspension (type 3) vs equivalent linear (type 1)"),
-                ("fig13", WZ, "Sperling W_z", "Fig. 13: rubber primary suspension (type 3) vs equivalent linear (type 1)"),
-            ],
+            figures: const { &[
+                fig("fig12", ACC, ACC_LABEL, "Fig. 12: rubber primary suspension (type 3) vs equivalent linear (type 1)"),
+                fig("fig13", WZ, "Sperling W_z", "Fig. 13: rubber primary suspension (type 3) vs equivalent linear (type 1)"),
+            ] },
             curves: "suspension=1,3".into(),
             x: speeds(a),
             x_label: "train speed (km/h)",
@@ -131,10 +211,10 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         Sweep {
             id: "damping",
             legend: "{} km/h",
-            figures: &[
-                ("fig14", ACC, "maximum car-body acceleration (m/s²)", "Fig. 14: secondary damping ratio β_D"),
-                ("fig15", WZ, "Sperling W_z", "Fig. 15: secondary damping ratio β_D"),
-            ],
+            figures: const { &[
+                fig("fig14", ACC, ACC_LABEL, "Fig. 14: secondary damping ratio β_D"),
+                fig("fig15", WZ, "Sperling W_z", "Fig. 15: secondary damping ratio β_D"),
+            ] },
             curves: pick("speed_kmh=200,300", "speed_kmh=100,200,300"),
             x: pick("beta_d=0.25,1,4", "beta_d=0.25,0.5,0.75,1,1.5,2,3,4"),
             x_label: "β_D = c₂/c₂(SKS300)",
@@ -143,10 +223,10 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         Sweep {
             id: "stiffness",
             legend: "class {}",
-            figures: &[
-                ("fig16", ACC, "maximum car-body acceleration (m/s²)", "Fig. 16: secondary stiffness ratio β_S"),
-                ("fig17", WZ, "Sperling W_z", "Fig. 17: secondary stiffness ratio β_S"),
-            ],
+            figures: const { &[
+                fig("fig16", ACC, ACC_LABEL, "Fig. 16: secondary stiffness ratio β_S"),
+                fig("fig17", WZ, "Sperling W_z", "Fig. 17: secondary stiffness ratio β_S"),
+            ] },
             curves: pick("track_class=5", "track_class=4,5,6"),
             x: pick("beta_s=0.5,1,2,4", "beta_s=0.25,0.5,1,2,3,4,6,8"),
             x_label: "β_S = k₂/k₂(SKS300)",
@@ -155,10 +235,10 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         Sweep {
             id: "ballast",
             legend: "class {}",
-            figures: &[
-                ("fig18", ACC, "maximum car-body acceleration (m/s²)", "Fig. 18: ballast stiffness ratio ξ_B (linear track)"),
-                ("fig19", WZ, "Sperling W_z", "Fig. 19: ballast stiffness ratio ξ_B (linear track)"),
-            ],
+            figures: const { &[
+                fig("fig18", ACC, ACC_LABEL, "Fig. 18: ballast stiffness ratio ξ_B (linear track)"),
+                fig("fig19", WZ, "Sperling W_z", "Fig. 19: ballast stiffness ratio ξ_B (linear track)"),
+            ] },
             curves: pick("track_class=5", "track_class=4,5,6"),
             x: pick("xi_b=0.25,1,4,8", "xi_b=0.125,0.25,0.5,1,2,4,8"),
             x_label: "ξ_B = K_B/K_B(seed)",
@@ -167,10 +247,10 @@ fn sweeps(a: &StudyArgs) -> Vec<Sweep> {
         Sweep {
             id: "support",
             legend: "class {}",
-            figures: &[
-                ("fig20", ACC, "maximum car-body acceleration (m/s²)", "Fig. 20: support flexibility γ_sup"),
-                ("fig21", WZ, "Sperling W_z", "Fig. 21: support flexibility γ_sup"),
-            ],
+            figures: const { &[
+                fig("fig20", ACC, ACC_LABEL, "Fig. 20: support flexibility γ_sup"),
+                fig("fig21", WZ, "Sperling W_z", "Fig. 21: support flexibility γ_sup"),
+            ] },
             curves: pick("track_class=5", "track_class=4,5,6"),
             x: pick("gamma_sup=0,1,2", "gamma_sup=0,0.25,0.5,1,1.5,2,3,4"),
             x_label: "γ_sup = K_ref/K_E-S",
@@ -262,62 +342,160 @@ fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, StudyError>
     Ok(all)
 }
 
-fn limits_for(y: &str) -> Vec<Limit> {
-    if y == ACC {
-        vec![
-            Limit {
-                name: "0.05 g (SNCF)".into(),
-                y: 0.05 * 9.81,
-            },
-            Limit {
-                name: "1 m/s² (Eurocode)".into(),
-                y: 1.0,
-            },
-        ]
-    } else {
-        // The Sperling scale of docs/model.md.
-        [
-            (1.0, "1 just noticeable"),
-            (2.0, "2 clearly noticeable"),
-            (2.5, "2.5 more pronounced"),
-            (3.0, "3 strong, tolerable"),
-            (3.5, "3.5 extremely irregular"),
-            (4.0, "4 extremely unpleasant"),
-        ]
-        .iter()
-        .map(|(v, n)| Limit {
-            name: format!("W_z {n}"),
-            y: *v,
-        })
-        .collect()
+/// What a figure's y axis is measured against: limits drawn as labelled
+/// lines, bands shaded and named at the edge. `deck_limit_ms2` is EN 1990's
+/// for the scenario's track form.
+fn references(y: &str, deck_limit_ms2: f64) -> (Vec<Limit>, Vec<Band>) {
+    let limit = |name: &str, y: f64| Limit {
+        name: name.into(),
+        y,
+    };
+    let band = |name: &str, from: f64, to: f64, color: RGBColor| Band {
+        name: name.into(),
+        from,
+        to,
+        color,
+    };
+    let (good, fair, poor, bad) = (
+        RGBColor(0, 158, 115),
+        RGBColor(240, 228, 66),
+        RGBColor(230, 159, 0),
+        RGBColor(213, 94, 0),
+    );
+    match y {
+        // The paper's two limits, and EN 1990 A2.4.4.3's levels of comfort
+        // (Table A2.9, b_v) as bands.
+        ACC => (
+            vec![
+                limit("0.05 g (SNCF)", 0.05 * 9.81),
+                limit("1 m/s² (Eurocode)", 1.0),
+            ],
+            vec![
+                band("EN 1990 very good", 0.0, 1.0, good),
+                band("EN 1990 good", 1.0, 1.3, fair),
+                band("EN 1990 acceptable", 1.3, 2.0, poor),
+                band("beyond EN 1990", 2.0, f64::INFINITY, bad),
+            ],
+        ),
+        // Sperling's scale (docs/model.md, the seed's Table 7): each level
+        // names the band above it.
+        WZ => {
+            let levels = [
+                (0.0, "below 1: not noticeable", RGBColor(0, 114, 178)),
+                (1.0, "1 just noticeable", good),
+                (2.0, "2 clearly noticeable", RGBColor(86, 180, 233)),
+                (2.5, "2.5 more pronounced", fair),
+                (3.0, "3 strong, tolerable", poor),
+                (3.25, "3.25 very irregular", RGBColor(204, 121, 167)),
+                (3.5, "3.5 extremely irregular", bad),
+                (4.0, "4 extremely unpleasant", RGBColor(150, 40, 40)),
+            ];
+            let bands = levels
+                .iter()
+                .enumerate()
+                .map(|(i, (from, name, color))| {
+                    let to = levels.get(i + 1).map(|l| l.0).unwrap_or(f64::INFINITY);
+                    band(name, *from, to, *color)
+                })
+                .collect();
+            (vec![], bands)
+        }
+        // ISO 2631-1 Annex C: the lower edges of its (overlapping) comfort ranges.
+        WK => (
+            vec![
+                limit("0.315 a little uncomfortable", 0.315),
+                limit("0.5 fairly uncomfortable", 0.5),
+                limit("0.8 uncomfortable", 0.8),
+                limit("1.25 very uncomfortable", 1.25),
+            ],
+            vec![],
+        ),
+        DECK => (
+            vec![limit(
+                &format!("EN 1990 A2.4.4.2.1: {deck_limit_ms2} m/s²"),
+                deck_limit_ms2,
+            )],
+            vec![],
+        ),
+        _ => (vec![], vec![]),
     }
 }
 
-fn draw_sweep(sw: &Sweep, t: &Table, dir: &Path) -> Result<Vec<String>, StudyError> {
+/// A curve's look: colour by track class (or suspension, or speed), line
+/// style by track model (or suspension), the same class in the same colour
+/// in every figure.
+fn curve_style(study: &str, label: &str) -> Style {
+    let class = |c: &str| match c {
+        "smooth" => PALETTE[0],
+        "4" => PALETTE[1],
+        "5" => PALETTE[2],
+        "6" => PALETTE[3],
+        _ => PALETTE[7],
+    };
+    let (color, dash) = match study {
+        "speed-type1" => {
+            let (c, m) = label.split_once('/').unwrap_or((label, "linear"));
+            let dash = if m == "nonlinear" {
+                Dash::Dashed
+            } else {
+                Dash::Solid
+            };
+            (class(c), dash)
+        }
+        "type2" | "type3" => match label {
+            "1" => (PALETTE[0], Dash::Solid),
+            "2" => (PALETTE[1], Dash::Dashed),
+            _ => (PALETTE[2], Dash::Dashed),
+        },
+        "damping" => match label {
+            "100" => (PALETTE[6], Dash::Solid),
+            "200" => (PALETTE[2], Dash::Solid),
+            _ => (PALETTE[1], Dash::Solid),
+        },
+        "passing" => match label {
+            "bridge-passing" => (PALETTE[2], Dash::Solid),
+            _ => (PALETTE[1], Dash::Dashed),
+        },
+        _ => (class(label), Dash::Solid),
+    };
+    Style { color, dash }
+}
+
+fn draw_sweep(
+    sw: &Sweep,
+    t: &Table,
+    dir: &Path,
+    deck_limit_ms2: f64,
+) -> Result<Vec<String>, StudyError> {
     let mut made = Vec::new();
-    for (fig, y, ylabel, title) in sw.figures {
-        let c = crate::conclusions::curves(t, y);
+    for f in sw.figures {
+        let c = crate::conclusions::curves(t, f.y);
+        if c.is_empty() {
+            // An older table without this column (a resumed study).
+            continue;
+        }
+        let (limits, bands) = references(f.y, deck_limit_ms2);
         let chart = Chart {
-            title,
+            title: f.title,
             x_label: sw.x_label,
-            y_label: ylabel,
+            y_label: f.label,
             series: c
                 .into_iter()
                 .map(|(name, points)| {
+                    let style = curve_style(sw.id, &name);
                     // `5/linear` → `class 5, linear`; `smooth/linear` stays.
                     let mut n = name.replace('/', ", ");
                     if sw.id == "speed-type1" && n.starts_with(|c: char| c.is_ascii_digit()) {
                         n = format!("class {n}");
                     }
-                    Series {
-                        name: sw.legend.replace("{}", &n),
-                        points,
-                    }
+                    Series::new(sw.legend.replace("{}", &n), points).styled(style)
                 })
                 .collect(),
-            limits: limits_for(y),
+            limits,
+            bands,
+            log_y: f.log_y,
         };
-        plot::write(&dir.join(fig), &chart)?;
+        plot::write(&dir.join(f.id), &chart)?;
         // The figure's own CSV: curve, x, y (a legend with a comma is quoted).
         let x_name = t.header.get(2).cloned().unwrap_or_default();
         let rows = chart.series.iter().flat_map(|s| {
@@ -326,11 +504,11 @@ fn draw_sweep(sw: &Sweep, t: &Table, dir: &Path) -> Result<Vec<String>, StudyErr
                 .map(|(x, v)| vec![s.name.clone(), x.to_string(), format!("{v:e}")])
         });
         write_csv(
-            &dir.join(format!("{fig}.csv")),
-            &["curve", &x_name, y],
+            &dir.join(format!("{}.csv", f.id)),
+            &["curve", &x_name, f.y],
             rows,
         )?;
-        made.push(fig.to_string());
+        made.push(f.id.to_string());
     }
     Ok(made)
 }
@@ -345,10 +523,7 @@ fn fig2(s: &Scenario, dir: &Path) -> Result<(), StudyError> {
     let mut rows = Vec::new();
     let mut series: Vec<Series> = Vec::new();
     for c in [TrackClass::Class4, TrackClass::Class5, TrackClass::Class6] {
-        series.push(Series {
-            name: format!("class {}", c.label()),
-            points: Vec::new(),
-        });
+        series.push(Series::new(format!("class {}", c.label()), Vec::new()));
     }
     for i in 0..=200 {
         let lw = lo + (hi - lo) * i as f64 / 200.0;
@@ -382,6 +557,7 @@ fn fig2(s: &Scenario, dir: &Path) -> Result<(), StudyError> {
             y_label: "log₁₀ S (m²/(rad/m))",
             series,
             limits: vec![],
+            ..Default::default()
         },
     )
 }
@@ -398,10 +574,7 @@ fn fig3(s: &Scenario, dir: &Path) -> Result<(), StudyError> {
         })
         .collect();
     for c in ["4", "5", "6"] {
-        series.push(Series {
-            name: format!("class {c}"),
-            points: Vec::new(),
-        });
+        series.push(Series::new(format!("class {c}"), Vec::new()));
     }
     for i in 0..=2000 {
         let x = i as f64 * 0.05;
@@ -426,6 +599,7 @@ fn fig3(s: &Scenario, dir: &Path) -> Result<(), StudyError> {
             y_label: "irregularity (mm)",
             series,
             limits: vec![],
+            ..Default::default()
         },
     )
 }
@@ -437,6 +611,7 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
     let s = Scenario::load(a.scenario_file.as_deref(), &a.overrides)
         .map_err(|e| StudyError::Input(e.to_string()))?;
     let all = a.name == "all";
+    let (_, deck_limit) = railcosim_run::deck_cutoff_and_limit(&s);
     let mut made: Vec<String> = Vec::new();
     let mut tables: BTreeMap<&'static str, Table> = BTreeMap::new();
     let known: Vec<&str> = ["fig2", "fig3", "fig5", "dominant"]
@@ -444,7 +619,7 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
         .chain(
             sweeps(a)
                 .iter()
-                .flat_map(|sw| sw.figures.iter().map(|f| f.0)),
+                .flat_map(|sw| sw.figures.iter().map(|f| f.id)),
         )
         .collect();
     if !all && !known.contains(&a.name.as_str()) {
@@ -468,13 +643,13 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
     }
     for sw in sweeps(a) {
         let wanted = all
-            || sw.figures.iter().any(|f| f.0 == a.name)
+            || sw.figures.iter().any(|f| f.id == a.name)
             || (a.name == "dominant" && sw.id == "speed-type1");
         if !wanted {
             continue;
         }
         let t = run_sweep(a, &sw, &dir)?;
-        made.extend(draw_sweep(&sw, &t, &dir)?);
+        made.extend(draw_sweep(&sw, &t, &dir, deck_limit)?);
         tables.insert(sw.id, t);
     }
     // Every study's table in DIR counts (studies run one at a time add up).
