@@ -360,6 +360,29 @@ pub fn distributed(
         master_args.extend(["--resume".to_string(), l.display().to_string()]);
     }
     master_args.extend(a.scenario.limit_flags());
+    // A vehicle waits for its welcome, which comes once the monitor is there.
+    let mut vehicle_extra: Vec<String> = Vec::new();
+    let mut monitor_args = vec![
+        "--dt".into(),
+        format!("{:e}", s.run.dt_s),
+        "--out".into(),
+        dir.join("comfort.json").to_string_lossy().into_owned(),
+    ];
+    if let Some(addr) = &a.live {
+        let wait = railcosim_args::seconds("live-wait-timeout-s", a.live_wait_timeout_s)?;
+        monitor_args.extend([
+            "--live".to_string(),
+            addr.clone(),
+            "--live-wait-clients".into(),
+            a.live_wait_clients.to_string(),
+            "--live-wait-timeout-s".into(),
+            a.live_wait_timeout_s.to_string(),
+        ]);
+        // The master waits for the monitor, which waits for its clients.
+        let t = (wait.as_secs_f64() + 30.0).to_string();
+        master_args.extend(["--startup-timeout-s".to_string(), t.clone()]);
+        vehicle_extra.extend(["--timeout-s".to_string(), t]);
+    }
     let report = if a.report_every > 0 {
         a.report_every
     } else {
@@ -497,6 +520,7 @@ pub fn distributed(
                             r.to_string(),
                         ],
                         a.scenario.limit_flags(),
+                        vehicle_extra.clone(),
                     ]
                     .concat(),
                 ),
@@ -523,15 +547,7 @@ pub fn distributed(
     }
     specs.push(node(
         "comfort-monitor",
-        connect(
-            Role::Monitor,
-            &[
-                "--dt".into(),
-                format!("{:e}", s.run.dt_s),
-                "--out".into(),
-                dir.join("comfort.json").to_string_lossy().into_owned(),
-            ],
-        ),
+        connect(Role::Monitor, &monitor_args),
     ));
     if let Some(p) = &log {
         specs.push(node(

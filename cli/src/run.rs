@@ -59,6 +59,18 @@ pub struct RunArgs {
     /// proxy in this process: a remote vehicle on loopback (`bench --latency`).
     #[arg(long, value_name = "MS", conflicts_with = "in_process")]
     pub link_delay_ms: Option<f64>,
+    /// Serve a live view of the run over the Foxglove WebSocket protocol on
+    /// HOST:PORT (port 0: any free one; the URL is printed): the comfort
+    /// monitor streams the log's plot channels as the run goes on.
+    #[arg(long, value_name = "HOST:PORT", conflicts_with = "in_process")]
+    pub live: Option<String>,
+    /// Hold the run's start until this many live-view clients have
+    /// subscribed (up to --live-wait-timeout-s).
+    #[arg(long, default_value_t = 0, value_name = "N", requires = "live")]
+    pub live_wait_clients: usize,
+    /// How long to wait for the live-view clients (s).
+    #[arg(long, default_value_t = 120.0, value_name = "S", requires = "live")]
+    pub live_wait_timeout_s: f64,
     /// When a node dies or hangs, resume the run from the latest checkpoint
     /// of its log, up to N times (each lost attempt's log is kept as
     /// OUT.lost-K.mcap; the final log continues them).

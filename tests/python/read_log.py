@@ -7,6 +7,8 @@ reader up to where it was cut.
 
     read_log.py complete LOG      -> prints {"channels": {...}, "steps": N}
     read_log.py truncated LOG     -> prints {"steps": N, "error": "..."}
+    read_log.py plots LOG         -> prints the JSON channels and their messages in
+                                     log order, in live_view.py's shape
 """
 import json
 import sys
@@ -64,5 +66,24 @@ def truncated(path):
     print(json.dumps({"steps": steps, "error": error}))
 
 
+def plots(path):
+    channels, messages = {}, {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            if channel.message_encoding != "json":
+                continue
+            channels[channel.topic] = {
+                "encoding": channel.message_encoding,
+                "schemaName": schema.name,
+                "schema": schema.data.decode("utf-8"),
+                "schemaEncoding": schema.encoding,
+            }
+            messages.setdefault(channel.topic, []).append(
+                [message.log_time, message.data.decode("utf-8")]
+            )
+    print(json.dumps({"channels": channels, "messages": messages}))
+
+
 if __name__ == "__main__":
-    {"complete": complete, "truncated": truncated}[sys.argv[1]](sys.argv[2])
+    {"complete": complete, "truncated": truncated, "plots": plots}[sys.argv[1]](sys.argv[2])

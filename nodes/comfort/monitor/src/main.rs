@@ -1,7 +1,10 @@
 //! comfort-monitor: subscribes to the committed steps of a run, keeps the
 //! comfort indicators per car (Sperling W_z, maximum acceleration, dominant
 //! frequency), publishes running values while the run goes on and the final
-//! per-car indicators (JSON on stdout, or --out) at the end.
+//! per-car indicators (JSON on stdout, or --out) at the end. With --live,
+//! it serves the run's plot channels to Foxglove as they come (live.rs).
+
+mod live;
 
 use anyhow::anyhow;
 use clap::Parser;
@@ -41,6 +44,23 @@ struct Args {
     /// coupling's critical path and must not slow it (0: unchanged).
     #[arg(long, default_value_t = 10)]
     nice: i32,
+    /// Serve a live view of the run (Foxglove WebSocket protocol) on
+    /// HOST:PORT (port 0: any free port; the URL is printed on stderr).
+    #[arg(long, value_name = "HOST:PORT")]
+    live: Option<String>,
+    /// Hold the run until this many live-view clients have subscribed.
+    #[arg(long, default_value_t = 0, requires = "live")]
+    live_wait_clients: usize,
+    /// Give up waiting for the live-view clients after this (s).
+    #[arg(long, default_value_t = 120.0)]
+    live_wait_timeout_s: f64,
+    /// Messages queued per live-view client; a slower client loses the oldest.
+    #[arg(long, default_value_t = 200_000)]
+    live_backlog: usize,
+    /// After the end, serve the connected live-view clients until they
+    /// leave, or this long (s).
+    #[arg(long, default_value_t = 10.0)]
+    live_linger_s: f64,
 }
 
 fn main() -> std::process::ExitCode {
@@ -73,6 +93,32 @@ fn run(a: Args) -> Result<(), CliError> {
     }
     let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
     railcosim_args::lower_priority(a.nice);
+    let mut view = match &a.live {
+        Some(addr) => {
+            let o = live::LiveOptions {
+                addr: addr.clone(),
+                backlog: a.live_backlog,
+                wait_clients: a.live_wait_clients,
+                wait_timeout: railcosim_args::seconds(
+                    "live-wait-timeout-s",
+                    a.live_wait_timeout_s,
+                )?,
+                linger: railcosim_args::seconds("live-linger-s", a.live_linger_s)?,
+            };
+            let (l, url) = live::Live::start(&o, a.dt).map_err(CliError::BadInput)?;
+            eprintln!("comfort-monitor: live view on {url} (Foxglove: open connection, Foxglove WebSocket)");
+            if o.wait_clients > 0 {
+                eprintln!(
+                    "comfort-monitor: waiting for {} live-view client(s) to subscribe",
+                    o.wait_clients
+                );
+                l.wait_for_clients(o.wait_clients, o.wait_timeout)
+                    .map_err(failed)?;
+            }
+            Some(l)
+        }
+        None => None,
+    };
     let run_id = a.bus.run_id.clone();
     let bus = a.bus.open("comfort-monitor")?;
     let started = std::time::Instant::now();
@@ -100,7 +146,7 @@ fn run(a: Args) -> Result<(), CliError> {
         if let Some(sample) = end.try_recv().map_err(failed)? {
             // Drain the steps published before the end.
             while let Ok(Some(s)) = steps.try_recv() {
-                take(&s, &mut monitor, &mut last, a.dt, &out);
+                take(&s, &mut monitor, &mut last, a.dt, &out, &mut view);
             }
             let e: End = match decode(&sample.payload) {
                 Ok(e) => e,
@@ -134,6 +180,9 @@ fn run(a: Args) -> Result<(), CliError> {
                     .map_err(|e| failed(anyhow!("writing {p}: {e}")))?,
                 None => println!("{json}"),
             }
+            if let Some(l) = &mut view {
+                l.end(&e);
+            }
             return Ok(());
         }
         master_seen |= live.is_alive("track-bridge");
@@ -152,7 +201,7 @@ fn run(a: Args) -> Result<(), CliError> {
             .recv_timeout(Duration::from_millis(100))
             .map_err(failed)?
         {
-            take(&s, &mut monitor, &mut last, a.dt, &out);
+            take(&s, &mut monitor, &mut last, a.dt, &out, &mut view);
         }
     }
 }
@@ -165,7 +214,14 @@ struct Out<'a> {
 }
 
 /// A batch of committed steps (one coupling window or a few).
-fn take(sample: &Sample, monitor: &mut Option<Monitor>, last: &mut u64, dt: f64, out: &Out) {
+fn take(
+    sample: &Sample,
+    monitor: &mut Option<Monitor>,
+    last: &mut u64,
+    dt: f64,
+    out: &Out,
+    view: &mut Option<live::Live>,
+) {
     let batch: Steps = match decode(&sample.payload) {
         Ok(m) => m,
         Err(e) => {
@@ -188,6 +244,9 @@ fn take(sample: &Sample, monitor: &mut Option<Monitor>, last: &mut u64, dt: f64,
     }
     for m in &batch.steps {
         take_step(m, monitor, last, dt, out);
+        if let Some(l) = view {
+            l.step(m);
+        }
     }
 }
 

@@ -28,8 +28,11 @@ mod plot;
 pub mod replay;
 pub mod run_log;
 pub mod tables;
-pub use plot::{plot_messages, PLOT_TOPICS};
-pub use run_log::{RunLog, COMFORT_EVERY_STEPS, FLUSH_EVERY_STEPS};
+pub use plot::{plot_messages, plot_schema, PlotFeed, PLOT_TOPICS};
+pub use run_log::{RunLog, FLUSH_EVERY_STEPS};
+
+/// Steps between the running comfort indicators on `plot/comfort`.
+pub const COMFORT_EVERY_STEPS: u64 = 1000;
 
 /// Message encoding of the raw channels.
 pub const BINCODE_ENCODING: &str = "railcosim-bincode";
@@ -182,13 +185,8 @@ impl LogWriter {
         if let Some(c) = self.channels.get(topic) {
             return Ok(*c);
         }
-        let (schema_name, schema_enc, schema_data, msg_enc) = match plot::schema_of(topic) {
-            Some(js) => (
-                format!("railcosim.{}", topic.replace('/', ".")),
-                "jsonschema",
-                js,
-                "json",
-            ),
+        let (schema_name, schema_enc, schema_data, msg_enc) = match plot::plot_schema(topic) {
+            Some((name, enc, js)) => (name, enc, js, "json"),
             None => {
                 let ty = message_type(topic);
                 (

@@ -4,8 +4,8 @@
 
 use crate::tables::num;
 use crate::{
-    message_type, plot_messages, LogError, LogMessage, LogWriter, META_LOGGER, META_RUN,
-    META_SCENARIO, META_SUMMARY,
+    message_type, LogError, LogMessage, LogWriter, PlotFeed, META_LOGGER, META_RUN, META_SCENARIO,
+    META_SUMMARY,
 };
 use railcosim_msgs::master_to_nodes::ScenarioReply;
 use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
@@ -27,15 +27,10 @@ fn wall_ns() -> u64 {
         .unwrap_or(0)
 }
 
-/// Steps between the running comfort indicators on `plot/comfort`.
-pub const COMFORT_EVERY_STEPS: u64 = 1000;
-
 pub struct RunLog {
     w: LogWriter,
-    dt_ns: u64,
-    /// Running comfort indicators from the steps (W_z so far per car).
-    comfort: Option<railcosim_comfort::Monitor>,
-    dt_s: f64,
+    /// The plot channels derived from each step.
+    plots: PlotFeed,
     /// Last payload of each handshake topic: repeats are not written.
     last_handshake: BTreeMap<String, Vec<u8>>,
     pub steps: u64,
@@ -121,9 +116,7 @@ impl RunLog {
         w.attach("irregularity.csv", "text/csv", &csv)?;
         Ok(RunLog {
             w,
-            dt_ns: (s.run.dt_s * 1e9).round() as u64,
-            comfort: None,
-            dt_s: s.run.dt_s,
+            plots: PlotFeed::new(s.run.dt_s),
             last_handshake: BTreeMap::new(),
             steps: 0,
         })
@@ -184,14 +177,7 @@ impl RunLog {
             }
             _ => 0,
         };
-        let (t, p) = (step * self.dt_ns, wall_ns());
-        let comfort = |v: serde_json::Value| LogMessage {
-            topic: "plot/comfort".into(),
-            step,
-            log_time_ns: t,
-            publish_time_ns: p,
-            data: v.to_string().into_bytes(),
-        };
+        let (t, p) = (self.plots.log_time_ns(step), wall_ns());
         self.w.write(&LogMessage {
             topic: topic.to_string(),
             step,
@@ -200,53 +186,14 @@ impl RunLog {
             data,
         })?;
         if let Some(s) = step_msg {
-            for m in plot_messages(&s, t, p) {
+            for m in self.plots.step(&s, p) {
                 self.w.write(&m)?;
             }
             self.steps = self.steps.max(step);
-            let dt = self.dt_s;
-            let mon = self
-                .comfort
-                .get_or_insert_with(|| railcosim_comfort::Monitor::new(s.cars.len(), dt));
-            let acc: Vec<_> = s.cars.iter().map(|c| c.triple()).collect();
-            mon.push(&acc);
-            if step % COMFORT_EVERY_STEPS == 0 {
-                let ind = mon.running();
-                let v = serde_json::json!({
-                    "t_s": s.t_s,
-                    "running": true,
-                    "sperling_wz": ind.iter().map(|c| c.0).collect::<Vec<_>>(),
-                    "max_acc_ms2": ind.iter().map(|c| c.1).collect::<Vec<_>>(),
-                });
-                self.w.write(&comfort(v))?;
-            }
         }
         if let Some(e) = &end {
-            if e.ok {
-                let v: serde_json::Value = serde_json::from_str(&e.summary_json)
-                    .map_err(|x| LogError::Content(format!("the end's summary: {x}")))?;
-                // Per car, the worst of its three positions.
-                let worst = |field: &str| {
-                    v["cars"].as_array().map(|c| {
-                        c.iter()
-                            .map(|x| {
-                                ["centre", "front", "rear"]
-                                    .iter()
-                                    .filter_map(|p| x[p][field].as_f64())
-                                    .fold(0.0, f64::max)
-                            })
-                            .collect::<Vec<_>>()
-                    })
-                };
-                self.w.write(&comfort(serde_json::json!({
-                    "t_s": step as f64 * self.dt_s,
-                    "running": false,
-                    "cars": v["cars"],
-                    "sperling_wz": worst("sperling_wz"),
-                    "max_acc_ms2": worst("max_acc_ms2"),
-                    "train_sperling_wz": v["sperling_wz"],
-                    "train_max_acc_ms2": v["max_acc_ms2"],
-                })))?;
+            if let Some(m) = self.plots.end(e, p)? {
+                self.w.write(&m)?;
                 self.w.metadata(
                     META_SUMMARY,
                     [("summary_json".to_string(), e.summary_json.clone())].into(),
