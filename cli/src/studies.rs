@@ -35,6 +35,15 @@ pub enum SweepSub {
         #[arg(long)]
         out: String,
     },
+    /// Where a sweep submitted with --slurm is: each task's runs, its
+    /// state, a failed task's log; exit 1 if a task or the merge failed.
+    Status {
+        /// The sweep's CSV (its array lives in OUT.slurm/).
+        out: String,
+        /// Print the status as JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Args, Clone, Default)]
@@ -58,6 +67,8 @@ pub struct SweepRun {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub cluster: SlurmArgs,
 }
 
 impl SweepRun {
@@ -79,11 +90,38 @@ pub fn sweep(a: SweepArgs) -> Result<(), CliError> {
         outln!("{out}: {n} runs from {} files", files.len());
         return Ok(());
     }
+    if let Some(SweepSub::Status { out, json }) = a.sub {
+        return status(&out, json);
+    }
     let out = a
         .run
         .out
         .clone()
         .ok_or_else(|| CliError::BadInput(anyhow!("sweep: --out FILE.csv is required")))?;
+    if let Some(o) = a.run.cluster.options()? {
+        if a.run.shard.is_some() {
+            return Err(CliError::BadInput(anyhow!(
+                "--shard and --slurm: the array gives each task its shard"
+            )));
+        }
+        let p = railcosim_studies::slurm::submit(&a.run.spec(), &out, &o).map_err(study_error)?;
+        let dir = railcosim_studies::slurm::dir_of(&p.out);
+        match (&p.array_job, &p.merge_job) {
+            (Some(arr), Some(m)) => outln!(
+                "{}: submitted job array {arr} ({} tasks) and merge job {m} (after the array); \
+                 follow it with `railcosim sweep status {}`",
+                p.out,
+                p.tasks,
+                p.out
+            ),
+            _ => outln!(
+                "{}: scripts written to {} (sweep.sh: the array, merge.sh: after it); not submitted",
+                p.out,
+                dir.display()
+            ),
+        }
+        return Ok(());
+    }
     let done = railcosim_studies::sweep::run(&a.run.spec(), &out).map_err(study_error)?;
     outln!("{out}: {} runs ({} failed)", done.runs, done.failed);
     if done.failed > 0 {
@@ -120,6 +158,53 @@ pub struct StudyArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub cluster: SlurmArgs,
+}
+
+/// Where a sweep or a study runs on a Slurm cluster.
+#[derive(Args, Clone, Default)]
+pub struct SlurmArgs {
+    /// Run on a Slurm cluster: each sweep as a job array of up to N tasks
+    /// (shard I/N each, one core each) and a job that merges its shards once
+    /// every task succeeded (scripts, logs and shards in CSV.slurm/); a study
+    /// then runs one job that draws its figures (DIR/study.log).
+    #[arg(long, value_name = "N")]
+    pub slurm: Option<usize>,
+    /// With --slurm: an option for sbatch (repeat; e.g. --slurm-sbatch=--partition=short).
+    #[arg(
+        long,
+        value_name = "OPTION",
+        allow_hyphen_values = true,
+        requires = "slurm"
+    )]
+    pub slurm_sbatch: Vec<String>,
+    /// With --slurm: the railcosim binary the jobs run, as the cluster's
+    /// nodes see it (default: this one; it must be on a shared filesystem).
+    #[arg(long, value_name = "PATH", requires = "slurm")]
+    pub slurm_binary: Option<String>,
+    /// With --slurm: write the job scripts, do not submit them.
+    #[arg(long, requires = "slurm")]
+    pub slurm_dry_run: bool,
+}
+
+impl SlurmArgs {
+    fn options(&self) -> Result<Option<railcosim_studies::slurm::SlurmOptions>, CliError> {
+        let Some(tasks) = self.slurm else {
+            return Ok(None);
+        };
+        let binary = match &self.slurm_binary {
+            Some(b) => std::path::PathBuf::from(b),
+            None => std::env::current_exe()
+                .map_err(|e| CliError::Failed(anyhow!("this binary's path: {e}")))?,
+        };
+        Ok(Some(railcosim_studies::slurm::SlurmOptions {
+            tasks,
+            binary,
+            sbatch_args: self.slurm_sbatch.clone(),
+            dry_run: self.slurm_dry_run,
+        }))
+    }
 }
 
 pub fn study(a: StudyArgs) -> Result<(), CliError> {
@@ -141,6 +226,9 @@ pub fn study(a: StudyArgs) -> Result<(), CliError> {
         jobs: a.jobs,
         quiet: a.quiet,
     };
+    if let Some(o) = a.cluster.options()? {
+        return study_on_slurm(&a, &base, &spec, &o);
+    }
     let done = railcosim_studies::study::study(&spec).map_err(study_error)?;
     outln!("{}: {}", a.out, done.made.join(", "));
     let run: Vec<_> = done
@@ -156,6 +244,111 @@ pub fn study(a: StudyArgs) -> Result<(), CliError> {
     );
     for c in run {
         outln!("  {}: {} — {}", c.id, c.verdict, c.evidence);
+    }
+    Ok(())
+}
+
+fn status(out: &str, json: bool) -> Result<(), CliError> {
+    let st = railcosim_studies::slurm::status(out).map_err(study_error)?;
+    if json {
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&st).map_err(|e| CliError::Failed(anyhow!("{e}")))?
+        );
+    } else {
+        outln!(
+            "{}: {} — {} of {} runs done (array {}, merge {})",
+            st.out,
+            st.state,
+            st.done,
+            st.runs,
+            st.array_job.as_deref().unwrap_or("-"),
+            st.merge_job.as_deref().unwrap_or("-")
+        );
+        for t in &st.tasks {
+            let failed = if t.failed_runs > 0 {
+                format!(", {} runs failed", t.failed_runs)
+            } else {
+                String::new()
+            };
+            outln!(
+                "  task {}: {} ({} of {} runs{failed})",
+                t.task,
+                t.state,
+                t.done,
+                t.runs
+            );
+            if let Some(log) = &t.log_tail {
+                for l in log.lines() {
+                    outln!("    | {l}");
+                }
+            }
+        }
+    }
+    if st.state == "failed" || st.state == "merge failed" {
+        return Err(CliError::Failed(anyhow!(
+            "{}: {} (resubmit the same sweep to run the failed tasks again: their shards resume)",
+            st.out,
+            st.state
+        )));
+    }
+    Ok(())
+}
+
+/// `study --slurm`: the sweeps as arrays, then a job running this study
+/// again where every sweep is complete (it draws and checks only).
+fn study_on_slurm(
+    a: &StudyArgs,
+    base: &ScenarioArgs,
+    spec: &StudySpec,
+    o: &railcosim_studies::slurm::SlurmOptions,
+) -> Result<(), CliError> {
+    let out = std::path::absolute(&a.out)
+        .map_err(|e| CliError::Failed(anyhow!("{}: {e}", a.out)))?
+        .to_string_lossy()
+        .into_owned();
+    let mut draw = vec![
+        o.binary.to_string_lossy().into_owned(),
+        "study".into(),
+        a.name.clone(),
+        "--out".into(),
+        out.clone(),
+        "--speed-step-kmh".into(),
+        a.speed_step_kmh.to_string(),
+        "--quiet".into(),
+    ];
+    if a.quick {
+        draw.push("--quick".into());
+    }
+    if let Some(f) = &base.scenario {
+        let f = std::path::absolute(f).map_err(|e| CliError::Failed(anyhow!("{f}: {e}")))?;
+        draw.extend(["--scenario".into(), f.to_string_lossy().into_owned()]);
+    }
+    for s in base.overrides() {
+        draw.extend(["--set".into(), s]);
+    }
+    if !a.curves.is_empty() {
+        draw.extend(["--curves".into(), a.curves.join(",")]);
+    }
+    let s = railcosim_studies::study::submit_slurm(spec, o, &draw).map_err(study_error)?;
+    for (csv, arr, m) in &s.sweeps {
+        outln!(
+            "  {csv}: array {}, merge {}",
+            arr.as_deref().unwrap_or("-"),
+            m.as_deref().unwrap_or("-")
+        );
+    }
+    match &s.draw_job {
+        Some(j) => outln!(
+            "{out}: {} sweeps submitted; job {j} draws the figures after them ({out}/study.log). \
+             Follow a sweep with `railcosim sweep status CSV`.",
+            s.sweeps.len()
+        ),
+        None => outln!(
+            "{out}: scripts of {} sweeps written, and {} (not submitted)",
+            s.sweeps.len(),
+            s.draw_script.display()
+        ),
     }
     Ok(())
 }

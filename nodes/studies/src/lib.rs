@@ -9,6 +9,7 @@ pub mod grid;
 pub mod plot;
 pub mod rubber;
 pub mod run_figures;
+pub mod slurm;
 pub mod study;
 pub mod sweep;
 

@@ -294,9 +294,20 @@ fn expand_curves(spec: &str) -> Result<Vec<(String, Vec<String>)>, StudyError> {
 }
 
 /// Run (or resume) one sweep; returns its table.
-fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, StudyError> {
-    let csv = dir.join(format!("{}.csv", sw.id));
-    let mut all = Table::default();
+/// Does study `a` (a figure, `dominant` or `all`) need this sweep?
+fn wanted(a: &StudyArgs, sw: &Sweep) -> bool {
+    a.name == "all"
+        || sw.figures.iter().any(|f| f.id == a.name)
+        || (a.name == "dominant" && sw.id == "speed-type1")
+}
+
+/// The sweeps of a study, one per curve: (curve label, its CSV, the sweep).
+fn parts(
+    a: &StudyArgs,
+    sw: &Sweep,
+    dir: &Path,
+) -> Result<Vec<(String, String, SweepSpec)>, StudyError> {
+    let mut out = Vec::new();
     for (label, overrides) in expand_curves(&sw.curves)? {
         if !a.curves.is_empty() && !a.curves.contains(&label) {
             continue;
@@ -305,7 +316,6 @@ fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, StudyError>
         o.extend(sw.fixed.iter().cloned());
         o.extend(overrides);
         let part = dir.join(format!("{}.{}.csv", sw.id, label.replace('/', "-")));
-        let part_name = part.to_string_lossy().into_owned();
         let run = SweepSpec {
             scenario_file: a.scenario_file.clone(),
             overrides: o,
@@ -314,6 +324,16 @@ fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, StudyError>
             shard: None,
             quiet: a.quiet,
         };
+        out.push((label, part.to_string_lossy().into_owned(), run));
+    }
+    Ok(out)
+}
+
+fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, StudyError> {
+    let csv = dir.join(format!("{}.csv", sw.id));
+    let mut all = Table::default();
+    for (label, part_name, run) in parts(a, sw, dir)? {
+        let part = PathBuf::from(&part_name);
         let done = crate::sweep::run(&run, &part_name)?;
         if done.failed > 0 {
             return Err(StudyError::Failed(format!(
@@ -641,13 +661,7 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
         crate::rubber::write(&s, &dir.join("fig5"))?;
         made.push("fig5 (fig5/)".into());
     }
-    for sw in sweeps(a) {
-        let wanted = all
-            || sw.figures.iter().any(|f| f.id == a.name)
-            || (a.name == "dominant" && sw.id == "speed-type1");
-        if !wanted {
-            continue;
-        }
+    for sw in sweeps(a).into_iter().filter(|sw| wanted(a, sw)) {
         let t = run_sweep(a, &sw, &dir)?;
         made.extend(draw_sweep(&sw, &t, &dir, deck_limit)?);
         tables.insert(sw.id, t);
@@ -669,4 +683,76 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
     std::fs::write(dir.join("conclusions.json"), json + "\n")
         .map_err(|e| io("conclusions.json", e))?;
     Ok(StudyOutcome { made, checks })
+}
+
+/// What `study --slurm` submitted.
+#[derive(Debug, Clone)]
+pub struct StudySubmission {
+    /// (curve CSV, array job, merge job) of every sweep.
+    pub sweeps: Vec<(String, Option<String>, Option<String>)>,
+    /// The job that draws the figures once every merge is done.
+    pub draw_job: Option<String>,
+    pub draw_script: PathBuf,
+}
+
+/// The study's sweeps as Slurm job arrays (each curve's sweep in up to
+/// `o.tasks` shards), and a job after all of them that runs `draw` (this
+/// study's own command line, run where the CSVs are complete: it only draws
+/// the figures and checks the conclusions).
+pub fn submit_slurm(
+    a: &StudySpec,
+    o: &crate::slurm::SlurmOptions,
+    draw: &[String],
+) -> Result<StudySubmission, StudyError> {
+    let dir = PathBuf::from(&a.out);
+    std::fs::create_dir_all(&dir).map_err(|e| io(&a.out, e))?;
+    let mut submitted = Vec::new();
+    for sw in sweeps(a).into_iter().filter(|sw| wanted(a, sw)) {
+        for (_, part, spec) in parts(a, &sw, &dir)? {
+            let points = crate::sweep::plan(&spec)?.points.len();
+            let opts = crate::slurm::SlurmOptions {
+                tasks: o.tasks.min(points).max(1),
+                ..o.clone()
+            };
+            let p = crate::slurm::submit(&spec, &part, &opts)?;
+            submitted.push((p.out, p.array_job, p.merge_job));
+        }
+    }
+    if submitted.is_empty() {
+        return Err(StudyError::Input(format!(
+            "study `{}` runs no sweep: run it without --slurm",
+            a.name
+        )));
+    }
+    let d = std::path::absolute(&dir).map_err(|e| io(&a.out, e))?;
+    let quote = |s: &str| format!("'{}'", s.replace('\'', r"'\''"));
+    let script = format!(
+        "#!/bin/sh\n\
+         # railcosim study {name}: the figures and conclusions.json, once every sweep is merged.\n\
+         #SBATCH --job-name=railcosim-study\n\
+         #SBATCH --ntasks=1\n\
+         #SBATCH --cpus-per-task=1\n\
+         #SBATCH --output={log}\n\
+         {cmd}\n",
+        name = a.name,
+        log = d.join("study.log").display(),
+        cmd = draw.iter().map(|s| quote(s)).collect::<Vec<_>>().join(" "),
+    );
+    let draw_script = d.join("study-slurm.sh");
+    std::fs::write(&draw_script, script).map_err(|e| io(draw_script.display(), e))?;
+    let merges: Vec<&str> = submitted.iter().filter_map(|s| s.2.as_deref()).collect();
+    let draw_job = if o.dry_run {
+        None
+    } else {
+        Some(crate::slurm::sbatch_after(
+            &o.sbatch_args,
+            &merges,
+            &draw_script,
+        )?)
+    };
+    Ok(StudySubmission {
+        sweeps: submitted,
+        draw_job,
+        draw_script,
+    })
 }
