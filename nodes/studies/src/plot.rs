@@ -158,7 +158,7 @@ fn legend_width(c: &Chart) -> u32 {
     if chars == 0 {
         0
     } else {
-        (chars as u32 * 8 + 60).clamp(120, 340)
+        (chars as u32 * 7 + 56).clamp(110, 320)
     }
 }
 
