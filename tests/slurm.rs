@@ -9,7 +9,7 @@ mod common;
 use common::{repo, text, tmp};
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
 
@@ -53,27 +53,35 @@ impl Cluster {
             .unwrap()
     }
 
-    /// `sweep status --json` until the array is merged or has failed.
-    fn wait_settled(&self, out: &str, timeout: Duration) -> serde_json::Value {
-        let t0 = Instant::now();
-        loop {
-            let o = self.railcosim(&["sweep", "status", out, "--json"]);
-            let st: serde_json::Value = serde_json::from_slice(&o.stdout)
-                .unwrap_or_else(|e| panic!("sweep status: {e}: {}", text(&o.stderr)));
-            let state = st["state"].as_str().unwrap().to_string();
-            let tasks = st["tasks"].as_array().unwrap();
-            let tasks_over = tasks
-                .iter()
-                .all(|t| matches!(t["state"].as_str(), Some("done" | "failed")));
-            if state == "merged" || state == "merge failed" || (state == "failed" && tasks_over) {
-                return st;
-            }
-            assert!(
-                t0.elapsed() < timeout,
-                "the array of {out} did not settle within {timeout:?}: {st}"
-            );
-            std::thread::sleep(Duration::from_millis(200));
-        }
+    /// The sweep's `status --json`.
+    fn status(&self, out: &str) -> serde_json::Value {
+        let o = self.railcosim(&["sweep", "status", out, "--json"]);
+        serde_json::from_slice(&o.stdout)
+            .unwrap_or_else(|e| panic!("sweep status: {e}: {}", text(&o.stderr)))
+    }
+
+    /// Block until Slurm reports job `job` (every task of an array) ended,
+    /// however it ended: a job of our own that depends on it (afterany),
+    /// submitted with `sbatch --wait`, returns when the scheduler runs it.
+    fn wait_for_job(&self, job: &str, what: &str, timeout: Duration) {
+        let o = std::process::Command::new("timeout")
+            .arg(timeout.as_secs().to_string())
+            .args([
+                "sbatch",
+                "--wait",
+                "--quiet",
+                "--output=/dev/null",
+                "--wrap=true",
+            ])
+            .arg(format!("--dependency=afterany:{job}"))
+            .env("SLURM_CONF", &self.conf)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{what} (job {job}) did not end within {timeout:?}: {}",
+            text(&o.stderr)
+        );
     }
 }
 
@@ -144,7 +152,12 @@ fn a_sweep_on_slurm_equals_the_sweep_run_here_and_a_failed_array_resumes() {
         "{}",
         text(&o.stdout)
     );
-    let st = cluster.wait_settled(&out, Duration::from_secs(300));
+    let array = cluster.status(&out)["array_job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    cluster.wait_for_job(&array, "the failing array", Duration::from_secs(300));
+    let st = cluster.status(&out);
     assert_eq!(st["state"], "failed", "{st}");
     for t in st["tasks"].as_array().unwrap() {
         assert_eq!(t["state"], "failed", "{st}");
@@ -170,7 +183,16 @@ fn a_sweep_on_slurm_equals_the_sweep_run_here_and_a_failed_array_resumes() {
     args.extend(["--out", &out, "--slurm", "2"]);
     let o = cluster.railcosim(&args);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    let st = cluster.wait_settled(&out, Duration::from_secs(600));
+    let merge = cluster.status(&out)["merge_job"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    cluster.wait_for_job(
+        &merge,
+        "the merge after the array",
+        Duration::from_secs(600),
+    );
+    let st = cluster.status(&out);
     assert_eq!(st["state"], "merged", "{st}");
     assert_eq!(st["complete"], true, "{st}");
     assert_eq!(st["done"], 4, "{st}");
@@ -205,22 +227,7 @@ fn a_sweep_on_slurm_equals_the_sweep_run_here_and_a_failed_array_resumes() {
         .and_then(|t| t.split_whitespace().next())
         .unwrap_or_else(|| panic!("no draw job in: {said}"))
         .to_string();
-    let t0 = Instant::now();
-    loop {
-        let q = std::process::Command::new("squeue")
-            .args(["-h", "-j", &job])
-            .env("SLURM_CONF", &cluster.conf)
-            .output()
-            .unwrap();
-        if text(&q.stdout).trim().is_empty() {
-            break;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(600),
-            "the study's draw job {job} did not end within 600 s"
-        );
-        std::thread::sleep(Duration::from_millis(200));
-    }
+    cluster.wait_for_job(&job, "the study's draw job", Duration::from_secs(600));
     let log = std::fs::read_to_string(dir.join("study/study.log")).unwrap_or_default();
     assert!(
         log.contains("conclusions.json"),

@@ -262,15 +262,6 @@ where
         .bold_line_style(BLACK.mix(0.15))
         .draw()
         .map_err(err)?;
-    let label_style = |color: RGBColor| {
-        ("sans-serif", 12)
-            .into_font()
-            .color(&color)
-            .pos(plotters::style::text_anchor::Pos::new(
-                plotters::style::text_anchor::HPos::Left,
-                plotters::style::text_anchor::VPos::Center,
-            ))
-    };
     // Labels go in the column right of the plot, at their height; one that
     // would overlap the one below it moves up.
     let mut labels: Vec<(i32, String, RGBColor)> = Vec::new();
@@ -342,10 +333,19 @@ where
     for (y, name, color) in labels {
         let y = y.min(floor - 13);
         floor = y;
-        area.draw(&Text::new(name, (right, y), label_style(color)))
+        area.draw(&Text::new(name, (right, y), left_centred(12, color)))
             .map_err(err)?;
     }
     Ok(chart.backend_coord(&(x0, y1)).1)
+}
+
+/// Text anchored at its left end, vertically centred on the point.
+fn left_centred(size: u32, color: RGBColor) -> TextStyle<'static> {
+    use plotters::style::text_anchor::{HPos, Pos, VPos};
+    ("sans-serif", size)
+        .into_font()
+        .color(&color)
+        .pos(Pos::new(HPos::Left, VPos::Center))
 }
 
 /// The legend: one line per curve, in its colour and style.
@@ -360,14 +360,7 @@ where
     if c.series.is_empty() || legend_width(c) == 0 {
         return Ok(());
     }
-    let font =
-        ("sans-serif", 13)
-            .into_font()
-            .color(&BLACK)
-            .pos(plotters::style::text_anchor::Pos::new(
-                plotters::style::text_anchor::HPos::Left,
-                plotters::style::text_anchor::VPos::Center,
-            ));
+    let font = left_centred(13, BLACK);
     for (i, s) in c.series.iter().enumerate() {
         let st = style_of(c, i);
         let y = top + 8 + 20 * i as i32;

@@ -146,19 +146,18 @@ pub fn submit(a: &SweepSpec, out: &str, o: &SlurmOptions) -> Result<SlurmPlan, S
     };
     let task_sh = write("sweep.sh", &task)?;
     let merge_sh = write("merge.sh", &merge)?;
+    // An earlier submission of this sweep, if any.
+    let earlier = read_plan(&dir).ok();
     // Exit codes of an earlier submission are not this one's.
     let _ = std::fs::remove_file(dir.join("merge.exit"));
-    for i in 1..=o.tasks.max(plan_tasks(&dir)) {
+    let old_tasks = earlier.as_ref().map(|p| p.tasks).unwrap_or(0);
+    for i in 1..=o.tasks.max(old_tasks) {
         let _ = std::fs::remove_file(dir.join(format!("task-{i}.exit")));
     }
     if !o.dry_run {
         // A merge of an earlier submission still waiting on its array (whose
         // failed tasks this one runs again) would never run: cancel it.
-        if let Some(old) = std::fs::read_to_string(dir.join("plan.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<SlurmPlan>(&t).ok())
-            .and_then(|p| p.merge_job)
-        {
+        if let Some(old) = earlier.and_then(|p| p.merge_job) {
             if !queued(&[old.as_str()]).is_empty() {
                 let _ = Command::new("scancel").arg(&old).status();
             }
@@ -174,13 +173,16 @@ pub fn submit(a: &SweepSpec, out: &str, o: &SlurmOptions) -> Result<SlurmPlan, S
     Ok(plan)
 }
 
-/// Tasks of the plan already in `dir` (0 when there is none).
-fn plan_tasks(dir: &Path) -> usize {
-    std::fs::read_to_string(dir.join("plan.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<SlurmPlan>(&t).ok())
-        .map(|p| p.tasks)
-        .unwrap_or(0)
+/// The plan recorded in `dir` (`plan.json`).
+fn read_plan(dir: &Path) -> Result<SlurmPlan, StudyError> {
+    let pj = dir.join("plan.json");
+    let text = std::fs::read_to_string(&pj).map_err(|e| {
+        StudyError::Input(format!(
+            "{}: {e} (was this sweep submitted with --slurm?)",
+            pj.display()
+        ))
+    })?;
+    serde_json::from_str(&text).map_err(|e| StudyError::Input(format!("{}: {e}", pj.display())))
 }
 
 /// Submit `script` to run after every job of `after` succeeded; its id.
@@ -289,15 +291,7 @@ fn queued(jobs: &[&str]) -> std::collections::BTreeMap<String, String> {
 pub fn status(out: &str) -> Result<ArrayStatus, StudyError> {
     let out = absolute(out)?;
     let dir = dir_of(&out);
-    let pj = dir.join("plan.json");
-    let text = std::fs::read_to_string(&pj).map_err(|e| {
-        StudyError::Input(format!(
-            "{}: {e} (was this sweep submitted with --slurm?)",
-            pj.display()
-        ))
-    })?;
-    let plan: SlurmPlan = serde_json::from_str(&text)
-        .map_err(|e| StudyError::Input(format!("{}: {e}", pj.display())))?;
+    let plan = read_plan(&dir)?;
     let spec = SweepSpec {
         scenario_file: plan.scenario_file.clone(),
         overrides: plan.overrides.clone(),

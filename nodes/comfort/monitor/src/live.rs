@@ -13,7 +13,7 @@ use railcosim_log::{plot_schema, PlotFeed, PLOT_TOPICS};
 use railcosim_msgs::to_monitor::{End, Step};
 use std::collections::{BTreeMap, HashSet};
 use std::sync::{Arc, Condvar, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// How the live view is served (the monitor's --live-* flags).
 pub struct LiveOptions {
@@ -29,19 +29,54 @@ pub struct LiveOptions {
     pub linger: Duration,
 }
 
-/// Clients that subscribed to at least one channel.
+/// The server's clients: those that subscribed to at least one channel,
+/// and how many are connected; every change is signalled.
+#[derive(Default)]
+struct Clients {
+    subscribed: HashSet<foxglove::websocket::ClientId>,
+    connected: usize,
+}
+
 #[derive(Default)]
 struct Subscribers {
-    clients: Mutex<HashSet<foxglove::websocket::ClientId>>,
+    clients: Mutex<Clients>,
     changed: Condvar,
+}
+
+impl Subscribers {
+    fn update(&self, f: impl FnOnce(&mut Clients)) {
+        if let Ok(mut c) = self.clients.lock() {
+            f(&mut c);
+        }
+        self.changed.notify_all();
+    }
+
+    /// Wait until `done` holds or `timeout` passes; whether it holds.
+    fn wait(&self, timeout: Duration, done: impl Fn(&Clients) -> bool) -> anyhow::Result<bool> {
+        let c = self.clients.lock().map_err(poisoned)?;
+        let (c, _) = self
+            .changed
+            .wait_timeout_while(c, timeout, |c| !done(c))
+            .map_err(poisoned)?;
+        Ok(done(&c))
+    }
+}
+
+fn poisoned<T>(_: T) -> anyhow::Error {
+    anyhow!("the live view's state was poisoned")
 }
 
 impl ServerListener for Subscribers {
     fn on_subscribe(&self, client: Client, _channel: ChannelView) {
-        if let Ok(mut c) = self.clients.lock() {
-            c.insert(client.id());
-        }
-        self.changed.notify_all();
+        self.update(|c| {
+            c.subscribed.insert(client.id());
+        });
+    }
+    fn on_client_connect(&self) {
+        self.update(|c| c.connected += 1);
+    }
+    fn on_client_disconnect(&self) {
+        self.update(|c| c.connected = c.connected.saturating_sub(1));
     }
 }
 
@@ -107,29 +142,22 @@ impl Live {
 
     /// Wait until `n` clients have subscribed (the run waits for us).
     pub fn wait_for_clients(&self, n: usize, timeout: Duration) -> anyhow::Result<()> {
-        let t0 = Instant::now();
-        let mut c = self
+        if self
+            .subscribers
+            .wait(timeout, |c| c.subscribed.len() >= n)?
+        {
+            return Ok(());
+        }
+        let did = self
             .subscribers
             .clients
             .lock()
-            .map_err(|_| anyhow!("the live view's state was poisoned"))?;
-        while c.len() < n {
-            let left = timeout.saturating_sub(t0.elapsed());
-            if left.is_zero() {
-                return Err(anyhow!(
-                    "timed out after {} s waiting for {n} live-view client(s) to subscribe ({} did)",
-                    timeout.as_secs_f64(),
-                    c.len()
-                ));
-            }
-            c = self
-                .subscribers
-                .changed
-                .wait_timeout(c, left)
-                .map_err(|_| anyhow!("the live view's state was poisoned"))?
-                .0;
-        }
-        Ok(())
+            .map(|c| c.subscribed.len())
+            .unwrap_or(0);
+        Err(anyhow!(
+            "timed out after {} s waiting for {n} live-view client(s) to subscribe ({did} did)",
+            timeout.as_secs_f64()
+        ))
     }
 
     fn send(&self, m: &railcosim_log::LogMessage) {
@@ -138,26 +166,24 @@ impl Live {
         }
     }
 
-    /// One committed step: its plot messages, as the log writes them.
-    pub fn step(&mut self, s: &Step) {
-        for m in self.feed.step(s, 0) {
+    /// One committed step, already taken by the monitor's `comfort`: its
+    /// plot messages, as the log writes them.
+    pub fn step(&self, s: &Step, comfort: &railcosim_comfort::Monitor) {
+        for m in self.feed.step(s, 0, comfort) {
             self.send(&m);
         }
     }
 
     /// The end: the final comfort message, then serve the clients still
     /// connected until they leave or the linger time is up.
-    pub fn end(&mut self, e: &End) {
+    pub fn end(&self, e: &End) {
         match self.feed.end(e, 0) {
             Ok(Some(m)) => self.send(&m),
             Ok(None) => {}
             Err(x) => eprintln!("comfort-monitor: live view: {x}"),
         }
-        let t0 = Instant::now();
-        if let Some(server) = &self.server {
-            while server.client_count() > 0 && t0.elapsed() < self.linger {
-                std::thread::sleep(Duration::from_millis(50));
-            }
+        if let Err(x) = self.subscribers.wait(self.linger, |c| c.connected == 0) {
+            eprintln!("comfort-monitor: live view: {x}");
         }
     }
 }

@@ -93,7 +93,7 @@ fn run(a: Args) -> Result<(), CliError> {
     }
     let startup = railcosim_args::seconds("startup-timeout-s", a.startup_timeout_s)?;
     railcosim_args::lower_priority(a.nice);
-    let mut view = match &a.live {
+    let view = match &a.live {
         Some(addr) => {
             let o = live::LiveOptions {
                 addr: addr.clone(),
@@ -146,7 +146,7 @@ fn run(a: Args) -> Result<(), CliError> {
         if let Some(sample) = end.try_recv().map_err(failed)? {
             // Drain the steps published before the end.
             while let Ok(Some(s)) = steps.try_recv() {
-                take(&s, &mut monitor, &mut last, a.dt, &out, &mut view);
+                take(&s, &mut monitor, &mut last, a.dt, &out, &view);
             }
             let e: End = match decode(&sample.payload) {
                 Ok(e) => e,
@@ -180,7 +180,7 @@ fn run(a: Args) -> Result<(), CliError> {
                     .map_err(|e| failed(anyhow!("writing {p}: {e}")))?,
                 None => println!("{json}"),
             }
-            if let Some(l) = &mut view {
+            if let Some(l) = &view {
                 l.end(&e);
             }
             return Ok(());
@@ -201,7 +201,7 @@ fn run(a: Args) -> Result<(), CliError> {
             .recv_timeout(Duration::from_millis(100))
             .map_err(failed)?
         {
-            take(&s, &mut monitor, &mut last, a.dt, &out, &mut view);
+            take(&s, &mut monitor, &mut last, a.dt, &out, &view);
         }
     }
 }
@@ -220,7 +220,7 @@ fn take(
     last: &mut u64,
     dt: f64,
     out: &Out,
-    view: &mut Option<live::Live>,
+    view: &Option<live::Live>,
 ) {
     let batch: Steps = match decode(&sample.payload) {
         Ok(m) => m,
@@ -244,8 +244,8 @@ fn take(
     }
     for m in &batch.steps {
         take_step(m, monitor, last, dt, out);
-        if let Some(l) = view {
-            l.step(m);
+        if let (Some(l), Some(mon)) = (view.as_ref(), monitor.as_ref()) {
+            l.step(m, mon);
         }
     }
 }

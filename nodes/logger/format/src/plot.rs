@@ -98,8 +98,6 @@ pub fn plot_messages(s: &Step, log_time_ns: u64, publish_time_ns: u64) -> Vec<Lo
 pub struct PlotFeed {
     dt_s: f64,
     dt_ns: u64,
-    /// Running comfort indicators from the steps (W_z so far per car).
-    comfort: Option<railcosim_comfort::Monitor>,
 }
 
 impl PlotFeed {
@@ -108,8 +106,12 @@ impl PlotFeed {
         PlotFeed {
             dt_s,
             dt_ns: (dt_s * 1e9).round() as u64,
-            comfort: None,
         }
+    }
+
+    /// The run's time step (s).
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
     }
 
     /// A message's log time: the simulation time of its step (ns).
@@ -118,19 +120,20 @@ impl PlotFeed {
     }
 
     /// The plot messages of one committed step; every
-    /// [`COMFORT_EVERY_STEPS`] steps the running comfort too.
-    pub fn step(&mut self, s: &Step, publish_time_ns: u64) -> Vec<LogMessage> {
+    /// [`COMFORT_EVERY_STEPS`] steps the running comfort too, from the
+    /// caller's `comfort`, which has already taken this step (the process's
+    /// one monitor of the run, so no indicator is computed twice).
+    pub fn step(
+        &self,
+        s: &Step,
+        publish_time_ns: u64,
+        comfort: &railcosim_comfort::Monitor,
+    ) -> Vec<LogMessage> {
         let step = s.header.step;
         let t = self.log_time_ns(step);
         let mut out = plot_messages(s, t, publish_time_ns);
-        let dt = self.dt_s;
-        let mon = self
-            .comfort
-            .get_or_insert_with(|| railcosim_comfort::Monitor::new(s.cars.len(), dt));
-        let acc: Vec<_> = s.cars.iter().map(|c| c.triple()).collect();
-        mon.push(&acc);
         if step.is_multiple_of(COMFORT_EVERY_STEPS) {
-            let ind = mon.running();
+            let ind = comfort.running();
             let v = json!({
                 "t_s": s.t_s,
                 "running": true,

@@ -31,6 +31,8 @@ pub struct RunLog {
     w: LogWriter,
     /// The plot channels derived from each step.
     plots: PlotFeed,
+    /// Running comfort indicators from the steps (W_z so far per car).
+    comfort: Option<railcosim_comfort::Monitor>,
     /// Last payload of each handshake topic: repeats are not written.
     last_handshake: BTreeMap<String, Vec<u8>>,
     pub steps: u64,
@@ -117,6 +119,7 @@ impl RunLog {
         Ok(RunLog {
             w,
             plots: PlotFeed::new(s.run.dt_s),
+            comfort: None,
             last_handshake: BTreeMap::new(),
             steps: 0,
         })
@@ -186,7 +189,13 @@ impl RunLog {
             data,
         })?;
         if let Some(s) = step_msg {
-            for m in self.plots.step(&s, p) {
+            let dt = self.plots.dt_s();
+            let mon = self
+                .comfort
+                .get_or_insert_with(|| railcosim_comfort::Monitor::new(s.cars.len(), dt));
+            let acc: Vec<_> = s.cars.iter().map(|c| c.triple()).collect();
+            mon.push(&acc);
+            for m in self.plots.step(&s, p, mon) {
                 self.w.write(&m)?;
             }
             self.steps = self.steps.max(step);
