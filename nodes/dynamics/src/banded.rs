@@ -10,6 +10,11 @@
 use crate::DynamicsError;
 use nalgebra::{DMatrix, DVector};
 
+/// A point load's forward substitution is cut where it has decayed below
+/// this fraction of its peak (rows past it would change a product with it
+/// by less than 1e-20 relative: far below round-off).
+const POINT_LOAD_CUT: f64 = 1e-20;
+
 /// Half-bandwidth of the track's matrices (a rail element's (w, ψ) of two
 /// nodes with a sleeper between): its kernels have a fixed-size version.
 const TRACK_BW: usize = 4;
@@ -580,9 +585,15 @@ impl BorderedSpd {
     }
 
     fn solve_factored(&self, top: &mut [f64], bottom: &mut [f64]) {
-        let (n, m) = (self.n(), self.m());
         self.band.zero_inactive(top);
         self.band.forward_in_place(top, self.band.active().start);
+        self.solve_after_forward(top, bottom);
+    }
+
+    /// The rest of a solve once `top` holds L⁻¹ of the right-hand side's
+    /// top (zero outside the active rows) and `bottom` its bottom.
+    fn solve_after_forward(&self, top: &mut [f64], bottom: &mut [f64]) {
+        let (n, m) = (self.n(), self.m());
         if let Some(s) = &self.schur {
             let fill = self.fill.clone();
             let mut g = DVector::from_column_slice(bottom);
@@ -649,12 +660,151 @@ impl BorderedSpd {
     }
 }
 
+/// L⁻¹ b of a right-hand side with a few non-zeros (a point load on the
+/// band): rows `start..start + values.len()`, zero before them and, past
+/// them, decayed below 1e-20 of its largest entry and set to zero (as Y's
+/// fill: far below round-off). A diagonally dominant band makes it short:
+/// ~90 rows for the track's matrices, against thousands of active rows.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ForwardColumn {
+    pub start: usize,
+    pub values: Vec<f64>,
+}
+
+impl ForwardColumn {
+    pub fn rows(&self) -> std::ops::Range<usize> {
+        self.start..self.start + self.values.len()
+    }
+
+    /// Σ self_i · x_i, with `x` indexed by row.
+    pub fn dot_rows(&self, x: &[f64]) -> f64 {
+        self.values
+            .iter()
+            .zip(&x[self.rows()])
+            .map(|(a, b)| a * b)
+            .sum()
+    }
+
+    /// Σ self_i · other_i over the rows both hold.
+    pub fn dot(&self, other: &ForwardColumn) -> f64 {
+        let (a, b) = (self.rows(), other.rows());
+        let (lo, hi) = (a.start.max(b.start), a.end.min(b.end));
+        if lo >= hi {
+            return 0.0;
+        }
+        self.values[lo - a.start..hi - a.start]
+            .iter()
+            .zip(&other.values[lo - b.start..hi - b.start])
+            .map(|(x, y)| x * y)
+            .sum()
+    }
+
+    /// out_i += k · self_i, with `out` indexed by row.
+    pub fn add_scaled_to(&self, k: f64, out: &mut [f64]) {
+        let r = self.rows();
+        for (o, v) in out[r].iter_mut().zip(&self.values) {
+            *o += k * v;
+        }
+    }
+}
+
 /// The factor of a [`BorderedSpd`]: L, Y = L⁻¹E and the Schur complement's
 /// Cholesky factor.
 #[derive(Debug, Clone)]
 pub struct BorderedCholesky(BorderedSpd);
 
 impl BorderedCholesky {
+    /// L⁻¹ b for b = Σ w e_i over `entries` (rows in the band's active
+    /// rows), into `out` (its storage reused).
+    pub fn forward_sparse(&self, entries: &[(usize, f64)], out: &mut ForwardColumn) {
+        let band = &self.0.band;
+        let active = band.active();
+        out.values.clear();
+        let Some(r0) = entries.iter().map(|e| e.0).min() else {
+            out.start = active.start;
+            return;
+        };
+        let r1 = entries.iter().map(|e| e.0).max().unwrap_or(r0);
+        assert!(
+            active.contains(&r0) && active.contains(&r1),
+            "a point load on rows {r0}..={r1} outside the active rows {active:?}"
+        );
+        out.start = r0;
+        let mut b = vec![0.0; r1 + 1 - r0];
+        for &(i, w) in entries {
+            b[i - r0] += w;
+        }
+        let bw = band.bw;
+        let (mut peak, mut small) = (0.0f64, 0usize);
+        // The last bw values (zero before r0), for the fixed-size kernel.
+        let mut q = [0.0f64; TRACK_BW];
+        for i in r0..active.end {
+            let bi = b.get(i - r0).copied().unwrap_or(0.0);
+            let s = if band.fixed() {
+                let l = &band.data[i * 5..i * 5 + 4];
+                l[0] * q[0] + l[1] * q[1] + l[2] * q[2] + l[3] * q[3]
+            } else {
+                let k0 = i.saturating_sub(bw).max(r0);
+                let row = &band.data[i * (bw + 1) + (k0 + bw - i)..i * (bw + 1) + bw];
+                row.iter()
+                    .zip(&out.values[k0 - r0..])
+                    .map(|(l, y)| l * y)
+                    .sum()
+            };
+            let y = (bi - s) * band.inv_diag[i];
+            out.values.push(y);
+            q = [q[1], q[2], q[3], y];
+            peak = peak.max(y.abs());
+            if i > r1 && y.abs() <= POINT_LOAD_CUT * peak {
+                small += 1;
+                if small == bw.max(1) {
+                    out.values.truncate(out.values.len() - small);
+                    return;
+                }
+            } else {
+                small = 0;
+            }
+        }
+    }
+
+    /// p = Yᵀ y: the border's part of a forward-substituted column (m
+    /// entries, into `out`).
+    pub fn border_dots(&self, y: &ForwardColumn, out: &mut [f64]) {
+        let b = &self.0;
+        let n = b.n();
+        let (lo, hi) = (
+            y.start.max(b.fill.start),
+            (y.start + y.values.len()).min(b.fill.end),
+        );
+        let ys = b.y.as_slice();
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = if lo < hi {
+                ys[c * n + lo..c * n + hi]
+                    .iter()
+                    .zip(&y.values[lo - y.start..hi - y.start])
+                    .map(|(a, v)| a * v)
+                    .sum()
+            } else {
+                0.0
+            };
+        }
+    }
+
+    /// g ← S⁻¹ g with the Schur complement (m entries; nothing without a border).
+    pub fn schur_solve_in_place(&self, g: &mut [f64]) {
+        if let Some(s) = &self.0.schur {
+            let z = s.solve(&DVector::from_column_slice(g));
+            g.copy_from_slice(z.as_slice());
+        }
+    }
+
+    /// Finish a solve whose forward substitution is done: `top` holds L⁻¹
+    /// of the right-hand side's top (zero outside the active rows, e.g. a
+    /// sum of [`ForwardColumn`]s), `bottom` its bottom; both become x.
+    pub fn solve_after_forward(&self, top: &mut [f64], bottom: &mut [f64]) {
+        self.0.solve_after_forward(top, bottom);
+    }
+
     /// Solve in place: `top` has n entries, `bottom` m. `top` is zero
     /// outside the active rows.
     pub fn solve_in_place(&self, top: &mut [f64], bottom: &mut [f64]) {

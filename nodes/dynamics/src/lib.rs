@@ -11,7 +11,7 @@
 use nalgebra::{DMatrix, DVector};
 
 mod banded;
-pub use banded::{BandedCholesky, BandedSpd, BorderedCholesky, BorderedSpd};
+pub use banded::{BandedCholesky, BandedSpd, BorderedCholesky, BorderedSpd, ForwardColumn};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DynamicsError {

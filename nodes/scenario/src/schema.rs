@@ -362,6 +362,12 @@ pub struct Integration {
     pub newton_max_iterations: usize,
     /// Newton stops when the displacement increment is below this times max(1 mm, |u|) (-).
     pub newton_tolerance: f64,
+    /// Linear track: after a step's first global Newton iteration, iterate
+    /// on the wheels' contact forces alone (the residual lives on their rows;
+    /// docs/performance.md), converged 1000× tighter; false: global
+    /// iterations throughout (the nonlinear track always uses those).
+    #[serde(default = "default_true")]
+    pub contact_newton: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

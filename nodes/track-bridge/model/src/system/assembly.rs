@@ -175,6 +175,9 @@ impl TrackBridge {
             use_compliance: s.coupling.wheel_compliance,
             window_margin_m: s.run.moving_window.then_some(s.run.rail_margin_m),
             newton_tol: s.integration.newton_tolerance,
+            contact_newton: s.integration.contact_newton,
+            rail: None,
+            contact_step: None,
             midspan,
             committed: TrackState {
                 step: 0,

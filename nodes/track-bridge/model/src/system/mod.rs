@@ -3,7 +3,8 @@
 //! bridge's modes, and Hertz contact under each wheel. One job a file:
 //! `assembly` (mesh, numbering, matrices, static equilibrium), `contact`
 //! (Hertz), `window` (the rows a step solves), `stepper` (Newmark with
-//! Newton on the contacts and cubic springs, commit).
+//! Newton on the contacts and cubic springs, commit), `contact_space`
+//! (the linear track's Newton on the contact unknowns alone).
 //!
 //! Unknowns: the rail and sleeper DOFs (banded, numbered along the track)
 //! and the bridge's modal coordinates (the border). A step solves the Newmark
@@ -22,10 +23,11 @@ use railcosim_coupling::WheelState;
 
 mod assembly;
 mod contact;
+mod contact_space;
 mod stepper;
 mod window;
 
-use railcosim_dynamics::{BorderedCholesky, BorderedSpd, NewmarkCoeffs};
+use railcosim_dynamics::{BorderedSpd, NewmarkCoeffs};
 use railcosim_scenario::Scenario;
 use std::ops::Range;
 
@@ -140,13 +142,19 @@ pub struct TrackBridge {
     window_margin_m: Option<f64>,
     midspan: Vec<f64>,
     pub committed: TrackState,
-    pending: Option<TrackState>,
+    /// The last solve of the step being solved (committed by `commit`).
+    pending: Option<stepper::Solved>,
     /// Where the coupling window started: the committed state, the contacts
     /// and the loss count (what a rewind restores).
     marked: Option<(TrackState, Vec<bool>, u64)>,
-    /// (step, factorised iteration matrix, rhs of the committed state); the
-    /// matrix's active rows are the step's window.
-    cache: Option<(u64, BorderedCholesky, Vec<f64>, Vec<f64>)>,
+    /// The step's factorised iteration matrix and right-hand side.
+    cache: Option<stepper::StepCache>,
+    /// Newton on the contact unknowns where it applies (integration.contact_newton).
+    contact_newton: bool,
+    /// The linear part factored on a window (kept while the window stays).
+    rail: Option<railcosim_dynamics::BorderedCholesky>,
+    /// The step seen from the contacts (contact_space.rs).
+    contact_step: Option<contact_space::ContactStep>,
     /// Storage for a refreshed tangent (its contents never outlive a solve).
     refresh_storage: Option<BorderedSpd>,
     in_contact: Vec<bool>,
@@ -280,6 +288,7 @@ impl TrackBridge {
         self.pending = None;
         self.marked = None;
         self.cache = None;
+        self.contact_step = None;
         Ok(())
     }
 }

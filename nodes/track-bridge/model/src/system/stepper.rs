@@ -8,6 +8,31 @@ use railcosim_coupling::{TrackReport, WheelState};
 use railcosim_dynamics::{BorderedCholesky, BorderedSpd};
 use std::ops::Range;
 
+/// A step's factorised iteration matrix and the committed state's
+/// right-hand side (the matrix's active rows are the step's window), for
+/// the global Newton iterations.
+pub(super) struct StepCache {
+    step: u64,
+    a: BorderedCholesky,
+    rhs_t: Vec<f64>,
+    rhs_b: Vec<f64>,
+}
+
+/// A solve's answer, committed by `commit`.
+pub(super) struct Solved {
+    pub step: u64,
+    pub answer: Answer,
+    pub wheels: Vec<WheelState>,
+    pub forces: Vec<f64>,
+}
+
+pub(super) enum Answer {
+    /// The displacements (rows outside the window: committed).
+    Full(Vec<f64>),
+    /// The contact loads c of u = u_r + A⁻¹ L c (contact_space.rs).
+    Contacts(Vec<f64>),
+}
+
 impl TrackBridge {
     /// Cubic spring forces (added to `ft`, `fb`) and tangents, of the springs
     /// acting on the solved rows `rows`.
@@ -102,10 +127,23 @@ impl TrackBridge {
         a.factor().map_err(TrackError::Solver)
     }
 
+    /// Contact force of wheel j (N) with the surface under it at `s` (m).
+    pub(super) fn force(
+        &self,
+        j: usize,
+        w: &WheelState,
+        s: f64,
+        rough: f64,
+    ) -> Result<f64, TrackError> {
+        match w.prescribed_force_n {
+            Some(f) => Ok(f),
+            None => Ok(self.wheel_contact(j, w, s, rough)?.0),
+        }
+    }
+
     /// Solve step n+1 for these wheel states; returns the contact forces (N).
     /// Does not commit.
     pub fn solve(&mut self, wheels: &[WheelState]) -> Result<Vec<f64>, TrackError> {
-        let (n, m) = (self.n, self.m);
         if wheels.len() != self.y0.len() {
             return Err(TrackError::WheelCount {
                 expected: self.y0.len(),
@@ -127,86 +165,191 @@ impl TrackBridge {
             .map(|w| self.location(w.x_m))
             .collect::<Result<_, _>>()?;
         let rough: Vec<f64> = wheels.iter().map(|w| self.profile.at(w.x_m)).collect();
-        let need = !matches!(&self.cache, Some((s, ..)) if *s == step);
-        if need {
-            // The step's first request fixes its window (a later one's
-            // wheels are at the same x, give or take the vehicle's answer).
-            let rows = self.window(wheels);
-            // Reuse the last step's matrix storage: only the window is copied.
-            let storage = match self.cache.take() {
-                Some((_, a, ..)) => a.into_storage(),
-                None => self.j_lin.clone(),
-            };
-            let a = self.iteration_matrix(storage, &locs, wheels, &rough, &rows)?;
-            let (rt, rb) = self.committed_rhs(&rows);
-            self.cache = Some((step, a, rt, rb));
+        // The linear track's contact problem is solved on the contact
+        // forces alone (not so with cubic springs or wheels on the beam).
+        let on_contacts = self.contact_newton
+            && self.cubic.is_empty()
+            && locs
+                .iter()
+                .all(|l| l.bottom.is_empty() && !l.top.is_empty());
+        let solved = if on_contacts {
+            self.solve_on_contacts(step, wheels, &locs, &rough)?
+        } else {
+            self.solve_global(step, wheels, &locs, &rough)?
+        };
+        self.solves += 1;
+        let forces = solved.forces.clone();
+        self.pending = Some(solved);
+        Ok(forces)
+    }
+
+    /// The step's iteration matrix and right-hand side, built at its first
+    /// request.
+    fn step_cache(
+        &mut self,
+        step: u64,
+        wheels: &[WheelState],
+        locs: &[Location],
+        rough: &[f64],
+    ) -> Result<StepCache, TrackError> {
+        match self.cache.take() {
+            Some(c) if c.step == step => Ok(c),
+            old => {
+                // The step's first request fixes its window (a later one's
+                // wheels are at the same x, give or take the vehicle's answer).
+                let rows = self.window(wheels);
+                // Reuse the last step's matrix storage: only the window is copied.
+                let storage = match old {
+                    Some(c) => c.a.into_storage(),
+                    None => self.j_lin.clone(),
+                };
+                let a = self.iteration_matrix(storage, locs, wheels, rough, &rows)?;
+                let (rhs_t, rhs_b) = self.committed_rhs(&rows);
+                Ok(StepCache {
+                    step,
+                    a,
+                    rhs_t,
+                    rhs_b,
+                })
+            }
         }
-        let (_, cached, rhs_t, rhs_b) = self.cache.as_ref().expect("just set");
-        let rows = cached.active();
-        // Modified Newton with the step's matrix; if it stalls (a contact
-        // opening or closing), refactor at the current iterate: full Newton.
+    }
+
+    /// The constant-acceleration predictor on the solved rows `rows` (the
+    /// rest keep their committed displacement).
+    pub(super) fn predictor(&self, rows: &Range<usize>) -> Vec<f64> {
+        let dt = self.coeffs.dt;
+        let st = &self.committed;
+        let mut u = st.u.clone();
+        for i in self.solved(rows) {
+            u[i] = st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i];
+        }
+        u
+    }
+
+    /// One global Newton iteration with the factor `a`: u += A⁻¹ R(u); the
+    /// forces at the start into `forces`; returns the increment's and u's
+    /// size (m; modes by their midspan deflection).
+    #[allow(clippy::too_many_arguments)]
+    fn global_iteration(
+        &self,
+        cache: &StepCache,
+        a: &BorderedCholesky,
+        u: &mut [f64],
+        locs: &[Location],
+        wheels: &[WheelState],
+        rough: &[f64],
+        forces: &mut [f64],
+    ) -> Result<(f64, f64), TrackError> {
+        let (n, m) = (self.n, self.m);
+        let rows = cache.a.active();
+        let (mut rt, mut rb) = (cache.rhs_t.clone(), cache.rhs_b.clone());
+        let (t, b) = u.split_at(n);
+        for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
+            let f = self.force(j, w, l.value(t, b), rough[j])?;
+            forces[j] = f;
+            l.add(f, &mut rt, &mut rb);
+        }
+        let (mut jt, mut jb) = (vec![0.0; n], vec![0.0; m]);
+        self.j_lin
+            .mul_add_rows(t, b, &mut jt, &mut jb, rows.clone());
+        self.add_cubic(u, &mut jt, &mut jb, None, &rows);
+        // Only the window's rows are solved (the rest of rt is ignored).
+        for i in rows.clone() {
+            rt[i] -= jt[i];
+        }
+        for j in 0..m {
+            rb[j] -= jb[j];
+        }
+        a.solve_in_place(&mut rt, &mut rb);
+        let mut inc: f64 = 0.0;
+        let mut umax: f64 = 0.0;
+        for i in rows {
+            u[i] += rt[i];
+            inc = inc.max(rt[i].abs());
+            umax = umax.max(u[i].abs());
+        }
+        // Modal coordinates are not lengths: measure them by their
+        // largest deflection on the bridge (≈ midspan).
+        for j in 0..m {
+            u[n + j] += rb[j];
+            let scale = self.mode_scale(j);
+            inc = inc.max((rb[j] * scale).abs());
+            umax = umax.max((u[n + j] * scale).abs());
+        }
+        Ok((inc, umax))
+    }
+
+    /// Mode j's largest deflection on the bridge (≈ midspan, m per unit).
+    pub(super) fn mode_scale(&self, j: usize) -> f64 {
+        self.midspan.get(j).copied().unwrap_or(1.0).abs().max(1e-12)
+    }
+
+    pub(super) fn count_iterations(&mut self, iterations: usize) {
+        self.newton_iterations_max = self.newton_iterations_max.max(iterations);
+        self.newton_iterations_total += iterations as u64;
+    }
+
+    /// Modified Newton with the step's matrix over the whole window; if it
+    /// stalls (a contact opening or closing), refactor at the current
+    /// iterate: full Newton.
+    fn solve_global(
+        &mut self,
+        step: u64,
+        wheels: &[WheelState],
+        locs: &[Location],
+        rough: &[f64],
+    ) -> Result<Solved, TrackError> {
+        let cache = self.step_cache(step, wheels, locs, rough)?;
+        let rows = cache.a.active();
+        // Start from the last solve of this step (a coupling iteration
+        // changes the wheels little), else from the predictor.
+        let mut u = match self.pending.take() {
+            Some(Solved {
+                step: s,
+                answer: Answer::Full(u),
+                ..
+            }) if s == step => u,
+            _ => self.predictor(&rows),
+        };
+        let solved = self.global_newton(&cache, step, wheels, locs, rough, &mut u);
+        self.cache = Some(cache);
+        solved?;
+        let (t, b) = u.split_at(self.n);
+        let forces = locs
+            .iter()
+            .zip(wheels)
+            .enumerate()
+            .map(|(j, (l, w))| self.force(j, w, l.value(t, b), rough[j]))
+            .collect::<Result<_, _>>()?;
+        Ok(Solved {
+            step,
+            answer: Answer::Full(u),
+            wheels: wheels.to_vec(),
+            forces,
+        })
+    }
+
+    /// The iterations of `solve_global` from u.
+    fn global_newton(
+        &mut self,
+        cache: &StepCache,
+        step: u64,
+        wheels: &[WheelState],
+        locs: &[Location],
+        rough: &[f64],
+        u: &mut [f64],
+    ) -> Result<(), TrackError> {
+        let rows = cache.a.active();
         let mut spare = self.refresh_storage.take();
         let mut refreshed: Option<BorderedCholesky> = None;
-        // Start from the last solve of this step (a coupling iteration
-        // changes the wheels little), else from the constant-acceleration
-        // predictor.
-        let dt = self.coeffs.dt;
-        // Rows outside the window keep their committed displacement.
-        let mut u: Vec<f64> = match &self.pending {
-            Some(p) if p.step == step => p.u.clone(),
-            _ => {
-                let st = &self.committed;
-                let mut u = st.u.clone();
-                for i in self.solved(&rows) {
-                    u[i] = st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i];
-                }
-                u
-            }
-        };
         let mut forces = vec![0.0; wheels.len()];
         let mut iterations = 0;
         loop {
             iterations += 1;
-            let (mut rt, mut rb) = (rhs_t.clone(), rhs_b.clone());
-            let (t, b) = u.split_at(n);
-            for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
-                let f = match w.prescribed_force_n {
-                    Some(f) => f,
-                    None => self.wheel_contact(j, w, l.value(t, b), rough[j])?.0,
-                };
-                forces[j] = f;
-                l.add(f, &mut rt, &mut rb);
-            }
-            let (mut jt, mut jb) = (vec![0.0; n], vec![0.0; m]);
-            self.j_lin
-                .mul_add_rows(t, b, &mut jt, &mut jb, rows.clone());
-            self.add_cubic(&u, &mut jt, &mut jb, None, &rows);
-            // Only the window's rows are solved (the rest of rt is ignored).
-            for i in rows.clone() {
-                rt[i] -= jt[i];
-            }
-            for j in 0..m {
-                rb[j] -= jb[j];
-            }
-            refreshed
-                .as_ref()
-                .unwrap_or(cached)
-                .solve_in_place(&mut rt, &mut rb);
-            let mut inc: f64 = 0.0;
-            let mut umax: f64 = 0.0;
-            for i in rows.clone() {
-                u[i] += rt[i];
-                inc = inc.max(rt[i].abs());
-                umax = umax.max(u[i].abs());
-            }
-            // Modal coordinates are not lengths: measure them by their
-            // largest deflection on the bridge (≈ midspan).
-            for j in 0..m {
-                u[n + j] += rb[j];
-                let scale = self.midspan.get(j).copied().unwrap_or(1.0).abs().max(1e-12);
-                inc = inc.max((rb[j] * scale).abs());
-                umax = umax.max((u[n + j] * scale).abs());
-            }
+            let a = refreshed.as_ref().unwrap_or(&cache.a);
+            let (inc, umax) =
+                self.global_iteration(cache, a, u, locs, wheels, rough, &mut forces)?;
             if inc <= self.newton_tol * umax.max(1e-3) {
                 break;
             }
@@ -218,41 +361,12 @@ impl TrackBridge {
                     Some(f) => f.into_storage(),
                     None => spare.take().unwrap_or_else(|| self.j_lin.clone()),
                 };
-                refreshed =
-                    Some(self.tangent_at(storage, &u, &locs, wheels, &rough, false, &rows)?);
+                refreshed = Some(self.tangent_at(storage, u, locs, wheels, rough, false, &rows)?);
             }
         }
         self.refresh_storage = refreshed.map(BorderedCholesky::into_storage).or(spare);
-        // Forces at the converged displacement.
-        let (t, b) = u.split_at(n);
-        for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
-            forces[j] = match w.prescribed_force_n {
-                Some(f) => f,
-                None => self.wheel_contact(j, w, l.value(t, b), rough[j])?.0,
-            };
-        }
-        self.newton_iterations_max = self.newton_iterations_max.max(iterations);
-        self.solves += 1;
-        self.newton_iterations_total += iterations as u64;
-        let cf = &self.coeffs;
-        let st = &self.committed;
-        let mut a_new = vec![0.0; n + m];
-        let mut v_new = vec![0.0; n + m];
-        // Outside the window the rail is held at rest (v = a = 0).
-        for i in self.solved(&rows) {
-            let (v, acc) = cf.update(st.u[i], st.v[i], st.a[i], u[i]);
-            v_new[i] = v;
-            a_new[i] = acc;
-        }
-        self.pending = Some(TrackState {
-            step,
-            u,
-            v: v_new,
-            a: a_new,
-            wheels: wheels.to_vec(),
-            forces: forces.clone(),
-        });
-        Ok(forces)
+        self.count_iterations(iterations);
+        Ok(())
     }
 
     /// Remember the committed state as a coupling window's start.
@@ -289,14 +403,44 @@ impl TrackBridge {
         self.pending = None;
         // The cached matrix and rhs belong to a state that is gone (no step 0 is solved).
         if let Some(c) = &mut self.cache {
-            c.0 = 0;
+            c.step = 0;
+        }
+        if let Some(c) = &mut self.contact_step {
+            c.step = 0;
         }
     }
 
     /// Commit the last solve; report the bridge and the contacts.
     pub fn commit(&mut self) -> Result<TrackReport, TrackError> {
-        let next = self.pending.take().ok_or(TrackError::NothingToCommit)?;
-        let n = self.n;
+        let solved = self.pending.take().ok_or(TrackError::NothingToCommit)?;
+        let (u, rows) = match solved.answer {
+            Answer::Full(u) => {
+                let cache = self.cache.as_ref().filter(|c| c.step == solved.step);
+                (u, cache.ok_or(TrackError::NothingToCommit)?.a.active())
+            }
+            Answer::Contacts(c) => self
+                .contact_displacement(solved.step, &c)
+                .ok_or(TrackError::NothingToCommit)?,
+        };
+        let cf = &self.coeffs;
+        let st = &self.committed;
+        let (n, m) = (self.n, self.m);
+        let mut a_new = vec![0.0; n + m];
+        let mut v_new = vec![0.0; n + m];
+        // Outside the window the rail is held at rest (v = a = 0).
+        for i in self.solved(&rows) {
+            let (v, acc) = cf.update(st.u[i], st.v[i], st.a[i], u[i]);
+            v_new[i] = v;
+            a_new[i] = acc;
+        }
+        let next = TrackState {
+            step: solved.step,
+            u,
+            v: v_new,
+            a: a_new,
+            wheels: solved.wheels,
+            forces: solved.forces,
+        };
         let mut out = 0;
         for (j, f) in next.forces.iter().enumerate() {
             let prescribed = next.wheels[j].prescribed_force_n.is_some();

@@ -1,0 +1,386 @@
+//! Newton on the contact unknowns (linear track). A step solves
+//! A u = b + L f(Lᵀu) on the window: A the linear part (a0·M + a1·C + K,
+//! the same matrix every step while the window stays, so factored once for
+//! many steps), b the committed state's right-hand side, L = [l₁ … l_w] the
+//! wheels' weights on the rail and f the Hertz forces of the surface under
+//! them. With u_r = A⁻¹ b (one solve a step) and G = Lᵀ A⁻¹ L (w × w),
+//!
+//!   u = u_r + A⁻¹ L c,   c = f(s),   s = s_r + G c   (s_r = Lᵀ u_r):
+//!
+//! Newton on the w contact forces c instead of the window's thousands of
+//! rows, and u itself once, at the commit. G comes from the factor:
+//! A = L_A L_Aᵀ (bordered), yⱼ = L_A⁻¹ lⱼ is short (it decays below 1e-20
+//! of its peak within ~100 rows), G = yᵢ·yⱼ + pᵢᵀ S⁻¹ pⱼ with pⱼ = Yᵀ yⱼ the
+//! bridge's part. The rail's mass at this time step makes G nearly
+//! diagonal (a wheel's neighbours 2.5 m away see ~1e-4 of its load), so the
+//! Newton step is taken with G's diagonal and refreshed in full only when
+//! that is slow.
+
+use super::stepper::{Answer, Solved};
+use super::{Location, TrackBridge, NEWTON_REFRESH};
+use crate::TrackError;
+use nalgebra::{DMatrix, DVector};
+use railcosim_coupling::WheelState;
+use railcosim_dynamics::{BorderedCholesky, ForwardColumn};
+use std::ops::Range;
+
+/// The wheels seen through a step's factor.
+pub(super) struct ContactBasis {
+    /// Where the wheels act (the basis belongs to these).
+    pub locs: Vec<Location>,
+    /// yⱼ = L_A⁻¹ lⱼ.
+    y: Vec<ForwardColumn>,
+    /// G = Lᵀ A⁻¹ L: the surface displacement under wheel i per newton of
+    /// load at wheel j (m/N), w × w.
+    pub g: DMatrix<f64>,
+    /// G's non-zero entries by column, (row, value): a wheel sees its
+    /// bogie's and, on the bridge, the bridge's other wheels.
+    g_cols: Vec<Vec<(usize, f64)>>,
+    /// Q = S⁻¹ P (m × w): the modal coordinates of A⁻¹ L c are −Q c.
+    pub q: DMatrix<f64>,
+}
+
+impl ContactBasis {
+    pub fn new(a: &BorderedCholesky, locs: &[Location]) -> ContactBasis {
+        let (w, m) = (locs.len(), a.m());
+        let y: Vec<ForwardColumn> = locs
+            .iter()
+            .map(|l| {
+                let mut y = ForwardColumn::default();
+                a.forward_sparse(&l.top, &mut y);
+                y
+            })
+            .collect();
+        let mut p = DMatrix::zeros(m, w);
+        for (j, yj) in y.iter().enumerate() {
+            a.border_dots(yj, &mut p.as_mut_slice()[j * m..(j + 1) * m]);
+        }
+        let mut q = p.clone();
+        for j in 0..w {
+            a.schur_solve_in_place(&mut q.as_mut_slice()[j * m..(j + 1) * m]);
+        }
+        let mut g = DMatrix::zeros(w, w);
+        for i in 0..w {
+            for j in i..w {
+                let band = y[i].dot(&y[j]);
+                let border: f64 = (0..m).map(|c| p[(c, i)] * q[(c, j)]).sum();
+                g[(i, j)] = band + border;
+                g[(j, i)] = band + border;
+            }
+        }
+        let g_cols = (0..w)
+            .map(|j| {
+                (0..w)
+                    .filter(|&i| g[(i, j)] != 0.0)
+                    .map(|i| (i, g[(i, j)]))
+                    .collect()
+            })
+            .collect();
+        ContactBasis {
+            locs: locs.to_vec(),
+            y,
+            g,
+            g_cols,
+            q,
+        }
+    }
+
+    /// s += G x.
+    pub fn add_g(&self, x: &[f64], s: &mut [f64]) {
+        for (col, xj) in self.g_cols.iter().zip(x) {
+            for &(i, gij) in col {
+                s[i] += gij * xj;
+            }
+        }
+    }
+
+    /// top += (A⁻¹ L c)'s top, bottom += its modal part.
+    pub fn add_solution(
+        &self,
+        a: &BorderedCholesky,
+        c: &[f64],
+        top: &mut [f64],
+        bottom: &mut [f64],
+    ) {
+        let rows = a.active();
+        let mut t = vec![0.0; a.n()];
+        for (yj, cj) in self.y.iter().zip(c) {
+            yj.add_scaled_to(*cj, &mut t);
+        }
+        let mut b = vec![0.0; a.m()];
+        a.solve_after_forward(&mut t, &mut b);
+        for i in rows {
+            top[i] += t[i];
+        }
+        for (x, d) in bottom.iter_mut().zip(&b) {
+            *x += d;
+        }
+    }
+}
+
+/// A step seen from the contacts: the rail's answer without contact loads
+/// and the wheels through the rail's factor.
+pub(super) struct ContactStep {
+    pub step: u64,
+    /// u_r = A⁻¹ b on the window and the modes, committed elsewhere.
+    pub u_r: Vec<f64>,
+    pub basis: ContactBasis,
+    /// s_r = Lᵀ u_r: the surface under each wheel without contact loads (m).
+    pub s_r: Vec<f64>,
+    /// The convergence test's scale: u_r's largest entry (m; modes by
+    /// their midspan deflection), at least 1 mm.
+    pub umax: f64,
+}
+
+/// Jacobi steps (G's diagonal) before the Newton step is taken with all of
+/// G at the iterate (an LU of I + K G).
+const JACOBI_STEPS: usize = 4;
+
+/// Newton on the contact forces stops at this fraction of the global
+/// iterations' tolerance: an iteration costs a few w × w products, so it
+/// converges well past their answer (and agrees with it within their own
+/// tolerance; docs/performance.md).
+const CONTACT_TIGHTER: f64 = 1e-3;
+
+impl TrackBridge {
+    /// Solve the step on the contact forces (module doc).
+    pub(super) fn solve_on_contacts(
+        &mut self,
+        step: u64,
+        wheels: &[WheelState],
+        locs: &[Location],
+        rough: &[f64],
+    ) -> Result<Solved, TrackError> {
+        let n = self.n;
+        let previous = self.pending.take().filter(|p| p.step == step);
+        let mut cs = match self.contact_step.take() {
+            Some(c) if c.step == step => c,
+            _ => self.contact_step_for(step, wheels)?,
+        };
+        let mut c = match previous {
+            // This step's last answer, for the same wheel places.
+            Some(Solved {
+                answer: Answer::Contacts(c),
+                ..
+            }) if cs.basis.locs == locs => c,
+            previous => {
+                // The surface where the step's last answer (or the
+                // predictor) left it; its forces start the iteration.
+                let at = |u: &[f64]| -> Vec<f64> {
+                    let (t, b) = u.split_at(n);
+                    locs.iter().map(|l| l.value(t, b)).collect()
+                };
+                let surface = match previous {
+                    Some(Solved {
+                        answer: Answer::Contacts(c),
+                        ..
+                    }) => at(&self.contact_answer(&cs, &c)),
+                    Some(Solved {
+                        answer: Answer::Full(u),
+                        ..
+                    }) => at(&u),
+                    None => locs.iter().map(|l| self.predicted_surface(l)).collect(),
+                };
+                self.set_basis(&mut cs, locs);
+                wheels
+                    .iter()
+                    .enumerate()
+                    .map(|(j, w)| self.force(j, w, surface[j], rough[j]))
+                    .collect::<Result<_, _>>()?
+            }
+        };
+        let result = self.contact_newton_iterations(&cs, step, wheels, rough, &mut c);
+        self.contact_step = Some(cs);
+        let forces = result?;
+        Ok(Solved {
+            step,
+            answer: Answer::Contacts(c),
+            wheels: wheels.to_vec(),
+            forces,
+        })
+    }
+
+    /// The iterations on c = f(s_r + G c); the forces at the answer.
+    fn contact_newton_iterations(
+        &mut self,
+        cs: &ContactStep,
+        step: u64,
+        wheels: &[WheelState],
+        rough: &[f64],
+        c: &mut [f64],
+    ) -> Result<Vec<f64>, TrackError> {
+        let (m, nw) = (self.m, wheels.len());
+        let g = &cs.basis.g;
+        let tol = (CONTACT_TIGHTER * self.newton_tol).max(1e-14) * cs.umax;
+        let mut s = cs.s_r.clone();
+        cs.basis.add_g(c, &mut s);
+        let (mut forces, mut k) = (vec![0.0; nw], vec![0.0; nw]);
+        let (mut rho, mut ds) = (vec![0.0; nw], vec![0.0; nw]);
+        let mut full: Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>> = None;
+        let mut iterations = 0;
+        loop {
+            iterations += 1;
+            for (j, w) in wheels.iter().enumerate() {
+                (forces[j], k[j]) = match w.prescribed_force_n {
+                    Some(f) => (f, 0.0),
+                    None => self.wheel_contact(j, w, s[j], rough[j])?,
+                };
+                rho[j] = forces[j] - c[j];
+            }
+            // (I + K G) Δc = ρ: with G's diagonal, or all of it.
+            let dc: Vec<f64> = match &full {
+                Some(lu) => lu
+                    .solve(&DVector::from_column_slice(&rho))
+                    .map(|x| x.as_slice().to_vec())
+                    .ok_or(TrackError::NotConverged { step, iterations })?,
+                None => (0..nw).map(|j| rho[j] / (1.0 + k[j] * g[(j, j)])).collect(),
+            };
+            ds.iter_mut().for_each(|x| *x = 0.0);
+            cs.basis.add_g(&dc, &mut ds);
+            let mut inc: f64 = 0.0;
+            for j in 0..nw {
+                c[j] += dc[j];
+                s[j] += ds[j];
+                if wheels[j].prescribed_force_n.is_none() {
+                    inc = inc.max(ds[j].abs());
+                }
+            }
+            // The modes' increment, −Q Δc, by their midspan deflection.
+            for mode in 0..m {
+                let dq: f64 = (0..nw).map(|j| cs.basis.q[(mode, j)] * dc[j]).sum();
+                inc = inc.max((dq * self.mode_scale(mode)).abs());
+            }
+            if inc <= tol {
+                break;
+            }
+            if iterations >= self.newton_max {
+                return Err(TrackError::NotConverged { step, iterations });
+            }
+            if iterations >= JACOBI_STEPS
+                && (iterations - JACOBI_STEPS).is_multiple_of(NEWTON_REFRESH)
+            {
+                let mut a = DMatrix::identity(nw, nw);
+                for (j, w) in wheels.iter().enumerate() {
+                    if w.prescribed_force_n.is_none() {
+                        let kj = self.wheel_contact(j, w, s[j], rough[j])?.1;
+                        for i in 0..nw {
+                            a[(j, i)] += kj * g[(j, i)];
+                        }
+                    }
+                }
+                full = Some(a.lu());
+            }
+        }
+        self.count_iterations(iterations);
+        wheels
+            .iter()
+            .enumerate()
+            .map(|(j, w)| self.force(j, w, s[j], rough[j]))
+            .collect()
+    }
+
+    /// The step's first request: the rail's factor on the window (kept
+    /// while the window stays), u_r = A⁻¹ b and the convergence scale; the
+    /// basis follows (`set_basis`).
+    fn contact_step_for(
+        &mut self,
+        step: u64,
+        wheels: &[WheelState],
+    ) -> Result<ContactStep, TrackError> {
+        let (n, m) = (self.n, self.m);
+        let rows = self.window(wheels);
+        if self.rail.as_ref().map(|a| a.active()) != Some(rows.clone()) {
+            let mut a = match self.rail.take() {
+                Some(f) => f.into_storage(),
+                None => self.j_lin.clone(),
+            };
+            a.copy_active_from(&self.j_lin, rows.clone());
+            self.rail = Some(a.factor().map_err(TrackError::Solver)?);
+        }
+        let rail = self.rail.as_ref().expect("just factored");
+        let (mut rt, mut rb) = self.committed_rhs(&rows);
+        self.subtract_held(&rows, &mut rt, &mut rb);
+        rail.solve_in_place(&mut rt, &mut rb);
+        let mut u_r = self.committed.u.clone();
+        u_r[rows.clone()].copy_from_slice(&rt[rows.clone()]);
+        u_r[n..].copy_from_slice(&rb);
+        let mut umax: f64 = 1e-3;
+        for i in rows {
+            umax = umax.max(u_r[i].abs());
+        }
+        for j in 0..m {
+            umax = umax.max((u_r[n + j] * self.mode_scale(j)).abs());
+        }
+        Ok(ContactStep {
+            step,
+            u_r,
+            basis: ContactBasis::new(rail, &[]),
+            s_r: Vec::new(),
+            umax,
+        })
+    }
+
+    /// The wheels at `locs` through the rail's factor.
+    fn set_basis(&self, cs: &mut ContactStep, locs: &[Location]) {
+        if cs.basis.locs == locs && cs.s_r.len() == locs.len() {
+            return;
+        }
+        let rail = self.rail.as_ref().expect("factored with the step");
+        cs.basis = ContactBasis::new(rail, locs);
+        let (t, b) = cs.u_r.split_at(self.n);
+        cs.s_r = locs.iter().map(|l| l.value(t, b)).collect();
+    }
+
+    /// The surface at `l` of the constant-acceleration predictor (m).
+    fn predicted_surface(&self, l: &Location) -> f64 {
+        let (dt, st, n) = (self.coeffs.dt, &self.committed, self.n);
+        let p = |i: usize| st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i];
+        let top: f64 = l.top.iter().map(|&(i, w)| w * p(i)).sum();
+        let bottom: f64 = l.bottom.iter().enumerate().map(|(j, w)| w * p(n + j)).sum();
+        top + bottom
+    }
+
+    /// The window of the rail's factor.
+    fn rail_rows(&self) -> Range<usize> {
+        self.rail.as_ref().map(|a| a.active()).unwrap_or(0..self.n)
+    }
+
+    /// b −= the linear part's coupling to the held rows next to the window
+    /// (what a product with u over the window's rows would include).
+    fn subtract_held(&self, rows: &Range<usize>, rt: &mut [f64], rb: &mut [f64]) {
+        let (band, u) = (&self.j_lin.band, &self.committed.u);
+        let hw = band.half_bandwidth();
+        let below = rows.start.saturating_sub(hw)..rows.start;
+        let above = rows.end..(rows.end + hw).min(self.n);
+        for j in below.chain(above) {
+            for i in j.saturating_sub(hw).max(rows.start)..(j + hw + 1).min(rows.end) {
+                rt[i] -= band.get(i, j) * u[j];
+            }
+        }
+        for r in self.j_lin.border_rows().filter(|r| !rows.contains(r)) {
+            for (c, x) in rb.iter_mut().enumerate() {
+                *x -= self.j_lin.border[(r, c)] * u[r];
+            }
+        }
+    }
+
+    /// u = u_r + A⁻¹ L c.
+    fn contact_answer(&self, cs: &ContactStep, c: &[f64]) -> Vec<f64> {
+        let mut u = cs.u_r.clone();
+        if let Some(rail) = &self.rail {
+            let (t, b) = u.split_at_mut(self.n);
+            cs.basis.add_solution(rail, c, t, b);
+        }
+        u
+    }
+
+    /// The displacement of step `step`'s answer c and the rows it solved.
+    pub(super) fn contact_displacement(
+        &self,
+        step: u64,
+        c: &[f64],
+    ) -> Option<(Vec<f64>, Range<usize>)> {
+        let cs = self.contact_step.as_ref().filter(|cs| cs.step == step)?;
+        Some((self.contact_answer(cs, c), self.rail_rows()))
+    }
+}
