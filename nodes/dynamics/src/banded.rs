@@ -708,6 +708,36 @@ impl ForwardColumn {
     }
 }
 
+/// [`BorderedCholesky::forward_sparse`] at half-bandwidth 4: the last four
+/// values ride in registers (the same operations as the general loop,
+/// with exact zeros before the first row).
+fn forward_sparse_bw4(band: &BandedSpd, b: &[f64], r0: usize, out: &mut ForwardColumn) {
+    let end = band.hi;
+    let (mut q0, mut q1, mut q2, mut q3) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let (mut peak, mut small) = (0.0f64, 0usize);
+    out.values.reserve(128);
+    for i in r0..end {
+        let l = &band.data[i * 5..i * 5 + 4];
+        let s = l[0] * q0 + l[1] * q1 + l[2] * q2 + l[3] * q3;
+        let k = i - r0;
+        let bi = if k < b.len() { b[k] } else { 0.0 };
+        let y = (bi - s) * band.inv_diag[i];
+        out.values.push(y);
+        (q0, q1, q2, q3) = (q1, q2, q3, y);
+        let a = y.abs();
+        peak = peak.max(a);
+        if k >= b.len() && a <= POINT_LOAD_CUT * peak {
+            small += 1;
+            if small == TRACK_BW {
+                out.values.truncate(out.values.len() - small);
+                return;
+            }
+        } else {
+            small = 0;
+        }
+    }
+}
+
 /// The factor of a [`BorderedSpd`]: L, Y = L⁻¹E and the Schur complement's
 /// Cholesky factor.
 #[derive(Debug, Clone)]
@@ -735,27 +765,23 @@ impl BorderedCholesky {
             b[i - r0] += w;
         }
         let bw = band.bw;
+        if band.fixed() {
+            return forward_sparse_bw4(band, &b, r0, out);
+        }
         let (mut peak, mut small) = (0.0f64, 0usize);
-        // The last bw values (zero before r0), for the fixed-size kernel.
-        let mut q = [0.0f64; TRACK_BW];
         for i in r0..active.end {
             let bi = b.get(i - r0).copied().unwrap_or(0.0);
-            let s = if band.fixed() {
-                let l = &band.data[i * 5..i * 5 + 4];
-                l[0] * q[0] + l[1] * q[1] + l[2] * q[2] + l[3] * q[3]
-            } else {
-                let k0 = i.saturating_sub(bw).max(r0);
-                let row = &band.data[i * (bw + 1) + (k0 + bw - i)..i * (bw + 1) + bw];
-                row.iter()
-                    .zip(&out.values[k0 - r0..])
-                    .map(|(l, y)| l * y)
-                    .sum()
-            };
+            let k0 = i.saturating_sub(bw).max(r0);
+            let row = &band.data[i * (bw + 1) + (k0 + bw - i)..i * (bw + 1) + bw];
+            let s: f64 = row
+                .iter()
+                .zip(&out.values[k0 - r0..])
+                .map(|(l, y)| l * y)
+                .sum();
             let y = (bi - s) * band.inv_diag[i];
             out.values.push(y);
-            q = [q[1], q[2], q[3], y];
             peak = peak.max(y.abs());
-            if i > r1 && y.abs() <= POINT_LOAD_CUT * peak {
+            if i >= r0 + b.len() && y.abs() <= POINT_LOAD_CUT * peak {
                 small += 1;
                 if small == bw.max(1) {
                     out.values.truncate(out.values.len() - small);
@@ -796,6 +822,31 @@ impl BorderedCholesky {
             let z = s.solve(&DVector::from_column_slice(g));
             g.copy_from_slice(z.as_slice());
         }
+    }
+
+    /// L⁻¹ top in place (zero outside the band's active rows): a solve's
+    /// first half.
+    pub fn forward_in_place(&self, top: &mut [f64]) {
+        let band = &self.0.band;
+        band.zero_inactive(top);
+        band.forward_in_place(top, band.active().start);
+    }
+
+    /// The modal part of the answer, S⁻¹(bottom − Yᵀ top), for a `top`
+    /// that holds L⁻¹ of the right-hand side's top (into `bottom`).
+    pub fn border_answer(&self, top: &[f64], bottom: &mut [f64]) {
+        let b = &self.0;
+        let n = b.n();
+        let ys = b.y.as_slice();
+        let fill = b.fill.clone();
+        for (c, g) in bottom.iter_mut().enumerate() {
+            *g -= ys[c * n + fill.start..c * n + fill.end]
+                .iter()
+                .zip(&top[fill.clone()])
+                .map(|(a, t)| a * t)
+                .sum::<f64>();
+        }
+        self.schur_solve_in_place(bottom);
     }
 
     /// Finish a solve whose forward substitution is done: `top` holds L⁻¹

@@ -333,12 +333,10 @@ fn banded_refuses_indefinite() {
     ));
 }
 
-#[test]
-fn the_half_bandwidth_4_kernels_give_the_general_kernels_bits() {
-    // A track-like band (half-bandwidth 4), every window shape the track
-    // uses: all rows, a window at the start, in the middle, at the end.
-    let (n, bw, m) = (60, 4, 2);
-    let mut seed = 99u64;
+/// A diagonally dominant pseudo-random band of half-bandwidth 4 (as the
+/// track's) with two border columns on the rows `border`.
+fn track_like_band(n: usize, border: std::ops::Range<usize>, mut seed: u64) -> BorderedSpd {
+    let (bw, m) = (4, 2);
     let mut rnd = || {
         seed = seed
             .wrapping_mul(6364136223846793005)
@@ -352,13 +350,22 @@ fn the_half_bandwidth_4_kernels_give_the_general_kernels_bits() {
         }
         a.band.add(i, i, 6.0 + rnd());
     }
-    for r in 20..35 {
+    for r in border.clone() {
         a.border[(r, 0)] = 0.1 * rnd();
         a.border[(r, 1)] = 0.1 * rnd();
     }
     a.corner = DMatrix::from_row_slice(2, 2, &[4.0, 0.5, 0.5, 3.0]);
-    a.border_start = 20;
-    a.border_end = 35;
+    a.border_start = border.start;
+    a.border_end = border.end;
+    a
+}
+
+#[test]
+fn the_half_bandwidth_4_kernels_give_the_general_kernels_bits() {
+    // A track-like band (half-bandwidth 4), every window shape the track
+    // uses: all rows, a window at the start, in the middle, at the end.
+    let (n, bw, m) = (60, 4, 2);
+    let a = track_like_band(n, 20..35, 99);
     let x: Vec<f64> = (0..n).map(|i| (0.7 * i as f64).sin()).collect();
     let xb = [0.3, -0.2];
     for (lo, hi) in [(0, n), (0, 25), (10, 50), (30, n), (21, 27)] {
@@ -386,5 +393,72 @@ fn the_half_bandwidth_4_kernels_give_the_general_kernels_bits() {
         assert_eq!(fixed.1, general.1, "factor, window {lo}..{hi}");
         assert_eq!(fixed.2, general.2, "solve (band), window {lo}..{hi}");
         assert_eq!(fixed.3, general.3, "solve (border), window {lo}..{hi}");
+    }
+}
+
+#[test]
+fn a_point_load_through_the_factor_equals_a_full_solve() {
+    // A track-like bordered band; a point load (three rows, as a wheel's
+    // weights on two nodes) inside a window that holds the border.
+    let (n, m) = (300, 2);
+    let a = track_like_band(n, 100..150, 7);
+    for (generic, at) in [(false, 60), (true, 60), (false, 120), (true, 120)] {
+        let mut w = a.clone();
+        w.band.force_generic_kernels(generic);
+        w.band.set_active(20, 280);
+        let f = w.factor().unwrap();
+        let entries = [(at, 0.7), (at + 1, -0.2), (at + 3, 1.1)];
+        // The reference: a whole solve of the point load.
+        let (mut top, mut bottom) = (vec![0.0; n], vec![0.0; m]);
+        for &(i, v) in &entries {
+            top[i] += v;
+        }
+        let mut fwd = top.clone();
+        f.solve_in_place(&mut top, &mut bottom);
+        f.forward_in_place(&mut fwd);
+        let mut col = ForwardColumn::default();
+        f.forward_sparse(&entries, &mut col);
+        // Short, and the whole forward substitution where it is kept;
+        // what it drops is below 1e-20 of its peak.
+        let peak = fwd.iter().fold(0.0f64, |p, x| p.max(x.abs()));
+        assert_eq!(col.start, at);
+        assert!(col.values.len() < 100, "{} rows of 260", col.values.len());
+        let mut t = vec![0.0; n];
+        col.add_scaled_to(1.0, &mut t);
+        for i in 0..n {
+            assert!(
+                (t[i] - fwd[i]).abs() <= 1e-20 * peak,
+                "row {i}: {} vs {}",
+                t[i],
+                fwd[i]
+            );
+        }
+        // The border's answer and a solve finished from the column.
+        let mut z = vec![0.0; m];
+        f.border_answer(&t, &mut z);
+        let mut b = vec![0.0; m];
+        f.solve_after_forward(&mut t, &mut b);
+        let scale = top.iter().fold(0.0f64, |p, x| p.max(x.abs()));
+        for i in 0..n {
+            assert!((t[i] - top[i]).abs() <= 1e-14 * scale, "row {i}");
+        }
+        for j in 0..m {
+            assert!((z[j] - bottom[j]).abs() <= 1e-14 * scale, "mode {j}");
+            assert_eq!(z[j], b[j], "mode {j}");
+        }
+        // lᵀ A⁻¹ l = y·y + pᵀ S⁻¹ p.
+        let mut p = vec![0.0; m];
+        f.border_dots(&col, &mut p);
+        let mut q = p.clone();
+        f.schur_solve_in_place(&mut q);
+        let g = col.dot(&col) + p.iter().zip(&q).map(|(a, b)| a * b).sum::<f64>();
+        let want: f64 = entries.iter().map(|&(i, v)| v * top[i]).sum();
+        assert!((g - want).abs() <= 1e-14 * want.abs(), "{g} vs {want}");
+        if at >= 100 {
+            assert!(
+                p.iter().any(|x| x.abs() > 1e-6),
+                "a load on the border rows reaches the modes"
+            );
+        }
     }
 }

@@ -178,6 +178,8 @@ impl TrackBridge {
             contact_newton: s.integration.contact_newton,
             rail: None,
             contact_step: None,
+            places: None,
+            buffers: Default::default(),
             midspan,
             committed: TrackState {
                 step: 0,

@@ -3,12 +3,13 @@
 //! the same matrix every step while the window stays, so factored once for
 //! many steps), b the committed state's right-hand side, L = [l₁ … l_w] the
 //! wheels' weights on the rail and f the Hertz forces of the surface under
-//! them. With u_r = A⁻¹ b (one solve a step) and G = Lᵀ A⁻¹ L (w × w),
+//! them. With u_r = A⁻¹ b and G = Lᵀ A⁻¹ L (w × w),
 //!
 //!   u = u_r + A⁻¹ L c,   c = f(s),   s = s_r + G c   (s_r = Lᵀ u_r):
 //!
 //! Newton on the w contact forces c instead of the window's thousands of
-//! rows, and u itself once, at the commit. G comes from the factor:
+//! rows. A step substitutes forward once (q = L_A⁻¹ b, which gives s_r)
+//! and backward once, at the commit, for u itself. G comes from the factor:
 //! A = L_A L_Aᵀ (bordered), yⱼ = L_A⁻¹ lⱼ is short (it decays below 1e-20
 //! of its peak within ~100 rows), G = yᵢ·yⱼ + pᵢᵀ S⁻¹ pⱼ with pⱼ = Yᵀ yⱼ the
 //! bridge's part. The rail's mass at this time step makes G nearly
@@ -36,6 +37,8 @@ pub(super) struct ContactBasis {
     /// G's non-zero entries by column, (row, value): a wheel sees its
     /// bogie's and, on the bridge, the bridge's other wheels.
     g_cols: Vec<Vec<(usize, f64)>>,
+    /// P = Yᵀ [y₁ … y_w] (m × w).
+    p: DMatrix<f64>,
     /// Q = S⁻¹ P (m × w): the modal coordinates of A⁻¹ L c are −Q c.
     pub q: DMatrix<f64>,
 }
@@ -81,6 +84,7 @@ impl ContactBasis {
             y,
             g,
             g_cols,
+            p,
             q,
         }
     }
@@ -93,42 +97,24 @@ impl ContactBasis {
             }
         }
     }
-
-    /// top += (A⁻¹ L c)'s top, bottom += its modal part.
-    pub fn add_solution(
-        &self,
-        a: &BorderedCholesky,
-        c: &[f64],
-        top: &mut [f64],
-        bottom: &mut [f64],
-    ) {
-        let rows = a.active();
-        let mut t = vec![0.0; a.n()];
-        for (yj, cj) in self.y.iter().zip(c) {
-            yj.add_scaled_to(*cj, &mut t);
-        }
-        let mut b = vec![0.0; a.m()];
-        a.solve_after_forward(&mut t, &mut b);
-        for i in rows {
-            top[i] += t[i];
-        }
-        for (x, d) in bottom.iter_mut().zip(&b) {
-            *x += d;
-        }
-    }
 }
 
-/// A step seen from the contacts: the rail's answer without contact loads
-/// and the wheels through the rail's factor.
+/// A step seen from the contacts: its right-hand side through the rail's
+/// factor and the wheels through it.
 pub(super) struct ContactStep {
     pub step: u64,
-    /// u_r = A⁻¹ b on the window and the modes, committed elsewhere.
-    pub u_r: Vec<f64>,
+    /// q = L_A⁻¹ b_top (zero outside the window).
+    q: Vec<f64>,
+    /// b's modal part.
+    b_modes: Vec<f64>,
+    /// The modal part of u_r = A⁻¹ b.
+    z: Vec<f64>,
     pub basis: ContactBasis,
-    /// s_r = Lᵀ u_r: the surface under each wheel without contact loads (m).
+    /// s_r = Lᵀ u_r = yⱼ·q − pⱼᵀ z: the surface under each wheel without
+    /// contact loads (m).
     pub s_r: Vec<f64>,
-    /// The convergence test's scale: u_r's largest entry (m; modes by
-    /// their midspan deflection), at least 1 mm.
+    /// The convergence test's scale: the largest of s_r and of the modes
+    /// by their midspan deflection (m), at least 1 mm.
     pub umax: f64,
 }
 
@@ -155,7 +141,12 @@ impl TrackBridge {
         let previous = self.pending.take().filter(|p| p.step == step);
         let mut cs = match self.contact_step.take() {
             Some(c) if c.step == step => c,
-            _ => self.contact_step_for(step, wheels)?,
+            old => {
+                if let Some(old) = old {
+                    self.buffers.recycle(old.q);
+                }
+                self.contact_step_for(step, wheels)?
+            }
         };
         let mut c = match previous {
             // This step's last answer, for the same wheel places.
@@ -287,7 +278,6 @@ impl TrackBridge {
         step: u64,
         wheels: &[WheelState],
     ) -> Result<ContactStep, TrackError> {
-        let (n, m) = (self.n, self.m);
         let rows = self.window(wheels);
         if self.rail.as_ref().map(|a| a.active()) != Some(rows.clone()) {
             let mut a = match self.rail.take() {
@@ -298,22 +288,20 @@ impl TrackBridge {
             self.rail = Some(a.factor().map_err(TrackError::Solver)?);
         }
         let rail = self.rail.as_ref().expect("just factored");
-        let (mut rt, mut rb) = self.committed_rhs(&rows);
-        self.subtract_held(&rows, &mut rt, &mut rb);
-        rail.solve_in_place(&mut rt, &mut rb);
-        let mut u_r = self.committed.u.clone();
-        u_r[rows.clone()].copy_from_slice(&rt[rows.clone()]);
-        u_r[n..].copy_from_slice(&rb);
+        let (mut q, mut b_modes) = self.committed_rhs(&rows);
+        self.subtract_held(&rows, &mut q, &mut b_modes);
+        rail.forward_in_place(&mut q);
+        let mut z = b_modes.clone();
+        rail.border_answer(&q, &mut z);
         let mut umax: f64 = 1e-3;
-        for i in rows {
-            umax = umax.max(u_r[i].abs());
-        }
-        for j in 0..m {
-            umax = umax.max((u_r[n + j] * self.mode_scale(j)).abs());
+        for (j, zj) in z.iter().enumerate() {
+            umax = umax.max((zj * self.mode_scale(j)).abs());
         }
         Ok(ContactStep {
             step,
-            u_r,
+            q,
+            b_modes,
+            z,
             basis: ContactBasis::new(rail, &[]),
             s_r: Vec::new(),
             umax,
@@ -327,8 +315,16 @@ impl TrackBridge {
         }
         let rail = self.rail.as_ref().expect("factored with the step");
         cs.basis = ContactBasis::new(rail, locs);
-        let (t, b) = cs.u_r.split_at(self.n);
-        cs.s_r = locs.iter().map(|l| l.value(t, b)).collect();
+        let (basis, m) = (&cs.basis, self.m);
+        cs.s_r = (0..locs.len())
+            .map(|j| {
+                let border: f64 = (0..m).map(|c| basis.p[(c, j)] * cs.z[c]).sum();
+                basis.y[j].dot_rows(&cs.q) - border
+            })
+            .collect();
+        for s in &cs.s_r {
+            cs.umax = cs.umax.max(s.abs());
+        }
     }
 
     /// The surface at `l` of the constant-acceleration predictor (m).
@@ -364,13 +360,24 @@ impl TrackBridge {
         }
     }
 
-    /// u = u_r + A⁻¹ L c.
+    /// u = u_r + A⁻¹ L c = A⁻¹(b + L c): L_A⁻¹(b + L c) = q + Σ yⱼcⱼ, then
+    /// the border and the backward substitution.
     fn contact_answer(&self, cs: &ContactStep, c: &[f64]) -> Vec<f64> {
-        let mut u = cs.u_r.clone();
-        if let Some(rail) = &self.rail {
-            let (t, b) = u.split_at_mut(self.n);
-            cs.basis.add_solution(rail, c, t, b);
+        let n = self.n;
+        let mut u = self.buffers.copy_of(&self.committed.u);
+        let Some(rail) = &self.rail else {
+            return u;
+        };
+        let mut t = self.buffers.copy_of(&cs.q);
+        for (yj, cj) in cs.basis.y.iter().zip(c) {
+            yj.add_scaled_to(*cj, &mut t);
         }
+        let mut b = cs.b_modes.clone();
+        rail.solve_after_forward(&mut t, &mut b);
+        let rows = rail.active();
+        u[rows.clone()].copy_from_slice(&t[rows]);
+        u[n..].copy_from_slice(&b);
+        self.buffers.recycle(t);
         u
     }
 
@@ -382,5 +389,72 @@ impl TrackBridge {
     ) -> Option<(Vec<f64>, Range<usize>)> {
         let cs = self.contact_step.as_ref().filter(|cs| cs.step == step)?;
         Some((self.contact_answer(cs, c), self.rail_rows()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::TrackBridge;
+    use railcosim_coupling::WheelState;
+    use railcosim_scenario::Scenario;
+
+    /// A one-car train of rigid wheels rolling onto the bridge: the forces
+    /// of Newton on the contact forces against the global iterations at a
+    /// tolerance 1e4 below the default, step by step.
+    #[test]
+    fn newton_on_the_contacts_gives_the_global_iterations_forces() {
+        let run = |contact: bool| {
+            let o: Vec<String> = [
+                "train.cars=1",
+                "run.approach_m=2",
+                "integration.newton_tolerance=1e-12",
+                &format!("integration.contact_newton={contact}"),
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+            let s = Scenario::load(None, &o).unwrap();
+            let p = s.static_axle_load_n();
+            let x0 = s.front_axle_start_m();
+            let mut wheels: Vec<WheelState> = s
+                .axle_offsets_m()
+                .iter()
+                .map(|o| WheelState {
+                    x_m: x0 - o,
+                    ..Default::default()
+                })
+                .collect();
+            let mut tb = TrackBridge::new(&s, &wheels, &[p; 4]).unwrap();
+            let dx = s.run.speed_ms() * s.run.dt_s;
+            let mut out = Vec::new();
+            for step in 0..500 {
+                for w in wheels.iter_mut() {
+                    w.x_m += dx;
+                    // A wheel that moves a little between two requests.
+                    w.w_m = 1e-5 * (0.05 * step as f64).sin();
+                }
+                tb.solve(&wheels).unwrap();
+                let mut second = wheels.clone();
+                second[1].w_m += 2e-6;
+                let f = tb.solve(&second).unwrap();
+                tb.commit().unwrap();
+                out.push(f);
+            }
+            assert_eq!(tb.rail.is_some(), contact, "the path taken");
+            (out, p, wheels[0].x_m)
+        };
+        let ((on, p, x), (global, ..)) = (run(true), run(false));
+        // The front wheel ends 14 m onto the bridge: its modes are in play.
+        assert!(x > 10.0, "{x}");
+        for (step, (a, b)) in on.iter().zip(&global).enumerate() {
+            for (j, (fa, fb)) in a.iter().zip(b).enumerate() {
+                // Both converge far below 1e-10 of the axle load; the
+                // difference is their iteration errors.
+                assert!(
+                    (fa - fb).abs() <= 1e-9 * p,
+                    "step {step} wheel {j}: {fa} vs {fb}"
+                );
+            }
+        }
     }
 }

@@ -41,6 +41,33 @@ const NEWTON_REFRESH: usize = 3;
 /// Newton iterations of one wheel's contact with its own compliance.
 const HERTZ_ITERATIONS: usize = 60;
 
+/// Reused full-length buffers: a step's n-long vectors come from here and
+/// go back, so the allocator neither hands out fresh pages (zeroed by page
+/// faults) nor returns them to the system, thousands of times a second.
+#[derive(Default)]
+struct Buffers(std::cell::RefCell<Vec<Vec<f64>>>);
+
+impl Buffers {
+    fn zeroed(&self, len: usize) -> Vec<f64> {
+        let mut v = self.0.borrow_mut().pop().unwrap_or_default();
+        v.clear();
+        v.resize(len, 0.0);
+        v
+    }
+    fn copy_of(&self, src: &[f64]) -> Vec<f64> {
+        let mut v = self.0.borrow_mut().pop().unwrap_or_default();
+        v.clear();
+        v.extend_from_slice(src);
+        v
+    }
+    fn recycle(&self, v: Vec<f64>) {
+        let mut pool = self.0.borrow_mut();
+        if pool.len() < 16 {
+            pool.push(v);
+        }
+    }
+}
+
 /// Where a wheel acts: weights on the banded DOFs and on the modes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Location {
@@ -153,6 +180,10 @@ pub struct TrackBridge {
     contact_newton: bool,
     /// The linear part factored on a window (kept while the window stays).
     rail: Option<railcosim_dynamics::BorderedCholesky>,
+    /// Reused full-length buffers.
+    buffers: Buffers,
+    /// The wheels' last places: x (m), where they act, the roughness (m).
+    places: Option<(Vec<f64>, Vec<Location>, Vec<f64>)>,
     /// The step seen from the contacts (contact_space.rs).
     contact_step: Option<contact_space::ContactStep>,
     /// Storage for a refreshed tangent (its contents never outlive a solve).

@@ -65,16 +65,18 @@ impl TrackBridge {
         // the border rows and the modes.
         let hw = self.j_lin.band.half_bandwidth();
         let near = rows.start.saturating_sub(hw)..(rows.end + hw).min(n);
-        let (mut xm, mut xc) = (vec![0.0; n + m], vec![0.0; n + m]);
+        let (mut xm, mut xc) = (self.buffers.zeroed(n + m), self.buffers.zeroed(n + m));
         for i in near.chain(self.j_lin.border_rows()).chain(n..n + m) {
             xm[i] = c.a0 * st.u[i] + c.a2 * st.v[i] + c.a3 * st.a[i];
             xc[i] = c.a1 * st.u[i] + c.a4 * st.v[i] + c.a5 * st.a[i];
         }
-        let (mut rt, mut rb) = (vec![0.0; n], vec![0.0; m]);
+        let (mut rt, mut rb) = (self.buffers.zeroed(n), vec![0.0; m]);
         self.mass
             .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone());
         self.damp
             .mul_add_rows(&xc[..n], &xc[n..], &mut rt, &mut rb, rows.clone());
+        self.buffers.recycle(xm);
+        self.buffers.recycle(xc);
         (rt, rb)
     }
 
@@ -160,11 +162,19 @@ impl TrackBridge {
             }
         }
         let step = self.committed.step + 1;
-        let locs: Vec<Location> = wheels
-            .iter()
-            .map(|w| self.location(w.x_m))
-            .collect::<Result<_, _>>()?;
-        let rough: Vec<f64> = wheels.iter().map(|w| self.profile.at(w.x_m)).collect();
+        // A step's requests put the wheels at the same places: where they
+        // act and the roughness under them are looked up once.
+        let xs: Vec<f64> = wheels.iter().map(|w| w.x_m).collect();
+        let (locs, rough) = match self.places.take() {
+            Some((x, locs, rough)) if x == xs => (locs, rough),
+            _ => (
+                wheels
+                    .iter()
+                    .map(|w| self.location(w.x_m))
+                    .collect::<Result<Vec<Location>, _>>()?,
+                wheels.iter().map(|w| self.profile.at(w.x_m)).collect(),
+            ),
+        };
         // The linear track's contact problem is solved on the contact
         // forces alone (not so with cubic springs or wheels on the beam).
         let on_contacts = self.contact_newton
@@ -173,10 +183,12 @@ impl TrackBridge {
                 .iter()
                 .all(|l| l.bottom.is_empty() && !l.top.is_empty());
         let solved = if on_contacts {
-            self.solve_on_contacts(step, wheels, &locs, &rough)?
+            self.solve_on_contacts(step, wheels, &locs, &rough)
         } else {
-            self.solve_global(step, wheels, &locs, &rough)?
+            self.solve_global(step, wheels, &locs, &rough)
         };
+        let solved = solved?;
+        self.places = Some((xs, locs, rough));
         self.solves += 1;
         let forces = solved.forces.clone();
         self.pending = Some(solved);
@@ -200,7 +212,10 @@ impl TrackBridge {
                 let rows = self.window(wheels);
                 // Reuse the last step's matrix storage: only the window is copied.
                 let storage = match old {
-                    Some(c) => c.a.into_storage(),
+                    Some(c) => {
+                        self.buffers.recycle(c.rhs_t);
+                        c.a.into_storage()
+                    }
                     None => self.j_lin.clone(),
                 };
                 let a = self.iteration_matrix(storage, locs, wheels, rough, &rows)?;
@@ -220,7 +235,7 @@ impl TrackBridge {
     pub(super) fn predictor(&self, rows: &Range<usize>) -> Vec<f64> {
         let dt = self.coeffs.dt;
         let st = &self.committed;
-        let mut u = st.u.clone();
+        let mut u = self.buffers.copy_of(&st.u);
         for i in self.solved(rows) {
             u[i] = st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i];
         }
@@ -243,14 +258,14 @@ impl TrackBridge {
     ) -> Result<(f64, f64), TrackError> {
         let (n, m) = (self.n, self.m);
         let rows = cache.a.active();
-        let (mut rt, mut rb) = (cache.rhs_t.clone(), cache.rhs_b.clone());
+        let (mut rt, mut rb) = (self.buffers.copy_of(&cache.rhs_t), cache.rhs_b.clone());
         let (t, b) = u.split_at(n);
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
             let f = self.force(j, w, l.value(t, b), rough[j])?;
             forces[j] = f;
             l.add(f, &mut rt, &mut rb);
         }
-        let (mut jt, mut jb) = (vec![0.0; n], vec![0.0; m]);
+        let (mut jt, mut jb) = (self.buffers.zeroed(n), vec![0.0; m]);
         self.j_lin
             .mul_add_rows(t, b, &mut jt, &mut jb, rows.clone());
         self.add_cubic(u, &mut jt, &mut jb, None, &rows);
@@ -277,6 +292,8 @@ impl TrackBridge {
             inc = inc.max((rb[j] * scale).abs());
             umax = umax.max((u[n + j] * scale).abs());
         }
+        self.buffers.recycle(rt);
+        self.buffers.recycle(jt);
         Ok((inc, umax))
     }
 
@@ -425,8 +442,8 @@ impl TrackBridge {
         let cf = &self.coeffs;
         let st = &self.committed;
         let (n, m) = (self.n, self.m);
-        let mut a_new = vec![0.0; n + m];
-        let mut v_new = vec![0.0; n + m];
+        let mut a_new = self.buffers.zeroed(n + m);
+        let mut v_new = self.buffers.zeroed(n + m);
         // Outside the window the rail is held at rest (v = a = 0).
         for i in self.solved(&rows) {
             let (v, acc) = cf.update(st.u[i], st.v[i], st.a[i], u[i]);
@@ -470,7 +487,10 @@ impl TrackBridge {
                 .unwrap_or(0.0),
             wheels_out_of_contact: out,
         };
-        self.committed = next;
+        let old = std::mem::replace(&mut self.committed, next);
+        for v in [old.u, old.v, old.a] {
+            self.buffers.recycle(v);
+        }
         Ok(report)
     }
 }
