@@ -179,6 +179,7 @@ impl TrackBridge {
             rail: None,
             contact_step: None,
             places: None,
+            columns: Default::default(),
             buffers: Default::default(),
             midspan,
             committed: TrackState {

@@ -23,6 +23,7 @@ use crate::TrackError;
 use nalgebra::{DMatrix, DVector};
 use railcosim_coupling::WheelState;
 use railcosim_dynamics::{BorderedCholesky, ForwardColumn};
+use std::collections::BTreeMap;
 use std::ops::Range;
 
 /// The wheels seen through a step's factor.
@@ -44,14 +45,26 @@ pub(super) struct ContactBasis {
 }
 
 impl ContactBasis {
-    pub fn new(a: &BorderedCholesky, locs: &[Location]) -> ContactBasis {
+    /// `columns` holds L_A⁻¹ e_d of the DOFs the wheels touched lately
+    /// (for this factor): a wheel's yⱼ = Σ wₖ L_A⁻¹ e_dₖ over its weights,
+    /// and a wheel meets new DOFs only when it enters an element.
+    pub fn new(a: &BorderedCholesky, locs: &[Location], columns: &mut Columns) -> ContactBasis {
         let (w, m) = (locs.len(), a.m());
+        // The train moves on: DOFs behind the rearmost wheel are not met again.
+        if let Some(rear) = locs.iter().flat_map(|l| l.top.iter().map(|e| e.0)).min() {
+            columns.retain(|&d, _| d >= rear);
+        }
         let y: Vec<ForwardColumn> = locs
             .iter()
             .map(|l| {
-                let mut y = ForwardColumn::default();
-                a.forward_sparse(&l.top, &mut y);
-                y
+                for &(d, _) in &l.top {
+                    columns.entry(d).or_insert_with(|| {
+                        let mut y = ForwardColumn::default();
+                        a.forward_sparse(&[(d, 1.0)], &mut y);
+                        y
+                    });
+                }
+                combine(l, columns)
             })
             .collect();
         let mut p = DMatrix::zeros(m, w);
@@ -99,6 +112,28 @@ impl ContactBasis {
     }
 }
 
+/// L_A⁻¹ e_d by DOF d, for the rail's current factor.
+pub(super) type Columns = BTreeMap<usize, ForwardColumn>;
+
+/// Σ wₖ L_A⁻¹ e_dₖ over the weights of `l` (all in `columns`).
+fn combine(l: &Location, columns: &Columns) -> ForwardColumn {
+    let cols: Vec<(&ForwardColumn, f64)> = l.top.iter().map(|&(d, w)| (&columns[&d], w)).collect();
+    let start = cols.iter().map(|(c, _)| c.start).min().unwrap_or(0);
+    let end = cols
+        .iter()
+        .map(|(c, _)| c.rows().end)
+        .max()
+        .unwrap_or(start);
+    let mut values = vec![0.0; end - start];
+    for (c, w) in cols {
+        let off = c.start - start;
+        for (v, x) in values[off..off + c.values.len()].iter_mut().zip(&c.values) {
+            *v += w * x;
+        }
+    }
+    ForwardColumn { start, values }
+}
+
 /// A step seen from the contacts: its right-hand side through the rail's
 /// factor and the wheels through it.
 pub(super) struct ContactStep {
@@ -121,6 +156,12 @@ pub(super) struct ContactStep {
 /// Jacobi steps (G's diagonal) before the Newton step is taken with all of
 /// G at the iterate (an LU of I + K G).
 const JACOBI_STEPS: usize = 4;
+
+/// Rows past a window's first row where the rail's factor no longer
+/// depends on it (to below 1e-20 relative: it dies out as fast as a
+/// point load's column, ~90 rows), so a column there survives a move of
+/// the window's start.
+const SETTLE_ROWS: usize = 200;
 
 /// Newton on the contact forces stops at this fraction of the global
 /// iterations' tolerance: an iteration costs a few w × w products, so it
@@ -279,12 +320,23 @@ impl TrackBridge {
         wheels: &[WheelState],
     ) -> Result<ContactStep, TrackError> {
         let rows = self.window(wheels);
-        if self.rail.as_ref().map(|a| a.active()) != Some(rows.clone()) {
+        let old = self.rail.as_ref().map(|a| a.active());
+        if old.as_ref() != Some(&rows) {
             let mut a = match self.rail.take() {
                 Some(f) => f.into_storage(),
                 None => self.j_lin.clone(),
             };
             a.copy_active_from(&self.j_lin, rows.clone());
+            // A new factor. Its rows before the old window's end are the old
+            // ones, but for the change at its first row, which dies out
+            // within SETTLE_ROWS: the columns past that keep (a test checks
+            // them against fresh ones), the others are new.
+            let keep = old.map_or(0..0, |o| {
+                o.start.max(rows.start) + SETTLE_ROWS..o.end.min(rows.end)
+            });
+            self.columns
+                .borrow_mut()
+                .retain(|_, c| keep.contains(&c.start) && c.rows().end <= keep.end);
             self.rail = Some(a.factor().map_err(TrackError::Solver)?);
         }
         let rail = self.rail.as_ref().expect("just factored");
@@ -302,7 +354,7 @@ impl TrackBridge {
             q,
             b_modes,
             z,
-            basis: ContactBasis::new(rail, &[]),
+            basis: ContactBasis::new(rail, &[], &mut Columns::new()),
             s_r: Vec::new(),
             umax,
         })
@@ -314,7 +366,7 @@ impl TrackBridge {
             return;
         }
         let rail = self.rail.as_ref().expect("factored with the step");
-        cs.basis = ContactBasis::new(rail, locs);
+        cs.basis = ContactBasis::new(rail, locs, &mut self.columns.borrow_mut());
         let (basis, m) = (&cs.basis, self.m);
         cs.s_r = (0..locs.len())
             .map(|j| {
@@ -441,6 +493,21 @@ mod tests {
                 out.push(f);
             }
             assert_eq!(tb.rail.is_some(), contact, "the path taken");
+            if contact {
+                // The columns kept across the window's moves equal fresh ones.
+                let rail = tb.rail.as_ref().unwrap();
+                let cols = tb.columns.borrow();
+                assert!(cols.len() >= 8, "{} columns", cols.len());
+                for (&d, c) in cols.iter() {
+                    let mut fresh = railcosim_dynamics::ForwardColumn::default();
+                    rail.forward_sparse(&[(d, 1.0)], &mut fresh);
+                    let peak = fresh.values.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+                    assert_eq!(c.start, fresh.start);
+                    for (a, b) in c.values.iter().zip(&fresh.values) {
+                        assert!((a - b).abs() <= 1e-15 * peak, "DOF {d}: {a} vs {b}");
+                    }
+                }
+            }
             (out, p, wheels[0].x_m)
         };
         let ((on, p, x), (global, ..)) = (run(true), run(false));

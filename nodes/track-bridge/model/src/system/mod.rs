@@ -184,6 +184,8 @@ pub struct TrackBridge {
     buffers: Buffers,
     /// The wheels' last places: x (m), where they act, the roughness (m).
     places: Option<(Vec<f64>, Vec<Location>, Vec<f64>)>,
+    /// L⁻¹e_d of the rail's factor for the DOFs under the wheels.
+    columns: std::cell::RefCell<contact_space::Columns>,
     /// The step seen from the contacts (contact_space.rs).
     contact_step: Option<contact_space::ContactStep>,
     /// Storage for a refreshed tangent (its contents never outlive a solve).
