@@ -362,10 +362,10 @@ pub struct Integration {
     pub newton_max_iterations: usize,
     /// Newton stops when the displacement increment is below this times max(1 mm, |u|) (-).
     pub newton_tolerance: f64,
-    /// Linear track: after a step's first global Newton iteration, iterate
-    /// on the wheels' contact forces alone (the residual lives on their rows;
-    /// docs/performance.md), converged 1000× tighter; false: global
-    /// iterations throughout (the nonlinear track always uses those).
+    /// Linear track: Newton on the wheels' contact forces alone, with the
+    /// rail's linear part factored once per window (docs/model.md
+    /// "Solution"), converged 1000× tighter; false: global iterations over
+    /// the window (the nonlinear track always uses those).
     #[serde(default = "default_true")]
     pub contact_newton: bool,
 }

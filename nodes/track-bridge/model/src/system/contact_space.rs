@@ -329,8 +329,8 @@ impl TrackBridge {
             a.copy_active_from(&self.j_lin, rows.clone());
             // A new factor. Its rows before the old window's end are the old
             // ones, but for the change at its first row, which dies out
-            // within SETTLE_ROWS: the columns past that keep (a test checks
-            // them against fresh ones), the others are new.
+            // within SETTLE_ROWS (to the same bits: a test checks the kept
+            // columns against fresh ones): the columns past that keep.
             let keep = old.map_or(0..0, |o| {
                 o.start.max(rows.start) + SETTLE_ROWS..o.end.min(rows.end)
             });
@@ -494,17 +494,18 @@ mod tests {
             }
             assert_eq!(tb.rail.is_some(), contact, "the path taken");
             if contact {
-                // The columns kept across the window's moves equal fresh ones.
+                // The columns kept across the window's moves are fresh ones,
+                // bit for bit: the factor's rows there are the same bits
+                // (what a resumed run, which starts with none, relies on).
                 let rail = tb.rail.as_ref().unwrap();
                 let cols = tb.columns.borrow();
                 assert!(cols.len() >= 8, "{} columns", cols.len());
                 for (&d, c) in cols.iter() {
                     let mut fresh = railcosim_dynamics::ForwardColumn::default();
                     rail.forward_sparse(&[(d, 1.0)], &mut fresh);
-                    let peak = fresh.values.iter().fold(0.0f64, |a, x| a.max(x.abs()));
                     assert_eq!(c.start, fresh.start);
                     for (a, b) in c.values.iter().zip(&fresh.values) {
-                        assert!((a - b).abs() <= 1e-15 * peak, "DOF {d}: {a} vs {b}");
+                        assert_eq!(a.to_bits(), b.to_bits(), "DOF {d}: {a} vs {b}");
                     }
                 }
             }

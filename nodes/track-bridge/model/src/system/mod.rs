@@ -322,6 +322,10 @@ impl TrackBridge {
         self.marked = None;
         self.cache = None;
         self.contact_step = None;
+        // Caches of the window's factor: a restored model starts as a new one.
+        self.rail = None;
+        self.columns.borrow_mut().clear();
+        self.places = None;
         Ok(())
     }
 }
