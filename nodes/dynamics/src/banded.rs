@@ -593,30 +593,38 @@ impl BorderedSpd {
     /// The rest of a solve once `top` holds L⁻¹ of the right-hand side's
     /// top (zero outside the active rows) and `bottom` its bottom.
     fn solve_after_forward(&self, top: &mut [f64], bottom: &mut [f64]) {
-        let (n, m) = (self.n(), self.m());
-        if let Some(s) = &self.schur {
+        let n = self.n();
+        if self.schur.is_some() {
+            self.border_answer(top, bottom);
             let fill = self.fill.clone();
-            let mut g = DVector::from_column_slice(bottom);
             let ys = self.y.as_slice();
-            for c in 0..m {
+            for (c, zc) in bottom.iter().enumerate() {
                 let col = &ys[c * n + fill.start..c * n + fill.end];
-                g[c] -= col
-                    .iter()
-                    .zip(&top[fill.clone()])
-                    .map(|(a, b)| a * b)
-                    .sum::<f64>();
-            }
-            let z = s.solve(&g);
-            for c in 0..m {
-                let col = &ys[c * n + fill.start..c * n + fill.end];
-                let zc = z[c];
                 for (t, a) in top[fill.clone()].iter_mut().zip(col) {
                     *t -= a * zc;
                 }
             }
-            bottom.copy_from_slice(z.as_slice());
         }
         self.band.backward_in_place(top);
+    }
+
+    /// bottom ← S⁻¹(bottom − Yᵀ top), for a `top` that holds L⁻¹ of the
+    /// right-hand side's top: the answer's modal part.
+    fn border_answer(&self, top: &[f64], bottom: &mut [f64]) {
+        let n = self.n();
+        let ys = self.y.as_slice();
+        let fill = self.fill.clone();
+        for (c, g) in bottom.iter_mut().enumerate() {
+            *g -= ys[c * n + fill.start..c * n + fill.end]
+                .iter()
+                .zip(&top[fill.clone()])
+                .map(|(a, t)| a * t)
+                .sum::<f64>();
+        }
+        if let Some(s) = &self.schur {
+            let z = s.solve(&DVector::from_column_slice(bottom));
+            bottom.copy_from_slice(z.as_slice());
+        }
     }
 
     /// y += A x (before factorisation).
@@ -835,18 +843,7 @@ impl BorderedCholesky {
     /// The modal part of the answer, S⁻¹(bottom − Yᵀ top), for a `top`
     /// that holds L⁻¹ of the right-hand side's top (into `bottom`).
     pub fn border_answer(&self, top: &[f64], bottom: &mut [f64]) {
-        let b = &self.0;
-        let n = b.n();
-        let ys = b.y.as_slice();
-        let fill = b.fill.clone();
-        for (c, g) in bottom.iter_mut().enumerate() {
-            *g -= ys[c * n + fill.start..c * n + fill.end]
-                .iter()
-                .zip(&top[fill.clone()])
-                .map(|(a, t)| a * t)
-                .sum::<f64>();
-        }
-        self.schur_solve_in_place(bottom);
+        self.0.border_answer(top, bottom);
     }
 
     /// Finish a solve whose forward substitution is done: `top` holds L⁻¹

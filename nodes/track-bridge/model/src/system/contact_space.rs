@@ -102,6 +102,21 @@ impl ContactBasis {
         }
     }
 
+    /// s_r = Lᵀ A⁻¹ b = yⱼ·q − pⱼᵀ z from q = L_A⁻¹ b's top and z, the
+    /// modal part of A⁻¹ b (m).
+    fn surface(&self, q: &[f64], z: &[f64]) -> Vec<f64> {
+        (0..self.y.len())
+            .map(|j| {
+                let border: f64 = z
+                    .iter()
+                    .enumerate()
+                    .map(|(c, zc)| self.p[(c, j)] * zc)
+                    .sum();
+                self.y[j].dot_rows(q) - border
+            })
+            .collect()
+    }
+
     /// s += G x.
     pub fn add_g(&self, x: &[f64], s: &mut [f64]) {
         for (col, xj) in self.g_cols.iter().zip(x) {
@@ -186,7 +201,7 @@ impl TrackBridge {
                 if let Some(old) = old {
                     self.buffers.recycle(old.q);
                 }
-                self.contact_step_for(step, wheels)?
+                self.contact_step_for(step, wheels, locs)?
             }
         };
         let mut c = match previous {
@@ -253,10 +268,7 @@ impl TrackBridge {
         loop {
             iterations += 1;
             for (j, w) in wheels.iter().enumerate() {
-                (forces[j], k[j]) = match w.prescribed_force_n {
-                    Some(f) => (f, 0.0),
-                    None => self.wheel_contact(j, w, s[j], rough[j])?,
-                };
+                (forces[j], k[j]) = self.force_and_tangent(j, w, s[j], rough[j])?;
                 rho[j] = forces[j] - c[j];
             }
             // (I + K G) Δc = ρ: with G's diagonal, or all of it.
@@ -294,7 +306,7 @@ impl TrackBridge {
                 let mut a = DMatrix::identity(nw, nw);
                 for (j, w) in wheels.iter().enumerate() {
                     if w.prescribed_force_n.is_none() {
-                        let kj = self.wheel_contact(j, w, s[j], rough[j])?.1;
+                        let kj = self.force_and_tangent(j, w, s[j], rough[j])?.1;
                         for i in 0..nw {
                             a[(j, i)] += kj * g[(j, i)];
                         }
@@ -312,12 +324,13 @@ impl TrackBridge {
     }
 
     /// The step's first request: the rail's factor on the window (kept
-    /// while the window stays), u_r = A⁻¹ b and the convergence scale; the
-    /// basis follows (`set_basis`).
+    /// while the window stays), u_r = A⁻¹ b, the wheels at `locs` through
+    /// the factor and the convergence scale.
     fn contact_step_for(
         &mut self,
         step: u64,
         wheels: &[WheelState],
+        locs: &[Location],
     ) -> Result<ContactStep, TrackError> {
         let rows = self.window(wheels);
         let old = self.rail.as_ref().map(|a| a.active());
@@ -349,31 +362,31 @@ impl TrackBridge {
         for (j, zj) in z.iter().enumerate() {
             umax = umax.max((zj * self.mode_scale(j)).abs());
         }
+        let basis = ContactBasis::new(rail, locs, &mut self.columns.borrow_mut());
+        let s_r = basis.surface(&q, &z);
+        for s in &s_r {
+            umax = umax.max(s.abs());
+        }
         Ok(ContactStep {
             step,
             q,
             b_modes,
             z,
-            basis: ContactBasis::new(rail, &[], &mut Columns::new()),
-            s_r: Vec::new(),
+            basis,
+            s_r,
             umax,
         })
     }
 
-    /// The wheels at `locs` through the rail's factor.
+    /// The wheels at `locs` (a later request's, moved) through the rail's
+    /// factor.
     fn set_basis(&self, cs: &mut ContactStep, locs: &[Location]) {
-        if cs.basis.locs == locs && cs.s_r.len() == locs.len() {
+        if cs.basis.locs == locs {
             return;
         }
         let rail = self.rail.as_ref().expect("factored with the step");
         cs.basis = ContactBasis::new(rail, locs, &mut self.columns.borrow_mut());
-        let (basis, m) = (&cs.basis, self.m);
-        cs.s_r = (0..locs.len())
-            .map(|j| {
-                let border: f64 = (0..m).map(|c| basis.p[(c, j)] * cs.z[c]).sum();
-                basis.y[j].dot_rows(&cs.q) - border
-            })
-            .collect();
+        cs.s_r = cs.basis.surface(&cs.q, &cs.z);
         for s in &cs.s_r {
             cs.umax = cs.umax.max(s.abs());
         }
@@ -381,10 +394,13 @@ impl TrackBridge {
 
     /// The surface at `l` of the constant-acceleration predictor (m).
     fn predicted_surface(&self, l: &Location) -> f64 {
-        let (dt, st, n) = (self.coeffs.dt, &self.committed, self.n);
-        let p = |i: usize| st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i];
-        let top: f64 = l.top.iter().map(|&(i, w)| w * p(i)).sum();
-        let bottom: f64 = l.bottom.iter().enumerate().map(|(j, w)| w * p(n + j)).sum();
+        let top: f64 = l.top.iter().map(|&(i, w)| w * self.predicted(i)).sum();
+        let bottom: f64 = l
+            .bottom
+            .iter()
+            .enumerate()
+            .map(|(j, w)| w * self.predicted(self.n + j))
+            .sum();
         top + bottom
     }
 

@@ -137,9 +137,21 @@ impl TrackBridge {
         s: f64,
         rough: f64,
     ) -> Result<f64, TrackError> {
+        Ok(self.force_and_tangent(j, w, s, rough)?.0)
+    }
+
+    /// The force (N) and its stiffness against the surface (N/m; 0 for a
+    /// prescribed force).
+    pub(super) fn force_and_tangent(
+        &self,
+        j: usize,
+        w: &WheelState,
+        s: f64,
+        rough: f64,
+    ) -> Result<(f64, f64), TrackError> {
         match w.prescribed_force_n {
-            Some(f) => Ok(f),
-            None => Ok(self.wheel_contact(j, w, s, rough)?.0),
+            Some(f) => Ok((f, 0.0)),
+            None => self.wheel_contact(j, w, s, rough),
         }
     }
 
@@ -233,13 +245,17 @@ impl TrackBridge {
     /// The constant-acceleration predictor on the solved rows `rows` (the
     /// rest keep their committed displacement).
     pub(super) fn predictor(&self, rows: &Range<usize>) -> Vec<f64> {
-        let dt = self.coeffs.dt;
-        let st = &self.committed;
-        let mut u = self.buffers.copy_of(&st.u);
+        let mut u = self.buffers.copy_of(&self.committed.u);
         for i in self.solved(rows) {
-            u[i] = st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i];
+            u[i] = self.predicted(i);
         }
         u
+    }
+
+    /// Unknown i of the constant-acceleration predictor.
+    pub(super) fn predicted(&self, i: usize) -> f64 {
+        let (dt, st) = (self.coeffs.dt, &self.committed);
+        st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i]
     }
 
     /// One global Newton iteration with the factor `a`: u += A⁻¹ R(u); the
