@@ -33,6 +33,11 @@ pub struct BandedSpd {
     generic: bool,
     /// 1/L(i,i) after factorisation: substitutions multiply instead of divide.
     inv_diag: Vec<f64>,
+    /// After factorisation, row i's L(i, i−bw+k)/L(i,i) (forward) and
+    /// L(i, i−bw+k)/L(j,j), j = i−bw+k (backward): a substitution's
+    /// row-to-row dependency is then one product and one difference.
+    fwd: Vec<f64>,
+    bwd: Vec<f64>,
     /// Rows `lo..hi` are active: `factor` and the solves work on that
     /// principal submatrix, and a solve returns zero outside it.
     lo: usize,
@@ -47,6 +52,8 @@ impl BandedSpd {
             data: vec![0.0; n * (half_bandwidth + 1)],
             generic: false,
             inv_diag: Vec::new(),
+            fwd: Vec::new(),
+            bwd: Vec::new(),
             lo: 0,
             hi: n,
         }
@@ -200,7 +207,27 @@ impl BandedSpd {
         } else {
             self.factor_rows(lo..hi)?;
         }
+        self.scale_rows();
         Ok(())
+    }
+
+    /// `fwd` and `bwd` of the factor's active rows (entries before the
+    /// first active row are never read).
+    fn scale_rows(&mut self) {
+        let (bw, w) = (self.bw, self.bw + 1);
+        self.fwd.resize(self.n * bw, 0.0);
+        self.bwd.resize(self.n * bw, 0.0);
+        for i in self.lo..self.hi {
+            let inv = self.inv_diag[i];
+            for k in 0..bw {
+                let Some(j) = (i + k).checked_sub(bw).filter(|&j| j >= self.lo) else {
+                    continue;
+                };
+                let l = self.data[i * w + k];
+                self.fwd[i * bw + k] = l * inv;
+                self.bwd[i * bw + k] = l * self.inv_diag[j];
+            }
+        }
     }
 
     /// The same for half-bandwidth B known at compile time, on rows at
@@ -278,14 +305,18 @@ impl BandedSpd {
     }
 
     /// Forward substitution of the rows `rows` (from `start`).
+    /// y_i = b_i/L(i,i) − Σ_k L(i,k)/L(i,i)·y_k, k ascending (every
+    /// forward substitution here, in this order).
     fn forward_rows(&self, b: &mut [f64], start: usize, rows: std::ops::Range<usize>) {
         let bw = self.bw;
-        let w = bw + 1;
         for i in rows {
             let k0 = i.saturating_sub(bw).max(start);
-            let row = &self.data[i * w + (k0 + bw - i)..i * w + bw];
-            let s: f64 = row.iter().zip(&b[k0..i]).map(|(l, x)| l * x).sum();
-            b[i] = (b[i] - s) * self.inv_diag[i];
+            let f = &self.fwd[i * bw + (k0 + bw - i)..(i + 1) * bw];
+            let mut y = b[i] * self.inv_diag[i];
+            for (fk, x) in f.iter().zip(&b[k0..i]) {
+                y -= fk * x;
+            }
+            b[i] = y;
         }
     }
 
@@ -301,9 +332,10 @@ impl BandedSpd {
         let (mut q0, mut q1, mut q2, mut q3) =
             (b[split - 4], b[split - 3], b[split - 2], b[split - 1]);
         for i in split..self.hi {
-            let l = &self.data[i * 5..i * 5 + 4];
-            let s = 0.0 + l[0] * q0 + l[1] * q1 + l[2] * q2 + l[3] * q3;
-            let y = (b[i] - s) * self.inv_diag[i];
+            let f = &self.fwd[i * 4..i * 4 + 4];
+            // Only the last product waits for the row before.
+            let t = b[i] * self.inv_diag[i] - f[0] * q0 - f[1] * q1 - f[2] * q2;
+            let y = t - f[3] * q3;
             b[i] = y;
             (q0, q1, q2, q3) = (q1, q2, q3, y);
         }
@@ -315,6 +347,9 @@ impl BandedSpd {
         if self.fixed() {
             return self.backward_fixed::<TRACK_BW>(b);
         }
+        for i in self.lo..self.hi {
+            b[i] *= self.inv_diag[i];
+        }
         self.backward_rows(b, self.lo..self.hi);
     }
 
@@ -324,39 +359,42 @@ impl BandedSpd {
         let (lo, hi) = (self.lo, self.hi);
         let split = (lo + B).min(hi);
         if hi > split {
-            let w = B + 1;
-            // p[k] holds b[i - k].
+            // p[k] holds b[i - k]/L(i-k, i-k), partly updated.
             let mut p = [0.0f64; B];
             for (k, pk) in p.iter_mut().enumerate() {
-                *pk = b[hi - 1 - k];
+                *pk = b[hi - 1 - k] * self.inv_diag[hi - 1 - k];
             }
             for i in (split..hi).rev() {
-                let x = p[0] * self.inv_diag[i];
+                let x = p[0];
                 b[i] = x;
-                let row: &[f64; B] = self.data[i * w..i * w + B].try_into().expect("B entries");
+                let row: &[f64; B] = self.bwd[i * B..(i + 1) * B].try_into().expect("B entries");
                 for k in 0..B - 1 {
                     p[k] = p[k + 1] - row[B - 1 - k] * x;
                 }
-                p[B - 1] = b[i - B] - row[0] * x;
+                p[B - 1] = b[i - B] * self.inv_diag[i - B] - row[0] * x;
             }
             for (k, pk) in p.iter().enumerate() {
                 b[split - 1 - k] = *pk;
+            }
+        } else {
+            for i in lo..hi {
+                b[i] *= self.inv_diag[i];
             }
         }
         self.backward_rows(b, lo..split);
     }
 
-    /// Backward substitution of the rows `rows` (the rows after them done).
+    /// Backward substitution of the rows `rows` (the rows after them done;
+    /// b on `rows` already divided by L's diagonal): x_j = b_j/L(j,j) −
+    /// Σ_i L(i,j)/L(j,j)·x_i, i descending.
     fn backward_rows(&self, b: &mut [f64], rows: std::ops::Range<usize>) {
         let bw = self.bw;
-        let w = bw + 1;
         for i in rows.rev() {
-            let xi = b[i] * self.inv_diag[i];
-            b[i] = xi;
+            let xi = b[i];
             let k0 = i.saturating_sub(bw).max(self.lo);
-            let row = &self.data[i * w + (k0 + bw - i)..i * w + bw];
-            for (bk, l) in b[k0..i].iter_mut().zip(row) {
-                *bk -= l * xi;
+            let row = &self.bwd[i * bw + (k0 + bw - i)..(i + 1) * bw];
+            for (bk, g) in b[k0..i].iter_mut().zip(row) {
+                *bk -= g * xi;
             }
         }
     }
@@ -504,7 +542,7 @@ impl BorderedSpd {
         let (n, m) = (self.n(), self.m());
         let bound = self.fill_bound();
         let r1 = self.border_end.min(bound.end);
-        let (bw, w) = (self.band.bw, self.band.bw + 1);
+        let bw = self.band.bw;
         // Forward substitution of every column from the border's first row,
         // the columns side by side (independent dependency chains). Past the
         // border Y decays geometrically (a diagonally dominant band), so once
@@ -512,7 +550,7 @@ impl BorderedSpd {
         // they are set to zero and every later row is exactly zero: a change
         // far below round-off that keeps the fill short and free of
         // denormals.
-        let (l, inv) = (&self.band.data, &self.band.inv_diag);
+        let (fwd, inv) = (&self.band.fwd, &self.band.inv_diag);
         let ys = self.y.as_mut_slice();
         let mut peak = vec![0.0f64; m];
         let mut small = vec![0usize; m];
@@ -524,15 +562,17 @@ impl BorderedSpd {
                 break;
             }
             let k0 = i.saturating_sub(bw).max(bound.start);
-            let row = &l[i * w + (k0 + bw - i)..i * w + bw];
+            let row = &fwd[i * bw + (k0 + bw - i)..(i + 1) * bw];
             for c in 0..m {
                 if done[c] {
                     continue;
                 }
                 let col = &mut ys[c * n..(c + 1) * n];
-                let s: f64 = row.iter().zip(&col[k0..i]).map(|(a, b)| a * b).sum();
                 let b = if i < r1 { self.border[(i, c)] } else { 0.0 };
-                let yi = (b - s) * inv[i];
+                let mut yi = b * inv[i];
+                for (a, x) in row.iter().zip(&col[k0..i]) {
+                    yi -= a * x;
+                }
                 col[i] = yi;
                 peak[c] = peak[c].max(yi.abs());
                 if i >= r1 && yi.abs() <= 1e-30 * peak[c] {
@@ -725,11 +765,12 @@ fn forward_sparse_bw4(band: &BandedSpd, b: &[f64], r0: usize, out: &mut ForwardC
     let (mut peak, mut small) = (0.0f64, 0usize);
     out.values.reserve(128);
     for i in r0..end {
-        let l = &band.data[i * 5..i * 5 + 4];
-        let s = l[0] * q0 + l[1] * q1 + l[2] * q2 + l[3] * q3;
+        let f = &band.fwd[i * 4..i * 4 + 4];
         let k = i - r0;
         let bi = if k < b.len() { b[k] } else { 0.0 };
-        let y = (bi - s) * band.inv_diag[i];
+        // As forward_rows: the zeros before r0 subtract exact zeros.
+        let t = bi * band.inv_diag[i] - f[0] * q0 - f[1] * q1 - f[2] * q2;
+        let y = t - f[3] * q3;
         out.values.push(y);
         (q0, q1, q2, q3) = (q1, q2, q3, y);
         let a = y.abs();
@@ -780,13 +821,11 @@ impl BorderedCholesky {
         for i in r0..active.end {
             let bi = b.get(i - r0).copied().unwrap_or(0.0);
             let k0 = i.saturating_sub(bw).max(r0);
-            let row = &band.data[i * (bw + 1) + (k0 + bw - i)..i * (bw + 1) + bw];
-            let s: f64 = row
-                .iter()
-                .zip(&out.values[k0 - r0..])
-                .map(|(l, y)| l * y)
-                .sum();
-            let y = (bi - s) * band.inv_diag[i];
+            let f = &band.fwd[i * bw + (k0 + bw - i)..(i + 1) * bw];
+            let mut y = bi * band.inv_diag[i];
+            for (fk, x) in f.iter().zip(&out.values[k0 - r0..]) {
+                y -= fk * x;
+            }
             out.values.push(y);
             peak = peak.max(y.abs());
             if i >= r0 + b.len() && y.abs() <= POINT_LOAD_CUT * peak {
