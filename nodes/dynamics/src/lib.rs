@@ -109,8 +109,12 @@ impl Kinematics {
 
     /// Velocity and acceleration at n+1 from the displacement at n+1.
     pub fn advanced_to(&self, c: &NewmarkCoeffs, u_new: DVector<f64>) -> Kinematics {
-        let a_new = (&u_new - &self.u) * c.a0 - &self.v * c.a2 - &self.a * c.a3;
-        let v_new = &self.v + &self.a * c.a6 + &a_new * c.a7;
+        // Element by element (no temporaries): NewmarkCoeffs::update's formulas.
+        let n = u_new.len();
+        let a_new = DVector::from_fn(n, |i, _| {
+            (u_new[i] - self.u[i]) * c.a0 - self.v[i] * c.a2 - self.a[i] * c.a3
+        });
+        let v_new = DVector::from_fn(n, |i, _| self.v[i] + self.a[i] * c.a6 + a_new[i] * c.a7);
         Kinematics {
             u: u_new,
             v: v_new,
@@ -127,6 +131,11 @@ pub struct LinearNewmark {
     pub k: DMatrix<f64>,
     coeffs: NewmarkCoeffs,
     k_eff: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    /// The step as one linear map, u_{n+1} = [S_f S_u S_v S_a]·[f; u; v; a]
+    /// with S_f = K_eff⁻¹ and S_u = K_eff⁻¹(a0 M + a1 C), S_v = K_eff⁻¹(a2 M +
+    /// a4 C), S_a = K_eff⁻¹(a3 M + a5 C): a small system steps with one
+    /// product and no temporaries (n × 4n, column-major).
+    map: DMatrix<f64>,
 }
 
 impl LinearNewmark {
@@ -143,12 +152,23 @@ impl LinearNewmark {
         if !lu.is_invertible() {
             return Err(DynamicsError::Singular);
         }
+        let n = m.nrows();
+        let c_ = &coeffs;
+        let mut rhs = DMatrix::zeros(n, 4 * n);
+        rhs.columns_mut(0, n).fill_with_identity();
+        rhs.columns_mut(n, n).copy_from(&(&m * c_.a0 + &c * c_.a1));
+        rhs.columns_mut(2 * n, n)
+            .copy_from(&(&m * c_.a2 + &c * c_.a4));
+        rhs.columns_mut(3 * n, n)
+            .copy_from(&(&m * c_.a3 + &c * c_.a5));
+        let map = lu.solve(&rhs).ok_or(DynamicsError::Singular)?;
         Ok(LinearNewmark {
             m,
             c,
             k,
             coeffs,
             k_eff: lu,
+            map,
         })
     }
 
@@ -169,12 +189,26 @@ impl LinearNewmark {
 
     /// One step from `state` under the load `f_next` at t_{n+1}.
     pub fn step(&self, state: &Kinematics, f_next: &DVector<f64>) -> Kinematics {
-        let c = &self.coeffs;
-        let rhs = f_next
-            + &self.m * (&state.u * c.a0 + &state.v * c.a2 + &state.a * c.a3)
-            + &self.c * (&state.u * c.a1 + &state.v * c.a4 + &state.a * c.a5);
-        let u_new = self.k_eff.solve(&rhs).expect("factorised effective matrix");
-        state.advanced_to(c, u_new)
+        let parts = [f_next, &state.u, &state.v, &state.a];
+        let s = self.map.as_slice();
+        // The vehicles' sizes with the loops unrolled (same sums, same order).
+        let u_new = match self.m.nrows() {
+            10 => map_product::<10>(s, parts),
+            2 => map_product::<2>(s, parts),
+            n => {
+                let mut u = DVector::zeros(n);
+                for (p, x) in parts.iter().enumerate() {
+                    for (j, &xj) in x.iter().enumerate() {
+                        let col = &s[(p * n + j) * n..(p * n + j + 1) * n];
+                        for (ui, sij) in u.iter_mut().zip(col) {
+                            *ui += sij * xj;
+                        }
+                    }
+                }
+                u
+            }
+        };
+        state.advanced_to(&self.coeffs, u_new)
     }
 
     pub fn coeffs(&self) -> &NewmarkCoeffs {
@@ -189,6 +223,23 @@ impl LinearNewmark {
         e[i] = 1.0;
         self.k_eff.solve(&e).expect("factorised effective matrix")[i]
     }
+}
+
+/// [S_f S_u S_v S_a]·[f; u; v; a] for N unknowns (`s` column-major, N × 4N).
+fn map_product<const N: usize>(s: &[f64], parts: [&DVector<f64>; 4]) -> DVector<f64> {
+    let mut u = [0.0f64; N];
+    for (p, x) in parts.iter().enumerate() {
+        let x: &[f64; N] = x.as_slice().try_into().expect("N entries");
+        for (j, &xj) in x.iter().enumerate() {
+            let col: &[f64; N] = s[(p * N + j) * N..(p * N + j + 1) * N]
+                .try_into()
+                .expect("N entries");
+            for i in 0..N {
+                u[i] += col[i] * xj;
+            }
+        }
+    }
+    DVector::from_column_slice(&u)
 }
 
 /// Internal forces of a nonlinear system at a trial state, with their tangents.
