@@ -689,6 +689,17 @@ impl BorderedSpd {
         rows: std::ops::Range<usize>,
     ) {
         self.band.mul_add_rows(x_top, y_top, rows);
+        self.mul_add_border(x_top, x_bottom, y_top, y_bottom);
+    }
+
+    /// y += [0 E; Eᵀ D] x: the border's and the corner's part of a product.
+    pub fn mul_add_border(
+        &self,
+        x_top: &[f64],
+        x_bottom: &[f64],
+        y_top: &mut [f64],
+        y_bottom: &mut [f64],
+    ) {
         let (n, m) = (self.n(), self.m());
         let (r0, r1) = (self.border_rows().start, self.border_rows().end);
         let es = self.border.as_slice();
@@ -704,6 +715,56 @@ impl BorderedSpd {
             for d in 0..m {
                 y_bottom[c] += self.corner[(c, d)] * x_bottom[d];
             }
+        }
+    }
+}
+
+/// A [`BandedSpd`]'s band by rows, its non-zeros only (both triangles), for
+/// a product with a band that is mostly zeros: the track's damping (pads
+/// and ballast only) has ~1 non-zero a row of the band's 9.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SparseRows {
+    /// The rows with non-zeros, ascending, and where their entries start
+    /// in `col`/`val` (one more: the end).
+    rows: Vec<usize>,
+    start: Vec<usize>,
+    col: Vec<usize>,
+    val: Vec<f64>,
+}
+
+impl SparseRows {
+    pub fn of(a: &BandedSpd) -> SparseRows {
+        let (n, bw) = (a.n(), a.half_bandwidth());
+        let mut out = SparseRows::default();
+        for i in 0..n {
+            let first = out.col.len();
+            for j in i.saturating_sub(bw)..(i + bw + 1).min(n) {
+                let v = a.get(i, j);
+                if v != 0.0 {
+                    out.col.push(j);
+                    out.val.push(v);
+                }
+            }
+            if out.col.len() > first {
+                out.rows.push(i);
+                out.start.push(first);
+            }
+        }
+        out.start.push(out.col.len());
+        out
+    }
+
+    /// y_i += Σ_j A(i, j) x_j (j ascending) for the rows i in `rows`.
+    pub fn mul_add_rows(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
+        let first = self.rows.partition_point(|&i| i < rows.start);
+        let last = self.rows.partition_point(|&i| i < rows.end);
+        for r in first..last {
+            let e = self.start[r]..self.start[r + 1];
+            let mut s = 0.0;
+            for (j, v) in self.col[e.clone()].iter().zip(&self.val[e]) {
+                s += v * x[*j];
+            }
+            y[self.rows[r]] += s;
         }
     }
 }

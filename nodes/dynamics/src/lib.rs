@@ -11,7 +11,9 @@
 use nalgebra::{DMatrix, DVector};
 
 mod banded;
-pub use banded::{BandedCholesky, BandedSpd, BorderedCholesky, BorderedSpd, ForwardColumn};
+pub use banded::{
+    BandedCholesky, BandedSpd, BorderedCholesky, BorderedSpd, ForwardColumn, SparseRows,
+};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DynamicsError {

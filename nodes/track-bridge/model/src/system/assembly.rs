@@ -6,7 +6,7 @@ use crate::bridge::BridgeModes;
 use crate::rail::{BeamSection, Element};
 use crate::TrackError;
 use railcosim_coupling::WheelState;
-use railcosim_dynamics::{BorderedSpd, Newmark};
+use railcosim_dynamics::{BorderedSpd, Newmark, SparseRows};
 use railcosim_scenario::{Scenario, TrackModel};
 
 impl TrackBridge {
@@ -160,6 +160,7 @@ impl TrackBridge {
             coeffs,
             j_lin,
             k_lin: stiff,
+            damp_rows: SparseRows::of(&damp.band),
             mass,
             damp,
             cubic,

@@ -75,10 +75,22 @@ impl ContactBasis {
         for j in 0..w {
             a.schur_solve_in_place(&mut q.as_mut_slice()[j * m..(j + 1) * m]);
         }
+        // A pair's entry is non-zero where its columns overlap (a bogie's
+        // wheels) or both reach the border (the bridge's wheels): only
+        // those pairs are summed.
+        let on_border: Vec<bool> = (0..w)
+            .map(|j| p.column(j).iter().any(|x| *x != 0.0))
+            .collect();
         let mut g = DMatrix::zeros(w, w);
         for i in 0..w {
             for j in i..w {
-                let band = y[i].dot(&y[j]);
+                let (a, b) = (y[i].rows(), y[j].rows());
+                let overlap = a.start < b.end && b.start < a.end;
+                let both_on_border = on_border[i] && on_border[j];
+                if !(overlap || both_on_border) {
+                    continue;
+                }
+                let band = if overlap { y[i].dot(&y[j]) } else { 0.0 };
                 let border: f64 = (0..m).map(|c| p[(c, i)] * q[(c, j)]).sum();
                 g[(i, j)] = band + border;
                 g[(j, i)] = band + border;

@@ -27,7 +27,7 @@ mod contact_space;
 mod stepper;
 mod window;
 
-use railcosim_dynamics::{BorderedSpd, NewmarkCoeffs};
+use railcosim_dynamics::{BorderedSpd, NewmarkCoeffs, SparseRows};
 use railcosim_scenario::Scenario;
 use std::ops::Range;
 
@@ -51,6 +51,13 @@ impl Buffers {
     fn zeroed(&self, len: usize) -> Vec<f64> {
         let mut v = self.0.borrow_mut().pop().unwrap_or_default();
         v.clear();
+        v.resize(len, 0.0);
+        v
+    }
+    /// `len` entries of unspecified values (a recycled buffer's): for a
+    /// caller that writes every entry it reads.
+    fn stale(&self, len: usize) -> Vec<f64> {
+        let mut v = self.0.borrow_mut().pop().unwrap_or_default();
         v.resize(len, 0.0);
         v
     }
@@ -148,6 +155,8 @@ pub struct TrackBridge {
     k_lin: BorderedSpd,
     mass: BorderedSpd,
     damp: BorderedSpd,
+    /// `damp`'s band by its non-zeros (for the right-hand side).
+    damp_rows: SparseRows,
     cubic: Vec<Cubic>,
     pub bridge: Option<BridgeModes>,
     pub profile: Profile,

@@ -65,16 +65,24 @@ impl TrackBridge {
         // the border rows and the modes.
         let hw = self.j_lin.band.half_bandwidth();
         let near = rows.start.saturating_sub(hw)..(rows.end + hw).min(n);
-        let (mut xm, mut xc) = (self.buffers.zeroed(n + m), self.buffers.zeroed(n + m));
-        for i in near.chain(self.j_lin.border_rows()).chain(n..n + m) {
-            xm[i] = c.a0 * st.u[i] + c.a2 * st.v[i] + c.a3 * st.a[i];
-            xc[i] = c.a1 * st.u[i] + c.a4 * st.v[i] + c.a5 * st.a[i];
+        // Only these entries are read: the rest may hold a buffer's old values.
+        let (mut xm, mut xc) = (self.buffers.stale(n + m), self.buffers.stale(n + m));
+        for r in [near, self.j_lin.border_rows(), n..n + m] {
+            let (u, v, a) = (&st.u[r.clone()], &st.v[r.clone()], &st.a[r.clone()]);
+            for (((x, u), v), a) in xm[r.clone()].iter_mut().zip(u).zip(v).zip(a) {
+                *x = c.a0 * u + c.a2 * v + c.a3 * a;
+            }
+            for (((x, u), v), a) in xc[r].iter_mut().zip(u).zip(v).zip(a) {
+                *x = c.a1 * u + c.a4 * v + c.a5 * a;
+            }
         }
         let (mut rt, mut rb) = (self.buffers.zeroed(n), vec![0.0; m]);
         self.mass
             .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone());
+        // The damping's band is pads and ballast only: by its non-zeros.
+        self.damp_rows.mul_add_rows(&xc, &mut rt, rows.clone());
         self.damp
-            .mul_add_rows(&xc[..n], &xc[n..], &mut rt, &mut rb, rows.clone());
+            .mul_add_border(&xc[..n], &xc[n..], &mut rt, &mut rb);
         self.buffers.recycle(xm);
         self.buffers.recycle(xc);
         (rt, rb)
@@ -461,10 +469,18 @@ impl TrackBridge {
         let mut a_new = self.buffers.zeroed(n + m);
         let mut v_new = self.buffers.zeroed(n + m);
         // Outside the window the rail is held at rest (v = a = 0).
-        for i in self.solved(&rows) {
-            let (v, acc) = cf.update(st.u[i], st.v[i], st.a[i], u[i]);
-            v_new[i] = v;
-            a_new[i] = acc;
+        for r in [rows.clone(), n..n + m] {
+            let old = st.u[r.clone()]
+                .iter()
+                .zip(&st.v[r.clone()])
+                .zip(&st.a[r.clone()]);
+            let new = u[r.clone()]
+                .iter()
+                .zip(&mut v_new[r.clone()])
+                .zip(&mut a_new[r]);
+            for (((u0, v0), a0), ((u1, v1), a1)) in old.zip(new) {
+                (*v1, *a1) = cf.update(*u0, *v0, *a0, *u1);
+            }
         }
         let next = TrackState {
             step: solved.step,
