@@ -47,13 +47,20 @@ pub(super) struct ContactBasis {
 impl ContactBasis {
     /// `columns` holds L_A⁻¹ e_d of the DOFs the wheels touched lately
     /// (for this factor): a wheel's yⱼ = Σ wₖ L_A⁻¹ e_dₖ over its weights,
-    /// and a wheel meets new DOFs only when it enters an element.
-    pub fn new(a: &BorderedCholesky, locs: &[Location], columns: &mut Columns) -> ContactBasis {
+    /// and a wheel meets new DOFs only when it enters an element. `spare`:
+    /// an old basis's columns, whose storage is reused.
+    pub fn new(
+        a: &BorderedCholesky,
+        locs: &[Location],
+        columns: &mut Columns,
+        spare: Vec<ForwardColumn>,
+    ) -> ContactBasis {
         let (w, m) = (locs.len(), a.m());
         // The train moves on: DOFs behind the rearmost wheel are not met again.
         if let Some(rear) = locs.iter().flat_map(|l| l.top.iter().map(|e| e.0)).min() {
             columns.retain(|&d, _| d >= rear);
         }
+        let mut spare = spare.into_iter();
         let y: Vec<ForwardColumn> = locs
             .iter()
             .map(|l| {
@@ -64,7 +71,7 @@ impl ContactBasis {
                         y
                     });
                 }
-                combine(l, columns)
+                combine(l, columns, spare.next().unwrap_or_default())
             })
             .collect();
         let mut p = DMatrix::zeros(m, w);
@@ -142,17 +149,21 @@ impl ContactBasis {
 /// L_A⁻¹ e_d by DOF d, for the rail's current factor.
 pub(super) type Columns = BTreeMap<usize, ForwardColumn>;
 
-/// Σ wₖ L_A⁻¹ e_dₖ over the weights of `l` (all in `columns`).
-fn combine(l: &Location, columns: &Columns) -> ForwardColumn {
-    let cols: Vec<(&ForwardColumn, f64)> = l.top.iter().map(|&(d, w)| (&columns[&d], w)).collect();
-    let start = cols.iter().map(|(c, _)| c.start).min().unwrap_or(0);
-    let end = cols
+/// Σ wₖ L_A⁻¹ e_dₖ over the weights of `l` (all in `columns`), in `out`'s
+/// storage.
+fn combine(l: &Location, columns: &Columns, out: ForwardColumn) -> ForwardColumn {
+    let col = |d: usize| &columns[&d];
+    let start = l.top.iter().map(|&(d, _)| col(d).start).min().unwrap_or(0);
+    let end = l
+        .top
         .iter()
-        .map(|(c, _)| c.rows().end)
+        .map(|&(d, _)| col(d).rows().end)
         .max()
         .unwrap_or(start);
-    let mut values = vec![0.0; end - start];
-    for (c, w) in cols {
+    let mut values = out.values;
+    values.clear();
+    values.resize(end - start, 0.0);
+    for (c, w) in l.top.iter().map(|&(d, w)| (col(d), w)) {
         let off = c.start - start;
         for (v, x) in values[off..off + c.values.len()].iter_mut().zip(&c.values) {
             *v += w * x;
@@ -210,10 +221,14 @@ impl TrackBridge {
         let mut cs = match self.contact_step.take() {
             Some(c) if c.step == step => c,
             old => {
-                if let Some(old) = old {
-                    self.buffers.recycle(old.q);
-                }
-                self.contact_step_for(step, wheels, locs)?
+                let spare = match old {
+                    Some(old) => {
+                        self.buffers.recycle(old.q);
+                        old.basis.y
+                    }
+                    None => Vec::new(),
+                };
+                self.contact_step_for(step, wheels, locs, spare)?
             }
         };
         let mut c = match previous {
@@ -343,6 +358,7 @@ impl TrackBridge {
         step: u64,
         wheels: &[WheelState],
         locs: &[Location],
+        spare: Vec<ForwardColumn>,
     ) -> Result<ContactStep, TrackError> {
         let rows = self.window(wheels);
         let old = self.rail.as_ref().map(|a| a.active());
@@ -374,7 +390,7 @@ impl TrackBridge {
         for (j, zj) in z.iter().enumerate() {
             umax = umax.max((zj * self.mode_scale(j)).abs());
         }
-        let basis = ContactBasis::new(rail, locs, &mut self.columns.borrow_mut());
+        let basis = ContactBasis::new(rail, locs, &mut self.columns.borrow_mut(), spare);
         let s_r = basis.surface(&q, &z);
         for s in &s_r {
             umax = umax.max(s.abs());
@@ -397,7 +413,8 @@ impl TrackBridge {
             return;
         }
         let rail = self.rail.as_ref().expect("factored with the step");
-        cs.basis = ContactBasis::new(rail, locs, &mut self.columns.borrow_mut());
+        let spare = std::mem::take(&mut cs.basis.y);
+        cs.basis = ContactBasis::new(rail, locs, &mut self.columns.borrow_mut(), spare);
         cs.s_r = cs.basis.surface(&cs.q, &cs.z);
         for s in &cs.s_r {
             cs.umax = cs.umax.max(s.abs());
