@@ -38,6 +38,10 @@ pub(super) struct ContactBasis {
     /// G's non-zero entries by column, (row, value): a wheel sees its
     /// bogie's and, on the bridge, the bridge's other wheels.
     g_cols: Vec<Vec<(usize, f64)>>,
+    /// The wheels in groups that G couples (ascending; no entry of G
+    /// between two groups): a bogie, or the wheels on the bridge with
+    /// their bogies. Newton's full step is solved group by group.
+    blocks: Vec<Vec<usize>>,
     /// P = Yᵀ [y₁ … y_w] (m × w).
     p: DMatrix<f64>,
     /// Q = S⁻¹ P (m × w): the modal coordinates of A⁻¹ L c are −Q c.
@@ -78,16 +82,16 @@ impl ContactBasis {
         for (j, yj) in y.iter().enumerate() {
             a.border_dots(yj, &mut p.as_mut_slice()[j * m..(j + 1) * m]);
         }
-        let mut q = p.clone();
-        for j in 0..w {
-            a.schur_solve_in_place(&mut q.as_mut_slice()[j * m..(j + 1) * m]);
-        }
         // A pair's entry is non-zero where its columns overlap (a bogie's
         // wheels) or both reach the border (the bridge's wheels): only
-        // those pairs are summed.
+        // those pairs are summed, and only those wheels solved with S.
         let on_border: Vec<bool> = (0..w)
             .map(|j| p.column(j).iter().any(|x| *x != 0.0))
             .collect();
+        let mut q = p.clone();
+        for j in (0..w).filter(|&j| on_border[j]) {
+            a.schur_solve_in_place(&mut q.as_mut_slice()[j * m..(j + 1) * m]);
+        }
         let mut g = DMatrix::zeros(w, w);
         for i in 0..w {
             for j in i..w {
@@ -103,7 +107,7 @@ impl ContactBasis {
                 g[(j, i)] = band + border;
             }
         }
-        let g_cols = (0..w)
+        let g_cols: Vec<Vec<(usize, f64)>> = (0..w)
             .map(|j| {
                 (0..w)
                     .filter(|&i| g[(i, j)] != 0.0)
@@ -111,11 +115,37 @@ impl ContactBasis {
                     .collect()
             })
             .collect();
+        // Connected components of G's graph (union by smaller index).
+        let mut root: Vec<usize> = (0..w).collect();
+        fn find(root: &mut [usize], mut i: usize) -> usize {
+            while root[i] != i {
+                root[i] = root[root[i]];
+                i = root[i];
+            }
+            i
+        }
+        for (j, col) in g_cols.iter().enumerate() {
+            for &(i, _) in col {
+                let (a, b) = (find(&mut root, i), find(&mut root, j));
+                root[a.max(b)] = a.min(b);
+            }
+        }
+        let mut blocks: Vec<Vec<usize>> = Vec::new();
+        let mut block_of = vec![usize::MAX; w];
+        for i in 0..w {
+            let r = find(&mut root, i);
+            if block_of[r] == usize::MAX {
+                block_of[r] = blocks.len();
+                blocks.push(Vec::new());
+            }
+            blocks[block_of[r]].push(i);
+        }
         ContactBasis {
             locs: locs.to_vec(),
             y,
             g,
             g_cols,
+            blocks,
             p,
             q,
         }
@@ -290,7 +320,8 @@ impl TrackBridge {
         cs.basis.add_g(c, &mut s);
         let (mut forces, mut k) = (vec![0.0; nw], vec![0.0; nw]);
         let (mut rho, mut ds) = (vec![0.0; nw], vec![0.0; nw]);
-        let mut full: Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>> = None;
+        // The LU of I + K G, one per block of G.
+        let mut full: Option<Vec<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>>> = None;
         let mut iterations = 0;
         loop {
             iterations += 1;
@@ -300,10 +331,19 @@ impl TrackBridge {
             }
             // (I + K G) Δc = ρ: with G's diagonal, or all of it.
             let dc: Vec<f64> = match &full {
-                Some(lu) => lu
-                    .solve(&DVector::from_column_slice(&rho))
-                    .map(|x| x.as_slice().to_vec())
-                    .ok_or(TrackError::NotConverged { step, iterations })?,
+                Some(lus) => {
+                    let mut dc = vec![0.0; nw];
+                    for (block, lu) in cs.basis.blocks.iter().zip(lus) {
+                        let r = DVector::from_iterator(block.len(), block.iter().map(|&j| rho[j]));
+                        let x = lu
+                            .solve(&r)
+                            .ok_or(TrackError::NotConverged { step, iterations })?;
+                        for (&j, xj) in block.iter().zip(x.iter()) {
+                            dc[j] = *xj;
+                        }
+                    }
+                    dc
+                }
                 None => (0..nw).map(|j| rho[j] / (1.0 + k[j] * g[(j, j)])).collect(),
             };
             ds.iter_mut().for_each(|x| *x = 0.0);
@@ -330,16 +370,27 @@ impl TrackBridge {
             if iterations >= JACOBI_STEPS
                 && (iterations - JACOBI_STEPS).is_multiple_of(NEWTON_REFRESH)
             {
-                let mut a = DMatrix::identity(nw, nw);
+                let mut kt = vec![0.0; nw];
                 for (j, w) in wheels.iter().enumerate() {
                     if w.prescribed_force_n.is_none() {
-                        let kj = self.force_and_tangent(j, w, s[j], rough[j])?.1;
-                        for i in 0..nw {
-                            a[(j, i)] += kj * g[(j, i)];
-                        }
+                        kt[j] = self.force_and_tangent(j, w, s[j], rough[j])?.1;
                     }
                 }
-                full = Some(a.lu());
+                let lus = cs
+                    .basis
+                    .blocks
+                    .iter()
+                    .map(|block| {
+                        let mut a = DMatrix::identity(block.len(), block.len());
+                        for (r, &j) in block.iter().enumerate() {
+                            for (c, &i) in block.iter().enumerate() {
+                                a[(r, c)] += kt[j] * g[(j, i)];
+                            }
+                        }
+                        a.lu()
+                    })
+                    .collect();
+                full = Some(lus);
             }
         }
         self.count_iterations(iterations);
