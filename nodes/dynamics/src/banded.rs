@@ -199,6 +199,8 @@ impl BandedSpd {
 
     fn factor_in_place(&mut self) -> Result<(), DynamicsError> {
         self.inv_diag.resize(self.n, 0.0);
+        self.fwd.resize(self.n * self.bw, 0.0);
+        self.bwd.resize(self.n * self.bw, 0.0);
         let (lo, hi) = (self.lo, self.hi);
         if self.fixed() {
             let split = (lo + TRACK_BW).min(hi);
@@ -207,26 +209,19 @@ impl BandedSpd {
         } else {
             self.factor_rows(lo..hi)?;
         }
-        self.scale_rows();
         Ok(())
     }
 
-    /// `fwd` and `bwd` of the factor's active rows (entries before the
-    /// first active row are never read).
-    fn scale_rows(&mut self) {
+    /// Row i's `fwd` and `bwd` from its factored entries `r` = L(i, i−bw+k)
+    /// (those from column `first` on; earlier ones are never read).
+    #[inline]
+    fn scale_row(&mut self, i: usize, first: usize) {
         let (bw, w) = (self.bw, self.bw + 1);
-        self.fwd.resize(self.n * bw, 0.0);
-        self.bwd.resize(self.n * bw, 0.0);
-        for i in self.lo..self.hi {
-            let inv = self.inv_diag[i];
-            for k in 0..bw {
-                let Some(j) = (i + k).checked_sub(bw).filter(|&j| j >= self.lo) else {
-                    continue;
-                };
-                let l = self.data[i * w + k];
-                self.fwd[i * bw + k] = l * inv;
-                self.bwd[i * bw + k] = l * self.inv_diag[j];
-            }
+        let inv = self.inv_diag[i];
+        for k in (first + bw).saturating_sub(i)..bw {
+            let (l, j) = (self.data[i * w + k], i + k - bw);
+            self.fwd[i * bw + k] = l * inv;
+            self.bwd[i * bw + k] = l * self.inv_diag[j];
         }
     }
 
@@ -256,7 +251,12 @@ impl BandedSpd {
             }
             self.data[i * w..i * w + B].copy_from_slice(&r);
             self.data[i * w + B] = d.sqrt();
-            self.inv_diag[i] = 1.0 / d.sqrt();
+            let inv = 1.0 / d.sqrt();
+            self.inv_diag[i] = inv;
+            for jj in 0..B {
+                self.fwd[i * B + jj] = r[jj] * inv;
+                self.bwd[i * B + jj] = r[jj] * self.inv_diag[i - B + jj];
+            }
         }
         Ok(())
     }
@@ -283,6 +283,7 @@ impl BandedSpd {
                     self.data[i * w + (j + bw - i)] = s * self.inv_diag[j];
                 }
             }
+            self.scale_row(i, lo);
         }
         Ok(())
     }
