@@ -462,3 +462,37 @@ fn a_point_load_through_the_factor_equals_a_full_solve() {
         }
     }
 }
+
+#[test]
+fn sparse_rows_give_the_bands_product_on_the_rows_asked() {
+    // A band with rows and entries of zeros (as the track's damping: a
+    // few dampers), against the dense product row by row.
+    let n = 40;
+    let mut a = track_like_band(n, 0..0, 7).band;
+    for i in (0..n).filter(|i| i % 5 != 0) {
+        for j in i.saturating_sub(4)..=i {
+            let v = a.get(i, j);
+            a.add(i, j, -v);
+        }
+    }
+    let s = SparseRows::of(&a);
+    let dense = a.to_dense();
+    let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+    for rows in [0..n, 7..23, 30..40, 12..12] {
+        let mut y = vec![1.0; n];
+        s.mul_add_rows(&x, &mut y, rows.clone());
+        for i in 0..n {
+            let want = if rows.contains(&i) {
+                1.0 + (0..n).map(|j| dense[(i, j)] * x[j]).sum::<f64>()
+            } else {
+                1.0
+            };
+            // Sums of ≤ 9 terms of size ≤ 7: a few ulps.
+            assert!(
+                (y[i] - want).abs() <= 1e-14,
+                "rows {rows:?}, row {i}: {} vs {want}",
+                y[i]
+            );
+        }
+    }
+}
