@@ -111,12 +111,12 @@ impl Kinematics {
 
     /// Velocity and acceleration at n+1 from the displacement at n+1.
     pub fn advanced_to(&self, c: &NewmarkCoeffs, u_new: DVector<f64>) -> Kinematics {
-        // Element by element (no temporaries): NewmarkCoeffs::update's formulas.
+        // Element by element (no temporaries).
         let n = u_new.len();
-        let a_new = DVector::from_fn(n, |i, _| {
-            (u_new[i] - self.u[i]) * c.a0 - self.v[i] * c.a2 - self.a[i] * c.a3
-        });
-        let v_new = DVector::from_fn(n, |i, _| self.v[i] + self.a[i] * c.a6 + a_new[i] * c.a7);
+        let (mut v_new, mut a_new) = (DVector::zeros(n), DVector::zeros(n));
+        for i in 0..n {
+            (v_new[i], a_new[i]) = c.update(self.u[i], self.v[i], self.a[i], u_new[i]);
+        }
         Kinematics {
             u: u_new,
             v: v_new,
@@ -191,24 +191,13 @@ impl LinearNewmark {
 
     /// One step from `state` under the load `f_next` at t_{n+1}.
     pub fn step(&self, state: &Kinematics, f_next: &DVector<f64>) -> Kinematics {
-        let parts = [f_next, &state.u, &state.v, &state.a];
+        let parts = [f_next, &state.u, &state.v, &state.a].map(|x| x.as_slice());
         let s = self.map.as_slice();
         // The vehicles' sizes with the loops unrolled (same sums, same order).
         let u_new = match self.m.nrows() {
-            10 => map_product::<10>(s, parts),
-            2 => map_product::<2>(s, parts),
-            n => {
-                let mut u = DVector::zeros(n);
-                for (p, x) in parts.iter().enumerate() {
-                    for (j, &xj) in x.iter().enumerate() {
-                        let col = &s[(p * n + j) * n..(p * n + j + 1) * n];
-                        for (ui, sij) in u.iter_mut().zip(col) {
-                            *ui += sij * xj;
-                        }
-                    }
-                }
-                u
-            }
+            10 => DVector::from_column_slice(&map_product(s, parts, [0.0; 10])),
+            2 => DVector::from_column_slice(&map_product(s, parts, [0.0; 2])),
+            n => DVector::from_vec(map_product(s, parts, vec![0.0; n])),
         };
         state.advanced_to(&self.coeffs, u_new)
     }
@@ -227,21 +216,21 @@ impl LinearNewmark {
     }
 }
 
-/// [S_f S_u S_v S_a]·[f; u; v; a] for N unknowns (`s` column-major, N × 4N).
-fn map_product<const N: usize>(s: &[f64], parts: [&DVector<f64>; 4]) -> DVector<f64> {
-    let mut u = [0.0f64; N];
+/// u += [S_f S_u S_v S_a]·[f; u; v; a] for n = u's length unknowns (`s`
+/// column-major, n × 4n); inlined where n is a constant, its loops unroll.
+#[inline(always)]
+fn map_product<U: AsMut<[f64]>>(s: &[f64], parts: [&[f64]; 4], mut u: U) -> U {
+    let out = u.as_mut();
+    let n = out.len();
     for (p, x) in parts.iter().enumerate() {
-        let x: &[f64; N] = x.as_slice().try_into().expect("N entries");
-        for (j, &xj) in x.iter().enumerate() {
-            let col: &[f64; N] = s[(p * N + j) * N..(p * N + j + 1) * N]
-                .try_into()
-                .expect("N entries");
-            for i in 0..N {
-                u[i] += col[i] * xj;
+        for (j, &xj) in x[..n].iter().enumerate() {
+            let col = &s[(p * n + j) * n..(p * n + j + 1) * n];
+            for (ui, sij) in out.iter_mut().zip(col) {
+                *ui += sij * xj;
             }
         }
     }
-    DVector::from_column_slice(&u)
+    u
 }
 
 /// Internal forces of a nonlinear system at a trial state, with their tangents.

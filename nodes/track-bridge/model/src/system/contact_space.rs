@@ -115,31 +115,7 @@ impl ContactBasis {
                     .collect()
             })
             .collect();
-        // Connected components of G's graph (union by smaller index).
-        let mut root: Vec<usize> = (0..w).collect();
-        fn find(root: &mut [usize], mut i: usize) -> usize {
-            while root[i] != i {
-                root[i] = root[root[i]];
-                i = root[i];
-            }
-            i
-        }
-        for (j, col) in g_cols.iter().enumerate() {
-            for &(i, _) in col {
-                let (a, b) = (find(&mut root, i), find(&mut root, j));
-                root[a.max(b)] = a.min(b);
-            }
-        }
-        let mut blocks: Vec<Vec<usize>> = Vec::new();
-        let mut block_of = vec![usize::MAX; w];
-        for i in 0..w {
-            let r = find(&mut root, i);
-            if block_of[r] == usize::MAX {
-                block_of[r] = blocks.len();
-                blocks.push(Vec::new());
-            }
-            blocks[block_of[r]].push(i);
-        }
+        let blocks = coupled_blocks(&g_cols);
         ContactBasis {
             locs: locs.to_vec(),
             y,
@@ -174,6 +150,38 @@ impl ContactBasis {
             }
         }
     }
+}
+
+/// The connected components of the graph of G's non-zeros (`g_cols`, by
+/// column), each ascending, in the order of their first wheel.
+fn coupled_blocks(g_cols: &[Vec<(usize, f64)>]) -> Vec<Vec<usize>> {
+    let w = g_cols.len();
+    // Union-find, the smaller index the root.
+    let mut root: Vec<usize> = (0..w).collect();
+    fn find(root: &mut [usize], mut i: usize) -> usize {
+        while root[i] != i {
+            root[i] = root[root[i]];
+            i = root[i];
+        }
+        i
+    }
+    for (j, col) in g_cols.iter().enumerate() {
+        for &(i, _) in col {
+            let (a, b) = (find(&mut root, i), find(&mut root, j));
+            root[a.max(b)] = a.min(b);
+        }
+    }
+    let mut blocks: Vec<Vec<usize>> = Vec::new();
+    let mut block_of = vec![usize::MAX; w];
+    for i in 0..w {
+        let r = find(&mut root, i);
+        if block_of[r] == usize::MAX {
+            block_of[r] = blocks.len();
+            blocks.push(Vec::new());
+        }
+        blocks[block_of[r]].push(i);
+    }
+    blocks
 }
 
 /// L_A⁻¹ e_d by DOF d, for the rail's current factor.

@@ -48,8 +48,12 @@ const HERTZ_ITERATIONS: usize = 60;
 struct Buffers(std::cell::RefCell<Vec<Vec<f64>>>);
 
 impl Buffers {
+    /// A pooled buffer (any length, any values), or a new empty one.
+    fn take(&self) -> Vec<f64> {
+        self.0.borrow_mut().pop().unwrap_or_default()
+    }
     fn zeroed(&self, len: usize) -> Vec<f64> {
-        let mut v = self.0.borrow_mut().pop().unwrap_or_default();
+        let mut v = self.take();
         v.clear();
         v.resize(len, 0.0);
         v
@@ -57,12 +61,12 @@ impl Buffers {
     /// `len` entries of unspecified values (a recycled buffer's): for a
     /// caller that writes every entry it reads.
     fn stale(&self, len: usize) -> Vec<f64> {
-        let mut v = self.0.borrow_mut().pop().unwrap_or_default();
+        let mut v = self.take();
         v.resize(len, 0.0);
         v
     }
     fn copy_of(&self, src: &[f64]) -> Vec<f64> {
-        let mut v = self.0.borrow_mut().pop().unwrap_or_default();
+        let mut v = self.take();
         v.clear();
         v.extend_from_slice(src);
         v
