@@ -1,7 +1,7 @@
 //! Mesh, numbering and assembly of the track-bridge matrices, and the
 //! static equilibrium under the initial loads.
 
-use super::{irregularity_profile, Cubic, Location, TrackBridge, TrackState};
+use super::{irregularity_profile, Location, TrackBridge, TrackState};
 use crate::bridge::BridgeModes;
 use crate::rail::{BeamSection, Element};
 use crate::TrackError;
@@ -81,7 +81,7 @@ impl TrackBridge {
             a
         };
         let (mut mass, mut damp, mut stiff) = (new_mat(), new_mat(), new_mat());
-        let mut cubic = Vec::new();
+        let mut cubic = super::cubic::CubicSprings::default();
 
         if let Some(el) = element {
             let (ke, me) = (el.stiffness(), el.mass());
@@ -125,16 +125,13 @@ impl TrackBridge {
                 ballast.add_outer(rs * kb, &mut stiff);
                 ballast.add_outer(rs * sup.ballast_damping_ns_per_m, &mut damp);
                 if nonlinear {
-                    cubic.push(Cubic {
-                        loc: pad,
-                        k3: rs * sup.pad_cubic_stiffness_n_per_m3,
-                        row: dof_w[k],
-                    });
-                    cubic.push(Cubic {
-                        loc: ballast,
-                        k3: rs * sup.ballast_cubic_stiffness_n_per_m3,
-                        row: ds,
-                    });
+                    cubic.push(
+                        dof_w[k],
+                        ds,
+                        rs * sup.pad_cubic_stiffness_n_per_m3,
+                        rs * sup.ballast_cubic_stiffness_n_per_m3,
+                        &ballast.bottom,
+                    );
                 }
             }
         }
@@ -226,7 +223,13 @@ impl TrackBridge {
             let mut neg = (vec![0.0; n], vec![0.0; m]);
             self.k_lin.mul_add(&u[..n], &u[n..], &mut neg.0, &mut neg.1);
             let mut tan = self.k_lin.clone();
-            self.add_cubic(&u, &mut neg.0, &mut neg.1, Some(&mut tan), &(0..n));
+            self.cubic.add(
+                n,
+                &u,
+                Some((&mut neg.0, &mut neg.1)),
+                Some(&mut tan),
+                &(0..n),
+            );
             for i in 0..n {
                 rt[i] -= neg.0[i];
             }

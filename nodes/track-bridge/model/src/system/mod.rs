@@ -24,15 +24,16 @@ use railcosim_coupling::WheelState;
 mod assembly;
 mod contact;
 mod contact_space;
+mod cubic;
 mod stepper;
 mod window;
 
 use railcosim_dynamics::{BorderedSpd, NewmarkCoeffs, SparseRows};
 use railcosim_scenario::Scenario;
-use std::ops::Range;
 
-/// Modified-Newton iterations before the matrix is refreshed at the iterate
-/// (then full Newton). The contact forces swing from step to step on a rough
+/// Modified-Newton iterations before the contact-space path refreshes its
+/// matrix at the iterate (then full Newton; the global iterations decide by
+/// their observed contraction, stepper.rs `refresh_due`). The contact forces swing from step to step on a rough
 /// rail, so the step's first tangent contracts the error by only ~0.03-0.1 per
 /// iteration; one refresh after 3 cuts a step's first solve from 9.3 to ~6
 /// iterations on the default crossing (docs/performance.md).
@@ -120,23 +121,6 @@ impl Location {
     }
 }
 
-/// One cubic spring (pad or ballast): Δ = lᵀu, extra force K₃Δ³ over its linear part.
-#[derive(Debug, Clone, PartialEq)]
-struct Cubic {
-    loc: Location,
-    k3: f64,
-    /// Its first banded row: it is solved when that row is active.
-    row: usize,
-}
-
-impl Cubic {
-    /// Acts on the solved unknowns: its rows are active, or it stands on the
-    /// bridge (whose modes are always solved).
-    fn active(&self, rows: &Range<usize>) -> bool {
-        rows.contains(&self.row) || !self.loc.bottom.is_empty()
-    }
-}
-
 /// Committed state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackState {
@@ -161,7 +145,7 @@ pub struct TrackBridge {
     damp: BorderedSpd,
     /// `damp`'s band by its non-zeros (for the right-hand side).
     damp_rows: SparseRows,
-    cubic: Vec<Cubic>,
+    cubic: cubic::CubicSprings,
     pub bridge: Option<BridgeModes>,
     pub profile: Profile,
     /// Rail nodes (m); empty without track.

@@ -2,7 +2,7 @@
 //! side, the iteration matrix, modified Newton with a refreshed tangent on
 //! the contacts and cubic springs, and the commit.
 
-use super::{Location, TrackBridge, TrackState, NEWTON_REFRESH};
+use super::{Location, TrackBridge, TrackState};
 use crate::TrackError;
 use railcosim_coupling::{TrackReport, WheelState};
 use railcosim_dynamics::{BorderedCholesky, BorderedSpd};
@@ -14,6 +14,8 @@ use std::ops::Range;
 pub(super) struct StepCache {
     step: u64,
     a: BorderedCholesky,
+    /// The predictor the tangent was taken at: the step's first iterate.
+    start: Option<Vec<f64>>,
     rhs_t: Vec<f64>,
     rhs_b: Vec<f64>,
 }
@@ -34,27 +36,6 @@ pub(super) enum Answer {
 }
 
 impl TrackBridge {
-    /// Cubic spring forces (added to `ft`, `fb`) and tangents, of the springs
-    /// acting on the solved rows `rows`.
-    pub(super) fn add_cubic(
-        &self,
-        u: &[f64],
-        ft: &mut [f64],
-        fb: &mut [f64],
-        tan: Option<&mut BorderedSpd>,
-        rows: &Range<usize>,
-    ) {
-        let (t, b) = u.split_at(self.n);
-        let mut tan = tan;
-        for c in self.cubic.iter().filter(|c| c.active(rows)) {
-            let d = c.loc.value(t, b);
-            c.loc.add(c.k3 * d * d * d, ft, fb);
-            if let Some(a) = tan.as_deref_mut() {
-                c.loc.add_outer(3.0 * c.k3 * d * d, a);
-            }
-        }
-    }
-
     /// Newmark right-hand side of the committed state:
     /// M(a0 u + a2 v + a3 a) + C(a1 u + a4 v + a5 a), exact on `rows`.
     pub(super) fn committed_rhs(&self, rows: &Range<usize>) -> (Vec<f64>, Vec<f64>) {
@@ -88,21 +69,6 @@ impl TrackBridge {
         (rt, rb)
     }
 
-    /// Iteration matrix of step n+1: the linear part, the cubic tangents at
-    /// the committed state and each wheel's contact tangent at the
-    /// compression of the step's first request (the committed surface under
-    /// the requested wheel).
-    pub(super) fn iteration_matrix(
-        &self,
-        a: BorderedSpd,
-        locs: &[Location],
-        wheels: &[WheelState],
-        rough: &[f64],
-        rows: &Range<usize>,
-    ) -> Result<BorderedCholesky, TrackError> {
-        self.tangent_at(a, &self.committed.u, locs, wheels, rough, true, rows)
-    }
-
     /// The tangent at iterate `u`: cubic springs and contacts at their
     /// deformation there. With `floor`, a wheel out of contact still gets a
     /// tenth of its static contact stiffness, so that a returning contact
@@ -119,8 +85,7 @@ impl TrackBridge {
         rows: &Range<usize>,
     ) -> Result<BorderedCholesky, TrackError> {
         a.copy_active_from(&self.j_lin, rows.clone());
-        let (mut dt, mut db) = (vec![0.0; self.n], vec![0.0; self.m]);
-        self.add_cubic(u, &mut dt, &mut db, Some(&mut a), rows);
+        self.cubic.add(self.n, u, None, Some(&mut a), rows);
         let (t, b) = u.split_at(self.n);
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
             if w.prescribed_force_n.is_some() {
@@ -238,11 +203,15 @@ impl TrackBridge {
                     }
                     None => self.j_lin.clone(),
                 };
-                let a = self.iteration_matrix(storage, locs, wheels, rough, &rows)?;
+                // Modified Newton's matrix: the tangent at the first iterate
+                // (with the floor on a lost contact's stiffness).
+                let start = self.predictor(&rows);
+                let a = self.tangent_at(storage, &start, locs, wheels, rough, true, &rows)?;
                 let (rhs_t, rhs_b) = self.committed_rhs(&rows);
                 Ok(StepCache {
                     step,
                     a,
+                    start: Some(start),
                     rhs_t,
                     rhs_b,
                 })
@@ -250,17 +219,23 @@ impl TrackBridge {
         }
     }
 
-    /// The constant-acceleration predictor on the solved rows `rows` (the
-    /// rest keep their committed displacement).
+    /// The global iterations' first iterate: u + Δt·v on the solved rows
+    /// `rows` (the rest keep their committed displacement). Not the
+    /// constant-acceleration predictor: the rail's acceleration carries its
+    /// high-frequency ringing, and the tangent taken there contracted a
+    /// nonlinear-track step's error by only ~0.03 an iteration against
+    /// ~0.004 at u + Δt·v (docs/performance.md, 2026-12-21).
     pub(super) fn predictor(&self, rows: &Range<usize>) -> Vec<f64> {
-        let mut u = self.buffers.copy_of(&self.committed.u);
+        let (dt, st) = (self.coeffs.dt, &self.committed);
+        let mut u = self.buffers.copy_of(&st.u);
         for i in self.solved(rows) {
-            u[i] = self.predicted(i);
+            u[i] = st.u[i] + dt * st.v[i];
         }
         u
     }
 
-    /// Unknown i of the constant-acceleration predictor.
+    /// Unknown i of the constant-acceleration predictor (the contact-space
+    /// path's start).
     pub(super) fn predicted(&self, i: usize) -> f64 {
         let (dt, st) = (self.coeffs.dt, &self.committed);
         st.u[i] + dt * st.v[i] + 0.5 * dt * dt * st.a[i]
@@ -292,7 +267,7 @@ impl TrackBridge {
         let (mut jt, mut jb) = (self.buffers.zeroed(n), vec![0.0; m]);
         self.j_lin
             .mul_add_rows(t, b, &mut jt, &mut jb, rows.clone());
-        self.add_cubic(u, &mut jt, &mut jb, None, &rows);
+        self.cubic.add(n, u, Some((&mut jt, &mut jb)), None, &rows);
         // Only the window's rows are solved (the rest of rt is ignored).
         for i in rows.clone() {
             rt[i] -= jt[i];
@@ -341,7 +316,7 @@ impl TrackBridge {
         locs: &[Location],
         rough: &[f64],
     ) -> Result<Solved, TrackError> {
-        let cache = self.step_cache(step, wheels, locs, rough)?;
+        let mut cache = self.step_cache(step, wheels, locs, rough)?;
         let rows = cache.a.active();
         // Start from the last solve of this step (a coupling iteration
         // changes the wheels little), else from the predictor.
@@ -351,7 +326,10 @@ impl TrackBridge {
                 answer: Answer::Full(u),
                 ..
             }) if s == step => u,
-            _ => self.predictor(&rows),
+            _ => match cache.start.take() {
+                Some(u) => u,
+                None => self.predictor(&rows),
+            },
         };
         let solved = self.global_newton(&cache, step, wheels, locs, rough, &mut u);
         self.cache = Some(cache);
@@ -371,7 +349,9 @@ impl TrackBridge {
         })
     }
 
-    /// The iterations of `solve_global` from u.
+    /// The iterations of `solve_global` from u: modified Newton, the tangent
+    /// refreshed at the iterate when the observed contraction says the kept
+    /// one would take more iterations than a refresh costs.
     fn global_newton(
         &mut self,
         cache: &StepCache,
@@ -386,18 +366,20 @@ impl TrackBridge {
         let mut refreshed: Option<BorderedCholesky> = None;
         let mut forces = vec![0.0; wheels.len()];
         let mut iterations = 0;
+        let mut last_inc = None;
         loop {
             iterations += 1;
             let a = refreshed.as_ref().unwrap_or(&cache.a);
             let (inc, umax) =
                 self.global_iteration(cache, a, u, locs, wheels, rough, &mut forces)?;
-            if inc <= self.newton_tol * umax.max(1e-3) {
+            let goal = self.newton_tol * umax.max(1e-3);
+            if inc <= goal {
                 break;
             }
             if iterations >= self.newton_max {
                 return Err(TrackError::NotConverged { step, iterations });
             }
-            if iterations % NEWTON_REFRESH == 0 {
+            if refresh_due(last_inc.replace(inc), inc, goal) {
                 let storage = match refreshed.take() {
                     Some(f) => f.into_storage(),
                     None => spare.take().unwrap_or_else(|| self.j_lin.clone()),
@@ -409,7 +391,30 @@ impl TrackBridge {
         self.count_iterations(iterations);
         Ok(())
     }
+}
 
+/// Whether modified Newton should refresh its tangent after an iteration
+/// whose increment was `inc` (the one before: `last`) against the goal:
+/// when the kept tangent's contraction inc/last would need more than two
+/// further iterations (a refresh costs about one iteration's time and
+/// leaves two: the quadratic step and the check). Not before a contraction
+/// has been seen. On the nonlinear track's default crossing a step's first
+/// solve then takes four iterations and no refresh (it took five and a
+/// refresh with a refresh every third iteration).
+fn refresh_due(last: Option<f64>, inc: f64, goal: f64) -> bool {
+    let Some(last) = last else {
+        return false;
+    };
+    let rate = inc / last;
+    if rate.is_nan() || rate >= 1.0 {
+        return true;
+    }
+    // Iterations left at this rate: rate^k · inc ≤ goal.
+    let left = (goal / inc).ln() / rate.ln();
+    left > 2.0
+}
+
+impl TrackBridge {
     /// Remember the committed state as a coupling window's start.
     pub fn mark(&mut self) {
         match &mut self.marked {
@@ -524,5 +529,23 @@ impl TrackBridge {
             self.buffers.recycle(v);
         }
         Ok(report)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::refresh_due;
+
+    #[test]
+    fn the_tangent_is_refreshed_when_its_contraction_needs_more_than_two_iterations() {
+        // No contraction seen yet: keep the step's matrix.
+        assert!(!refresh_due(None, 1e-2, 1e-8));
+        // 1e-5 at a contraction of 0.03: 3e-7, 9e-9 — two more, no refresh.
+        assert!(!refresh_due(Some(1e-5 / 0.03), 1e-5, 1e-8));
+        // At 0.1 it would take three more: refresh.
+        assert!(refresh_due(Some(1e-4), 1e-5, 1e-8));
+        // Diverging or undefined: refresh.
+        assert!(refresh_due(Some(1e-5), 2e-5, 1e-8));
+        assert!(refresh_due(Some(0.0), 0.0, 1e-8));
     }
 }

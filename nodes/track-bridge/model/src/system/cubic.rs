@@ -1,0 +1,160 @@
+//! The nonlinear track's cubic pads and ballast (docs/model.md "Track"):
+//! extra force K₃Δ³ over each spring's linear part, evaluated sleeper by
+//! sleeper from flat arrays (a spring is two unknowns and a constant: no
+//! per-spring vectors to chase on a step's hot path).
+
+use railcosim_dynamics::BorderedSpd;
+use std::ops::Range;
+
+/// One sleeper's two cubic springs: the pad Δ = w_rail − w_sleeper and the
+/// ballast Δ = w_sleeper − (the bridge's deflection under it, on the bridge).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sleeper {
+    /// The rail's deflection DOF above the sleeper.
+    rail: usize,
+    /// The sleeper's DOF.
+    sleeper: usize,
+    /// K₃ of the pad and of the ballast (N/m³, all rails together).
+    pad_k3: f64,
+    ballast_k3: f64,
+    /// Offset of this sleeper's modal weights −φ_c(x) in `bridge_weights`,
+    /// for a sleeper on the bridge.
+    modes: Option<usize>,
+}
+
+/// The cubic springs of the track, in track order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub(super) struct CubicSprings {
+    sleepers: Vec<Sleeper>,
+    /// m weights per sleeper on the bridge.
+    bridge_weights: Vec<f64>,
+    /// Indices of the sleepers on the bridge, ascending (their ballast acts
+    /// on the modes, which are always solved).
+    on_bridge: Vec<usize>,
+    /// Whether rail and sleeper rows grow along `sleepers` (then a window's
+    /// sleepers are found by bisection, else all are visited).
+    ordered: bool,
+}
+
+/// What a spring contributes at its deformation: extra force f = K₃Δ³ and
+/// tangent k = 3K₃Δ² on Δ = lᵀu.
+#[inline]
+fn cubic(k3: f64, d: f64) -> (f64, f64) {
+    (k3 * d * d * d, 3.0 * k3 * d * d)
+}
+
+impl CubicSprings {
+    pub fn is_empty(&self) -> bool {
+        self.sleepers.is_empty()
+    }
+
+    /// Add a sleeper (in track order) with its pad's and ballast's K₃, and
+    /// the ballast's modal weights −φ_c(x) when it stands on the bridge.
+    pub fn push(
+        &mut self,
+        rail: usize,
+        sleeper: usize,
+        pad_k3: f64,
+        ballast_k3: f64,
+        bridge_weights: &[f64],
+    ) {
+        let modes = (!bridge_weights.is_empty()).then(|| {
+            self.on_bridge.push(self.sleepers.len());
+            let at = self.bridge_weights.len();
+            self.bridge_weights.extend_from_slice(bridge_weights);
+            at
+        });
+        let ordered = match self.sleepers.last() {
+            None => true,
+            Some(p) => self.ordered && p.rail.max(p.sleeper) < rail.min(sleeper),
+        };
+        self.sleepers.push(Sleeper {
+            rail,
+            sleeper,
+            pad_k3,
+            ballast_k3,
+            modes,
+        });
+        self.ordered = ordered;
+    }
+
+    /// The sleepers with a spring on the rows `rows`: a range of `sleepers`.
+    fn window(&self, rows: &Range<usize>) -> Range<usize> {
+        if !self.ordered {
+            return 0..self.sleepers.len();
+        }
+        let a = self
+            .sleepers
+            .partition_point(|s| s.rail.max(s.sleeper) < rows.start);
+        let b = self
+            .sleepers
+            .partition_point(|s| s.rail.min(s.sleeper) < rows.end);
+        a..b.max(a)
+    }
+
+    /// Cubic forces (added to `ft`, `fb`; skipped without) and tangents
+    /// (into `tan`) of the springs acting on the solved rows `rows`: a
+    /// spring whose row (the pad's rail DOF, the ballast's sleeper DOF) is
+    /// active, and the ballast on the bridge. Sleeper by sleeper, pad before
+    /// ballast, with the operations of a general l·f and k·l·lᵀ (the same
+    /// bits as the per-spring form this replaced).
+    pub fn add(
+        &self,
+        n: usize,
+        u: &[f64],
+        mut forces: Option<(&mut [f64], &mut [f64])>,
+        mut tan: Option<&mut BorderedSpd>,
+        rows: &Range<usize>,
+    ) {
+        let (t, b) = u.split_at(n);
+        let win = self.window(rows);
+        let before = self.on_bridge.iter().copied().filter(|&k| k < win.start);
+        let after = self.on_bridge.iter().copied().filter(|&k| k >= win.end);
+        for k in before.chain(win.clone()).chain(after) {
+            let s = &self.sleepers[k];
+            if rows.contains(&s.rail) {
+                let (f, kt) = cubic(s.pad_k3, t[s.rail] - t[s.sleeper]);
+                if let Some((ft, _)) = forces.as_mut() {
+                    ft[s.rail] += f;
+                    ft[s.sleeper] -= f;
+                }
+                if let Some(a) = tan.as_deref_mut() {
+                    // k·l·lᵀ of l = e_rail − e_sleeper, lower triangle.
+                    a.band.add(s.rail, s.rail, kt);
+                    a.band
+                        .add(s.rail.max(s.sleeper), s.rail.min(s.sleeper), -kt);
+                    a.band.add(s.sleeper, s.sleeper, kt);
+                }
+            }
+            let weights = s.modes.map(|at| &self.bridge_weights[at..at + b.len()]);
+            if !(rows.contains(&s.sleeper) || weights.is_some()) {
+                continue;
+            }
+            let modal: f64 = weights
+                .unwrap_or_default()
+                .iter()
+                .zip(b)
+                .map(|(w, q)| w * q)
+                .sum();
+            let (f, kt) = cubic(s.ballast_k3, t[s.sleeper] + modal);
+            if let Some((ft, fb)) = forces.as_mut() {
+                ft[s.sleeper] += f;
+                for (x, w) in fb.iter_mut().zip(weights.unwrap_or_default()) {
+                    *x += w * f;
+                }
+            }
+            if let Some(a) = tan.as_deref_mut() {
+                a.band.add(s.sleeper, s.sleeper, kt);
+                let weights = weights.unwrap_or_default();
+                for (c, wc) in weights.iter().enumerate() {
+                    a.border[(s.sleeper, c)] += kt * wc;
+                }
+                for (c, wc) in weights.iter().enumerate() {
+                    for (d, wd) in weights.iter().enumerate() {
+                        a.corner[(c, d)] += kt * wc * wd;
+                    }
+                }
+            }
+        }
+    }
+}
