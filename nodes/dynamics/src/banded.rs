@@ -956,6 +956,16 @@ impl BorderedCholesky {
         self.0.solve_after_forward(top, bottom);
     }
 
+    /// Solve in place on the active rows only: entries of `top` outside
+    /// them are neither read nor written (a caller that reads only the
+    /// active rows need not zero the rest).
+    pub fn solve_active_in_place(&self, top: &mut [f64], bottom: &mut [f64]) {
+        self.0
+            .band
+            .forward_in_place(top, self.0.band.active().start);
+        self.0.solve_after_forward(top, bottom);
+    }
+
     /// Solve in place: `top` has n entries, `bottom` m. `top` is zero
     /// outside the active rows.
     pub fn solve_in_place(&self, top: &mut [f64], bottom: &mut [f64]) {

@@ -496,3 +496,30 @@ fn sparse_rows_give_the_bands_product_on_the_rows_asked() {
         }
     }
 }
+
+#[test]
+fn a_solve_on_the_active_rows_ignores_and_keeps_the_rest() {
+    // What lies outside the window (a recycled buffer's values) neither
+    // changes the answer on it nor is overwritten: the same bits as a
+    // solve of the zero-padded right-hand side, on the active rows.
+    let n = 300;
+    let mut a = track_like_band(n, 100..150, 11);
+    a.band.set_active(40, 260);
+    let f = a.factor().unwrap();
+    let rhs: Vec<f64> = (0..n).map(|i| ((i * 37 % 11) as f64) - 5.0).collect();
+    let (mut zero_padded, mut b0) = (rhs.clone(), vec![1.0, -2.0]);
+    f.solve_in_place(&mut zero_padded, &mut b0);
+    let mut stale = rhs.clone();
+    for (i, x) in stale.iter_mut().enumerate() {
+        if !(40..260).contains(&i) {
+            *x = 1e300;
+        }
+    }
+    let kept = stale.clone();
+    let mut b1 = vec![1.0, -2.0];
+    f.solve_active_in_place(&mut stale, &mut b1);
+    assert_eq!(stale[40..260], zero_padded[40..260]);
+    assert_eq!(b1, b0);
+    assert_eq!(stale[..40], kept[..40]);
+    assert_eq!(stale[260..], kept[260..]);
+}

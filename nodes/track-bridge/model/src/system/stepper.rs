@@ -57,7 +57,7 @@ impl TrackBridge {
                 *x = c.a1 * u + c.a4 * v + c.a5 * a;
             }
         }
-        let (mut rt, mut rb) = (self.buffers.zeroed(n), vec![0.0; m]);
+        let (mut rt, mut rb) = (self.product_buffer(rows), vec![0.0; m]);
         self.mass
             .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone());
         // The damping's band is pads and ballast only: by its non-zeros.
@@ -67,6 +67,20 @@ impl TrackBridge {
         self.buffers.recycle(xm);
         self.buffers.recycle(xc);
         (rt, rb)
+    }
+
+    /// An n-long buffer for a product exact on the rows `rows`: zero where
+    /// a band or border product adds (`rows` and a half-bandwidth around
+    /// them, the border rows), a recycled buffer's values elsewhere.
+    fn product_buffer(&self, rows: &Range<usize>) -> Vec<f64> {
+        let n = self.n;
+        let hw = self.j_lin.band.half_bandwidth();
+        let mut y = self.buffers.stale(n);
+        let near = rows.start.saturating_sub(hw)..(rows.end + hw).min(n);
+        for r in [near, self.j_lin.border_rows()] {
+            y[r].iter_mut().for_each(|x| *x = 0.0);
+        }
+        y
     }
 
     /// The tangent at iterate `u`: cubic springs and contacts at their
@@ -257,25 +271,27 @@ impl TrackBridge {
     ) -> Result<(f64, f64), TrackError> {
         let (n, m) = (self.n, self.m);
         let rows = cache.a.active();
-        let (mut rt, mut rb) = (self.buffers.copy_of(&cache.rhs_t), cache.rhs_b.clone());
+        // Only the window's rows are read back: the rest of rt and jt may
+        // hold a recycled buffer's values.
+        let (mut rt, mut rb) = (self.buffers.stale(n), cache.rhs_b.clone());
+        rt[rows.clone()].copy_from_slice(&cache.rhs_t[rows.clone()]);
         let (t, b) = u.split_at(n);
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
             let f = self.force(j, w, l.value(t, b), rough[j])?;
             forces[j] = f;
             l.add(f, &mut rt, &mut rb);
         }
-        let (mut jt, mut jb) = (self.buffers.zeroed(n), vec![0.0; m]);
+        let (mut jt, mut jb) = (self.product_buffer(&rows), vec![0.0; m]);
         self.j_lin
             .mul_add_rows(t, b, &mut jt, &mut jb, rows.clone());
         self.cubic.add(n, u, Some((&mut jt, &mut jb)), None, &rows);
-        // Only the window's rows are solved (the rest of rt is ignored).
         for i in rows.clone() {
             rt[i] -= jt[i];
         }
         for j in 0..m {
             rb[j] -= jb[j];
         }
-        a.solve_in_place(&mut rt, &mut rb);
+        a.solve_active_in_place(&mut rt, &mut rb);
         let mut inc: f64 = 0.0;
         let mut umax: f64 = 0.0;
         for i in rows {
