@@ -33,6 +33,10 @@ pub struct BandedSpd {
     generic: bool,
     /// 1/L(i,i) after factorisation: substitutions multiply instead of divide.
     inv_diag: Vec<f64>,
+    /// 1/L(i,i)² = 1/d_i, d_i = A(i,i) − Σ_j s_ij²/d_j (s_ij: L(i,j) before
+    /// its scaling by 1/L(j,j)): the factorisation's row-to-row chain is then
+    /// one division, not a square root and a division (docs/performance.md).
+    inv_pivot: Vec<f64>,
     /// After factorisation, row i's L(i, i−bw+k)/L(i,i) (forward) and
     /// L(i, i−bw+k)/L(j,j), j = i−bw+k (backward): a substitution's
     /// row-to-row dependency is then one product and one difference.
@@ -52,6 +56,7 @@ impl BandedSpd {
             data: vec![0.0; n * (half_bandwidth + 1)],
             generic: false,
             inv_diag: Vec::new(),
+            inv_pivot: Vec::new(),
             fwd: Vec::new(),
             bwd: Vec::new(),
             lo: 0,
@@ -199,6 +204,7 @@ impl BandedSpd {
 
     fn factor_in_place(&mut self) -> Result<(), DynamicsError> {
         self.inv_diag.resize(self.n, 0.0);
+        self.inv_pivot.resize(self.n, 0.0);
         self.fwd.resize(self.n * self.bw, 0.0);
         self.bwd.resize(self.n * self.bw, 0.0);
         let (lo, hi) = (self.lo, self.hi);
@@ -244,14 +250,16 @@ impl BandedSpd {
                     sum -= r[kk] * lj[kk + B - jj];
                 }
                 r[jj] = sum * self.inv_diag[j];
-                d -= r[jj] * r[jj];
+                d -= sum * sum * self.inv_pivot[j];
             }
             if d <= 0.0 || !d.is_finite() {
                 return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: d });
             }
             self.data[i * w..i * w + B].copy_from_slice(&r);
             self.data[i * w + B] = d.sqrt();
-            let inv = 1.0 / d.sqrt();
+            let rd = 1.0 / d;
+            self.inv_pivot[i] = rd;
+            let inv = rd.sqrt();
             self.inv_diag[i] = inv;
             // scale_row's formulas, unrolled (a call there cost 12 % more of a
             // nonlinear step's instructions).
@@ -268,23 +276,25 @@ impl BandedSpd {
         let w = bw + 1;
         for i in rows {
             let j0 = i.saturating_sub(bw).max(lo);
-            for j in j0..=i {
-                // L(i,j) = (A(i,j) - Σ_k L(i,k) L(j,k)) / L(j,j), k from max(i,j)-bw.. j-1
+            let mut d = self.data[i * w + bw];
+            for j in j0..i {
+                // L(i,j) = s/L(j,j), s = A(i,j) − Σ_k L(i,k) L(j,k), k from
+                // max(i,j)−bw to j−1; d_i −= s²/d_j (factor_fixed's order).
                 let k0 = j0.max(j.saturating_sub(bw));
                 let mut s = self.data[i * w + (j + bw - i)];
                 for k in k0..j {
                     s -= self.data[i * w + (k + bw - i)] * self.data[j * w + (k + bw - j)];
                 }
-                if j == i {
-                    if s <= 0.0 || !s.is_finite() {
-                        return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: s });
-                    }
-                    self.data[i * w + bw] = s.sqrt();
-                    self.inv_diag[i] = 1.0 / s.sqrt();
-                } else {
-                    self.data[i * w + (j + bw - i)] = s * self.inv_diag[j];
-                }
+                self.data[i * w + (j + bw - i)] = s * self.inv_diag[j];
+                d -= s * s * self.inv_pivot[j];
             }
+            if d <= 0.0 || !d.is_finite() {
+                return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: d });
+            }
+            self.data[i * w + bw] = d.sqrt();
+            let rd = 1.0 / d;
+            self.inv_pivot[i] = rd;
+            self.inv_diag[i] = rd.sqrt();
             self.scale_row(i, lo);
         }
         Ok(())
