@@ -329,12 +329,17 @@ fn parts(
     Ok(out)
 }
 
-fn run_sweep(a: &StudyArgs, sw: &Sweep, dir: &Path) -> Result<Table, StudyError> {
+fn run_sweep(
+    a: &StudyArgs,
+    sw: &Sweep,
+    dir: &Path,
+    memo: &mut crate::sweep::Memo,
+) -> Result<Table, StudyError> {
     let csv = dir.join(format!("{}.csv", sw.id));
     let mut all = Table::default();
     for (label, part_name, run) in parts(a, sw, dir)? {
         let part = PathBuf::from(&part_name);
-        let done = crate::sweep::run(&run, &part_name)?;
+        let done = crate::sweep::run_with_memo(&run, &part_name, memo)?;
         if done.failed > 0 {
             return Err(StudyError::Failed(format!(
                 "{} runs of {part_name} failed",
@@ -661,8 +666,10 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
         crate::rubber::write(&s, &dir.join("fig5"))?;
         made.push("fig5 (fig5/)".into());
     }
+    // Crossings that several sweeps share run once.
+    let mut memo = crate::sweep::Memo::new();
     for sw in sweeps(a).into_iter().filter(|sw| wanted(a, sw)) {
-        let t = run_sweep(a, &sw, &dir)?;
+        let t = run_sweep(a, &sw, &dir, &mut memo)?;
         made.extend(draw_sweep(&sw, &t, &dir, deck_limit)?);
         tables.insert(sw.id, t);
     }

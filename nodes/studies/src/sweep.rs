@@ -227,9 +227,32 @@ pub struct SweepOutcome {
     pub kept: usize,
 }
 
+/// Finished crossings by their whole scenario (its TOML text: equality,
+/// not a hash): a crossing is deterministic, so a point whose scenario is
+/// here takes the indicators found for it (the [`COLUMNS`] cells, its wall
+/// time included) instead of running again. A study shares one across its
+/// sweeps, whose curves meet (type 1 on class 5 is in fig7, fig10 and
+/// fig12; β_D = 1, β_S = 1, ξ_B = 1 and γ_sup = 0 are points of it).
+pub type Memo = std::collections::BTreeMap<String, Vec<String>>;
+
 /// Run (or resume) the sweep `a` into the CSV file `out`.
 pub fn run(a: &SweepSpec, out: &str) -> Result<SweepOutcome, StudyError> {
+    run_with_memo(a, out, &mut Memo::new())
+}
+
+/// [`run`], taking what it can from `memo` and adding every crossing it
+/// holds when it ends to it.
+pub fn run_with_memo(
+    a: &SweepSpec,
+    out: &str,
+    memo: &mut Memo,
+) -> Result<SweepOutcome, StudyError> {
     let plan = plan(a)?;
+    let scenarios: std::collections::BTreeMap<usize, String> = plan
+        .points
+        .iter()
+        .map(|(p, s)| (p.index, s.to_toml_string()))
+        .collect();
     // Resume: rows already in the file (of the same sweep) are not run again.
     let mut table = Table {
         header: plan.header.clone(),
@@ -252,6 +275,7 @@ pub fn run(a: &SweepSpec, out: &str) -> Result<SweepOutcome, StudyError> {
         .expect("status");
     let mut todo = Vec::new();
     let mut kept = 0;
+    let mut shared = 0;
     for (p, s) in plan.points {
         match table.rows.get(&p.index) {
             Some(r) if r[1..=naxes] == p.labels[..] && r[status_col] == "ok" => kept += 1,
@@ -263,7 +287,16 @@ pub fn run(a: &SweepSpec, out: &str) -> Result<SweepOutcome, StudyError> {
                 p.labels.join(",")
             )))
             }
-            _ => todo.push((p, s)),
+            _ => match memo.get(&scenarios[&p.index]) {
+                Some(cells) => {
+                    let mut row = vec![p.index.to_string()];
+                    row.extend(p.labels.iter().cloned());
+                    row.extend(cells.iter().cloned());
+                    table.rows.insert(p.index, row);
+                    shared += 1;
+                }
+                None => todo.push((p, s)),
+            },
         }
     }
     // Rewrite what is kept (drops cut-off and failed rows), then append.
@@ -276,6 +309,11 @@ pub fn run(a: &SweepSpec, out: &str) -> Result<SweepOutcome, StudyError> {
     std::fs::write(out, table.to_csv()).map_err(|e| io(out, e))?;
     if kept > 0 {
         eprintln!("sweep: {kept} runs already in {out}; {} to go", todo.len());
+    }
+    if shared > 0 {
+        eprintln!(
+            "sweep: {shared} runs of {out} are crossings an earlier sweep ran (the same scenario)"
+        );
     }
     let file = std::fs::OpenOptions::new()
         .append(true)
@@ -315,6 +353,12 @@ pub fn run(a: &SweepSpec, out: &str) -> Result<SweepOutcome, StudyError> {
     drop(csv);
     // The final file in grid order, the same whatever order the runs ended in.
     std::fs::write(out, table.to_csv()).map_err(|e| io(out, e))?;
+    for (i, r) in &table.rows {
+        if let Some(toml) = scenarios.get(i).filter(|_| r[status_col] == "ok") {
+            memo.entry(toml.clone())
+                .or_insert_with(|| r[1 + naxes..].to_vec());
+        }
+    }
     Ok(SweepOutcome {
         runs: table.rows.len(),
         failed,
@@ -336,4 +380,46 @@ pub fn merge(files: &[String], out: &str) -> Result<usize, StudyError> {
     }
     std::fs::write(out, t.to_csv()).map_err(|e| io(out, e))?;
     Ok(t.rows.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_crossing_another_sweep_ran_is_taken_from_the_memo_not_run_again() {
+        let dir = std::env::temp_dir().join(format!("railcosim-memo-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let out = dir.join("part.csv").to_string_lossy().into_owned();
+        let spec = SweepSpec {
+            vary: vec!["speed_kmh=100,200".into()],
+            quiet: true,
+            ..Default::default()
+        };
+        // Both points known (their whole scenario), with marked cells: a
+        // run would have written its own indicators instead.
+        let mut memo = Memo::new();
+        for (p, s) in plan(&spec).unwrap().points {
+            let mut cells = vec![format!("{}e0", p.index + 7); COLUMNS.len()];
+            cells[COLUMNS.iter().position(|c| *c == "status").unwrap()] = "ok".into();
+            memo.insert(s.to_toml_string(), cells);
+        }
+        let done = run_with_memo(&spec, &out, &mut memo).unwrap();
+        assert_eq!((done.runs, done.failed, done.kept), (2, 0, 0));
+        let text = std::fs::read_to_string(&out).unwrap();
+        let t = Table::parse(&out, &text).unwrap();
+        assert_eq!(t.rows[&0][..3], ["0", "100", "7e0"]);
+        assert_eq!(t.rows[&1][..3], ["1", "200", "8e0"]);
+        // A scenario that differs in any field is another crossing.
+        let other = SweepSpec {
+            overrides: vec!["run.speed_kmh=150".into()],
+            vary: vec!["track.seed=1,2".into()],
+            ..spec.clone()
+        };
+        let points = plan(&other).unwrap().points;
+        assert!(points
+            .iter()
+            .all(|(_, s)| !memo.contains_key(&s.to_toml_string())));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
