@@ -218,19 +218,6 @@ impl BandedSpd {
         Ok(())
     }
 
-    /// Row i's `fwd` and `bwd` from its factored entries `r` = L(i, i−bw+k)
-    /// (those from column `first` on; earlier ones are never read).
-    #[inline]
-    fn scale_row(&mut self, i: usize, first: usize) {
-        let (bw, w) = (self.bw, self.bw + 1);
-        let inv = self.inv_diag[i];
-        for k in (first + bw).saturating_sub(i)..bw {
-            let (l, j) = (self.data[i * w + k], i + k - bw);
-            self.fwd[i * bw + k] = l * inv;
-            self.bwd[i * bw + k] = l * self.inv_diag[j];
-        }
-    }
-
     /// The same for half-bandwidth B known at compile time, on rows at
     /// least B past the first active row (same operations, same order).
     fn factor_fixed<const B: usize>(
@@ -239,63 +226,76 @@ impl BandedSpd {
     ) -> Result<(), DynamicsError> {
         let w = B + 1;
         for i in rows {
-            let mut r: [f64; B] = self.data[i * w..i * w + B].try_into().expect("B entries");
+            // s: row i of L before its scaling by 1/L(j,j) (s_ij = L(i,j)·L(j,j)).
+            let mut s: [f64; B] = self.data[i * w..i * w + B].try_into().expect("B entries");
             let mut d = self.data[i * w + B];
             for jj in 0..B {
                 let j = i - B + jj;
-                // L(j, k) for k = i-B+kk sits at index kk - jj + B of row j.
-                let lj = &self.data[j * w..j * w + B];
-                let mut sum = r[jj];
+                // L(j,k)/L(k,k) for k = i-B+kk sits at index kk - jj + B of
+                // row j's `bwd` (written when row j was factored).
+                let uj = &self.bwd[j * B..j * B + B];
+                let mut sum = s[jj];
                 for kk in 0..jj {
-                    sum -= r[kk] * lj[kk + B - jj];
+                    sum -= s[kk] * uj[kk + B - jj];
                 }
-                r[jj] = sum * self.inv_diag[j];
+                s[jj] = sum;
                 d -= sum * sum * self.inv_pivot[j];
             }
             if d <= 0.0 || !d.is_finite() {
                 return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: d });
             }
-            self.data[i * w..i * w + B].copy_from_slice(&r);
-            self.data[i * w + B] = d.sqrt();
             let rd = 1.0 / d;
-            self.inv_pivot[i] = rd;
             let inv = rd.sqrt();
+            self.inv_pivot[i] = rd;
             self.inv_diag[i] = inv;
-            // scale_row's formulas, unrolled (a call there cost 12 % more of a
-            // nonlinear step's instructions).
+            self.data[i * w + B] = d.sqrt();
             for jj in 0..B {
-                self.fwd[i * B + jj] = r[jj] * inv;
-                self.bwd[i * B + jj] = r[jj] * self.inv_diag[i - B + jj];
+                let j = i - B + jj;
+                let l = s[jj] * self.inv_diag[j];
+                self.data[i * w + jj] = l;
+                self.fwd[i * B + jj] = l * inv;
+                self.bwd[i * B + jj] = s[jj] * self.inv_pivot[j];
             }
         }
         Ok(())
     }
 
+    /// Rows `rows` of the factorisation, any half-bandwidth. Row i's sums
+    /// use its unscaled entries s_ik and the earlier rows' L(j,k)/L(k,k)
+    /// (`bwd`): L(i,k)·L(j,k) = s_ik·L(j,k)/L(k,k), so no square root and
+    /// one division a row lie on the row-to-row chain. Then
+    /// d_i = A(i,i) − Σ_j s_ij²/d_j, 1/L(i,i) = √(1/d_i).
     fn factor_rows(&mut self, rows: std::ops::Range<usize>) -> Result<(), DynamicsError> {
         let (bw, lo) = (self.bw, self.lo);
         let w = bw + 1;
+        let mut srow = vec![0.0; bw];
         for i in rows {
             let j0 = i.saturating_sub(bw).max(lo);
             let mut d = self.data[i * w + bw];
             for j in j0..i {
-                // L(i,j) = s/L(j,j), s = A(i,j) − Σ_k L(i,k) L(j,k), k from
-                // max(i,j)−bw to j−1; d_i −= s²/d_j (factor_fixed's order).
                 let k0 = j0.max(j.saturating_sub(bw));
                 let mut s = self.data[i * w + (j + bw - i)];
                 for k in k0..j {
-                    s -= self.data[i * w + (k + bw - i)] * self.data[j * w + (k + bw - j)];
+                    s -= srow[k + bw - i] * self.bwd[j * bw + (k + bw - j)];
                 }
-                self.data[i * w + (j + bw - i)] = s * self.inv_diag[j];
+                srow[j + bw - i] = s;
                 d -= s * s * self.inv_pivot[j];
             }
             if d <= 0.0 || !d.is_finite() {
                 return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: d });
             }
-            self.data[i * w + bw] = d.sqrt();
             let rd = 1.0 / d;
+            let inv = rd.sqrt();
             self.inv_pivot[i] = rd;
-            self.inv_diag[i] = rd.sqrt();
-            self.scale_row(i, lo);
+            self.inv_diag[i] = inv;
+            self.data[i * w + bw] = d.sqrt();
+            for j in j0..i {
+                let (k, s) = (j + bw - i, srow[j + bw - i]);
+                let l = s * self.inv_diag[j];
+                self.data[i * w + k] = l;
+                self.fwd[i * bw + k] = l * inv;
+                self.bwd[i * bw + k] = s * self.inv_pivot[j];
+            }
         }
         Ok(())
     }
