@@ -19,6 +19,40 @@ const POINT_LOAD_CUT: f64 = 1e-20;
 /// nodes with a sleeper between): its kernels have a fixed-size version.
 const TRACK_BW: usize = 4;
 
+/// `$vis fn $name(args) -> R` that runs `$body(args)` compiled with the
+/// fused multiply-add where the CPU has it. The substitution and
+/// factorisation chains are `mul_add` (one rounding): one instruction with
+/// FMA (a chain link of one latency instead of a multiply's and a
+/// subtraction's), else the C library's `fma`, which rounds the same, so
+/// every machine gives the same bits.
+macro_rules! with_fma {
+    ($(#[$m:meta])* $vis:vis fn $name:ident / $fast:ident => $body:ident
+     (&mut $s:tt $(, $arg:ident : $ty:ty)* $(,)?) $(-> $ret:ty)?) => {
+        with_fma!(@ [$(#[$m])*] [&mut $s] $s $vis $name $fast $body ($($arg: $ty),*) ($($ret)?));
+    };
+    ($(#[$m:meta])* $vis:vis fn $name:ident / $fast:ident => $body:ident
+     (& $s:tt $(, $arg:ident : $ty:ty)* $(,)?) $(-> $ret:ty)?) => {
+        with_fma!(@ [$(#[$m])*] [& $s] $s $vis $name $fast $body ($($arg: $ty),*) ($($ret)?));
+    };
+    (@ [$($doc:tt)*] [$($recv:tt)*] $s:tt $vis:vis $name:ident $fast:ident $body:ident
+     ($($arg:ident : $ty:ty),*) ($($ret:ty)?)) => {
+        $($doc)*
+        $vis fn $name($($recv)* $(, $arg: $ty)*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if std::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU has the feature `$fast` is compiled for.
+                return unsafe { $s.$fast($($arg),*) };
+            }
+            $s.$body($($arg),*)
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "fma")]
+        fn $fast($($recv)* $(, $arg: $ty)*) $(-> $ret)? {
+            $s.$body($($arg),*)
+        }
+    };
+}
+
 /// Symmetric positive-definite matrix in lower band storage:
 /// entry (i, j) with i − bw ≤ j ≤ i at `data[i * (bw + 1) + (j + bw − i)]`.
 /// [`BandedSpd::factor`] consumes it and gives a [`BandedCholesky`]: only a
@@ -202,7 +236,10 @@ impl BandedSpd {
         Ok(BandedCholesky(self))
     }
 
-    fn factor_in_place(&mut self) -> Result<(), DynamicsError> {
+    with_fma!(fn factor_in_place / factor_fma => factor_body(&mut self) -> Result<(), DynamicsError>);
+
+    #[inline(always)]
+    pub(crate) fn factor_body(&mut self) -> Result<(), DynamicsError> {
         self.inv_diag.resize(self.n, 0.0);
         self.inv_pivot.resize(self.n, 0.0);
         self.fwd.resize(self.n * self.bw, 0.0);
@@ -220,6 +257,7 @@ impl BandedSpd {
 
     /// The same for half-bandwidth B known at compile time, on rows at
     /// least B past the first active row (same operations, same order).
+    #[inline(always)]
     fn factor_fixed<const B: usize>(
         &mut self,
         rows: std::ops::Range<usize>,
@@ -236,10 +274,10 @@ impl BandedSpd {
                 let uj = &self.bwd[j * B..j * B + B];
                 let mut sum = s[jj];
                 for kk in 0..jj {
-                    sum -= s[kk] * uj[kk + B - jj];
+                    sum = (-s[kk]).mul_add(uj[kk + B - jj], sum);
                 }
                 s[jj] = sum;
-                d -= sum * sum * self.inv_pivot[j];
+                d = (-(sum * sum)).mul_add(self.inv_pivot[j], d);
             }
             if d <= 0.0 || !d.is_finite() {
                 return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: d });
@@ -265,10 +303,11 @@ impl BandedSpd {
     /// (`bwd`): L(i,k)·L(j,k) = s_ik·L(j,k)/L(k,k), so no square root and
     /// one division a row lie on the row-to-row chain. Then
     /// d_i = A(i,i) − Σ_j s_ij²/d_j, 1/L(i,i) = √(1/d_i).
+    #[inline(always)]
     fn factor_rows(&mut self, rows: std::ops::Range<usize>) -> Result<(), DynamicsError> {
         let (bw, lo) = (self.bw, self.lo);
         let w = bw + 1;
-        let mut srow = vec![0.0; bw];
+        let mut srow = vec![0.0f64; bw];
         for i in rows {
             let j0 = i.saturating_sub(bw).max(lo);
             let mut d = self.data[i * w + bw];
@@ -276,10 +315,10 @@ impl BandedSpd {
                 let k0 = j0.max(j.saturating_sub(bw));
                 let mut s = self.data[i * w + (j + bw - i)];
                 for k in k0..j {
-                    s -= srow[k + bw - i] * self.bwd[j * bw + (k + bw - j)];
+                    s = (-srow[k + bw - i]).mul_add(self.bwd[j * bw + (k + bw - j)], s);
                 }
                 srow[j + bw - i] = s;
-                d -= s * s * self.inv_pivot[j];
+                d = (-(s * s)).mul_add(self.inv_pivot[j], d);
             }
             if d <= 0.0 || !d.is_finite() {
                 return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: d });
@@ -307,9 +346,13 @@ impl BandedSpd {
         self.backward_in_place(b);
     }
 
-    /// L y = b in place on the active rows, for a b whose entries before
-    /// `start` are zero.
-    fn forward_in_place(&self, b: &mut [f64], start: usize) {
+    with_fma!(
+        /// L y = b in place on the active rows, for a b whose entries before
+        /// `start` are zero.
+        fn forward_in_place / forward_fma => forward_body(&self, b: &mut [f64], start: usize));
+
+    #[inline(always)]
+    pub(crate) fn forward_body(&self, b: &mut [f64], start: usize) {
         let start = start.max(self.lo);
         if self.fixed() {
             return self.forward_bw4(b, start);
@@ -320,6 +363,7 @@ impl BandedSpd {
     /// Forward substitution of the rows `rows` (from `start`).
     /// y_i = b_i/L(i,i) − Σ_k L(i,k)/L(i,i)·y_k, k ascending (every
     /// forward substitution here, in this order).
+    #[inline(always)]
     fn forward_rows(&self, b: &mut [f64], start: usize, rows: std::ops::Range<usize>) {
         let bw = self.bw;
         for i in rows {
@@ -327,7 +371,7 @@ impl BandedSpd {
             let f = &self.fwd[i * bw + (k0 + bw - i)..(i + 1) * bw];
             let mut y = b[i] * self.inv_diag[i];
             for (fk, x) in f.iter().zip(&b[k0..i]) {
-                y -= fk * x;
+                y = (-fk).mul_add(*x, y);
             }
             b[i] = y;
         }
@@ -336,6 +380,7 @@ impl BandedSpd {
     /// The same for half-bandwidth 4: the last four results ride in named
     /// registers, which takes the store-to-load round trip out of the
     /// row-to-row dependency chain (same operations, same order).
+    #[inline(always)]
     fn forward_bw4(&self, b: &mut [f64], start: usize) {
         let split = (start + 4).min(self.hi);
         self.forward_rows(b, start, start..split);
@@ -346,17 +391,24 @@ impl BandedSpd {
             (b[split - 4], b[split - 3], b[split - 2], b[split - 1]);
         for i in split..self.hi {
             let f = &self.fwd[i * 4..i * 4 + 4];
-            // Only the last product waits for the row before.
-            let t = b[i] * self.inv_diag[i] - f[0] * q0 - f[1] * q1 - f[2] * q2;
-            let y = t - f[3] * q3;
+            // Only the last multiply-add waits for the row before.
+            let t = (-f[2]).mul_add(
+                q2,
+                (-f[1]).mul_add(q1, (-f[0]).mul_add(q0, b[i] * self.inv_diag[i])),
+            );
+            let y = (-f[3]).mul_add(q3, t);
             b[i] = y;
             (q0, q1, q2, q3) = (q1, q2, q3, y);
         }
     }
 
-    /// Lᵀ x = y in place on the active rows (column sweep: row i of L is
-    /// contiguous).
-    fn backward_in_place(&self, b: &mut [f64]) {
+    with_fma!(
+        /// Lᵀ x = y in place on the active rows (column sweep: row i of L is
+        /// contiguous).
+        fn backward_in_place / backward_fma => backward_body(&self, b: &mut [f64]));
+
+    #[inline(always)]
+    pub(crate) fn backward_body(&self, b: &mut [f64]) {
         if self.fixed() {
             return self.backward_fixed::<TRACK_BW>(b);
         }
@@ -368,6 +420,7 @@ impl BandedSpd {
 
     /// The same for half-bandwidth B known at compile time: the B entries
     /// still being updated ride in registers (same operations, same order).
+    #[inline(always)]
     fn backward_fixed<const B: usize>(&self, b: &mut [f64]) {
         let (lo, hi) = (self.lo, self.hi);
         let split = (lo + B).min(hi);
@@ -382,9 +435,9 @@ impl BandedSpd {
                 b[i] = x;
                 let row: &[f64; B] = self.bwd[i * B..(i + 1) * B].try_into().expect("B entries");
                 for k in 0..B - 1 {
-                    p[k] = p[k + 1] - row[B - 1 - k] * x;
+                    p[k] = (-row[B - 1 - k]).mul_add(x, p[k + 1]);
                 }
-                p[B - 1] = b[i - B] * self.inv_diag[i - B] - row[0] * x;
+                p[B - 1] = (-row[0]).mul_add(x, b[i - B] * self.inv_diag[i - B]);
             }
             for (k, pk) in p.iter().enumerate() {
                 b[split - 1 - k] = *pk;
@@ -400,6 +453,7 @@ impl BandedSpd {
     /// Backward substitution of the rows `rows` (the rows after them done;
     /// b on `rows` already divided by L's diagonal): x_j = b_j/L(j,j) −
     /// Σ_i L(i,j)/L(j,j)·x_i, i descending.
+    #[inline(always)]
     fn backward_rows(&self, b: &mut [f64], rows: std::ops::Range<usize>) {
         let bw = self.bw;
         for i in rows.rev() {
@@ -407,7 +461,7 @@ impl BandedSpd {
             let k0 = i.saturating_sub(bw).max(self.lo);
             let row = &self.bwd[i * bw + (k0 + bw - i)..(i + 1) * bw];
             for (bk, g) in b[k0..i].iter_mut().zip(row) {
-                *bk -= g * xi;
+                *bk = (-g).mul_add(xi, *bk);
             }
         }
     }
@@ -550,7 +604,10 @@ impl BorderedSpd {
         Ok(BorderedCholesky(self))
     }
 
-    fn factor_in_place(&mut self) -> Result<(), DynamicsError> {
+    with_fma!(fn factor_in_place / factor_fma => factor_body(&mut self) -> Result<(), DynamicsError>);
+
+    #[inline(always)]
+    pub(crate) fn factor_body(&mut self) -> Result<(), DynamicsError> {
         self.band.factor_in_place()?;
         let (n, m) = (self.n(), self.m());
         let bound = self.fill_bound();
@@ -584,7 +641,7 @@ impl BorderedSpd {
                 let b = if i < r1 { self.border[(i, c)] } else { 0.0 };
                 let mut yi = b * inv[i];
                 for (a, x) in row.iter().zip(&col[k0..i]) {
-                    yi -= a * x;
+                    yi = (-a).mul_add(*x, yi);
                 }
                 col[i] = yi;
                 peak[c] = peak[c].max(yi.abs());
@@ -833,6 +890,7 @@ impl ForwardColumn {
 /// [`BorderedCholesky::forward_sparse`] at half-bandwidth 4: the last four
 /// values ride in registers (the same operations as the general loop,
 /// with exact zeros before the first row).
+#[inline(always)]
 fn forward_sparse_bw4(band: &BandedSpd, b: &[f64], r0: usize, out: &mut ForwardColumn) {
     let end = band.hi;
     let (mut q0, mut q1, mut q2, mut q3) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
@@ -843,8 +901,11 @@ fn forward_sparse_bw4(band: &BandedSpd, b: &[f64], r0: usize, out: &mut ForwardC
         let k = i - r0;
         let bi = if k < b.len() { b[k] } else { 0.0 };
         // As forward_rows: the zeros before r0 subtract exact zeros.
-        let t = bi * band.inv_diag[i] - f[0] * q0 - f[1] * q1 - f[2] * q2;
-        let y = t - f[3] * q3;
+        let t = (-f[2]).mul_add(
+            q2,
+            (-f[1]).mul_add(q1, (-f[0]).mul_add(q0, bi * band.inv_diag[i])),
+        );
+        let y = (-f[3]).mul_add(q3, t);
         out.values.push(y);
         (q0, q1, q2, q3) = (q1, q2, q3, y);
         let a = y.abs();
@@ -867,9 +928,13 @@ fn forward_sparse_bw4(band: &BandedSpd, b: &[f64], r0: usize, out: &mut ForwardC
 pub struct BorderedCholesky(BorderedSpd);
 
 impl BorderedCholesky {
-    /// L⁻¹ b for b = Σ w e_i over `entries` (rows in the band's active
-    /// rows), into `out` (its storage reused).
-    pub fn forward_sparse(&self, entries: &[(usize, f64)], out: &mut ForwardColumn) {
+    with_fma!(
+        /// L⁻¹ b for b = Σ w e_i over `entries` (rows in the band's active
+        /// rows), into `out` (its storage reused).
+        pub fn forward_sparse / forward_sparse_fma => forward_sparse_body(&self, entries: &[(usize, f64)], out: &mut ForwardColumn));
+
+    #[inline(always)]
+    pub(crate) fn forward_sparse_body(&self, entries: &[(usize, f64)], out: &mut ForwardColumn) {
         let band = &self.0.band;
         let active = band.active();
         out.values.clear();
@@ -898,7 +963,7 @@ impl BorderedCholesky {
             let f = &band.fwd[i * bw + (k0 + bw - i)..(i + 1) * bw];
             let mut y = bi * band.inv_diag[i];
             for (fk, x) in f.iter().zip(&out.values[k0 - r0..]) {
-                y -= fk * x;
+                y = (-fk).mul_add(*x, y);
             }
             out.values.push(y);
             peak = peak.max(y.abs());
@@ -1004,5 +1069,56 @@ impl BorderedCholesky {
     /// again: a step's matrix reuses the last step's allocation.
     pub fn into_storage(self) -> BorderedSpd {
         self.0
+    }
+}
+
+#[cfg(test)]
+mod fma_tests {
+    use super::*;
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// What `factor`, the substitutions and `forward_sparse` run on this
+    /// machine (compiled with FMA where the CPU has it) and their portable
+    /// bodies (the C library's fma, as on a machine without it) give the
+    /// same bits: a run's bits do not depend on the CPU.
+    #[test]
+    fn the_fma_kernels_give_the_portable_kernels_bits() {
+        let n = 200;
+        for generic in [false, true] {
+            let mut a = crate::tests::track_like_band(n, 60..90, 3);
+            a.band.force_generic_kernels(generic);
+            a.band.set_active(10, 190);
+            let mut portable = a.clone();
+            portable.factor_body().unwrap();
+            let f = a.factor().unwrap();
+            let (p, q) = (&portable, &f.0);
+            for (x, y) in [
+                (&p.band.data, &q.band.data),
+                (&p.band.inv_diag, &q.band.inv_diag),
+                (&p.band.inv_pivot, &q.band.inv_pivot),
+                (&p.band.fwd, &q.band.fwd),
+                (&p.band.bwd, &q.band.bwd),
+            ] {
+                assert_eq!(bits(x), bits(y), "factor, generic kernels {generic}");
+            }
+            assert_eq!(bits(p.y.as_slice()), bits(q.y.as_slice()), "Y = L⁻¹E");
+            let rhs: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
+            let (mut x1, mut x2) = (rhs.clone(), rhs.clone());
+            q.band.forward_in_place(&mut x1, 10);
+            q.band.forward_body(&mut x2, 10);
+            assert_eq!(bits(&x1), bits(&x2), "forward, generic kernels {generic}");
+            q.band.backward_in_place(&mut x1);
+            q.band.backward_body(&mut x2);
+            assert_eq!(bits(&x1), bits(&x2), "backward, generic kernels {generic}");
+            let entries = [(70, 0.7), (71, -0.2), (73, 1.1)];
+            let (mut c1, mut c2) = (ForwardColumn::default(), ForwardColumn::default());
+            f.forward_sparse(&entries, &mut c1);
+            f.forward_sparse_body(&entries, &mut c2);
+            assert!(c1.values.len() > 20);
+            assert_eq!((c1.start, bits(&c1.values)), (c2.start, bits(&c2.values)));
+        }
     }
 }

@@ -335,7 +335,11 @@ fn banded_refuses_indefinite() {
 
 /// A diagonally dominant pseudo-random band of half-bandwidth 4 (as the
 /// track's) with two border columns on the rows `border`.
-fn track_like_band(n: usize, border: std::ops::Range<usize>, mut seed: u64) -> BorderedSpd {
+pub(crate) fn track_like_band(
+    n: usize,
+    border: std::ops::Range<usize>,
+    mut seed: u64,
+) -> BorderedSpd {
     let (bw, m) = (4, 2);
     let mut rnd = || {
         seed = seed
