@@ -292,13 +292,11 @@ impl TrackBridge {
             rb[j] -= jb[j];
         }
         a.solve_active_in_place(&mut rt, &mut rb);
-        let mut inc: f64 = 0.0;
-        let mut umax: f64 = 0.0;
-        for i in rows {
-            u[i] += rt[i];
-            inc = inc.max(rt[i].abs());
-            umax = umax.max(u[i].abs());
+        for (x, d) in u[rows.clone()].iter_mut().zip(&rt[rows.clone()]) {
+            *x += d;
         }
+        let mut inc = largest_magnitude(&rt[rows.clone()]);
+        let mut umax = largest_magnitude(&u[rows]);
         // Modal coordinates are not lengths: measure them by their
         // largest deflection on the bridge (≈ midspan).
         for j in 0..m {
@@ -407,6 +405,32 @@ impl TrackBridge {
         self.count_iterations(iterations);
         Ok(())
     }
+}
+
+/// max |x| over `x`, NaN if any entry is (a non-finite iterate must not
+/// pass for converged). Four running maxima side by side: the comparison
+/// chain of one (f64::max's) cost ~9 % of a nonlinear-track step; a
+/// maximum does not round, so the order does not change the result.
+fn largest_magnitude(x: &[f64]) -> f64 {
+    let mut m = [0.0f64; 4];
+    let mut nan = false;
+    let chunks = x.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for k in 0..4 {
+            let a = c[k].abs();
+            nan |= a.is_nan();
+            m[k] = if a > m[k] { a } else { m[k] };
+        }
+    }
+    for a in rest.iter().map(|v| v.abs()) {
+        nan |= a.is_nan();
+        m[0] = if a > m[0] { a } else { m[0] };
+    }
+    if nan {
+        return f64::NAN;
+    }
+    m.into_iter().fold(0.0, |a, b| if b > a { b } else { a })
 }
 
 /// Whether modified Newton should refresh its tangent after an iteration
@@ -550,7 +574,21 @@ impl TrackBridge {
 
 #[cfg(test)]
 mod tests {
-    use super::refresh_due;
+    use super::{largest_magnitude, refresh_due};
+
+    #[test]
+    fn the_largest_magnitude_is_exact_and_keeps_a_nan() {
+        let x: Vec<f64> = (0..11)
+            .map(|i| ((i * 7 % 11) as f64 - 5.0) * 0.25)
+            .collect();
+        let want = x.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        assert_eq!(largest_magnitude(&x), want);
+        assert_eq!(largest_magnitude(&x[..3]), 1.25);
+        assert_eq!(largest_magnitude(&[]), 0.0);
+        let mut y = x.clone();
+        y[9] = f64::NAN;
+        assert!(largest_magnitude(&y).is_nan());
+    }
 
     #[test]
     fn the_tangent_is_refreshed_when_its_contraction_needs_more_than_two_iterations() {
