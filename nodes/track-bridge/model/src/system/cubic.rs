@@ -107,11 +107,7 @@ impl CubicSprings {
         rows: &Range<usize>,
     ) {
         let (t, b) = u.split_at(n);
-        let win = self.window(rows);
-        let before = self.on_bridge.iter().copied().filter(|&k| k < win.start);
-        let after = self.on_bridge.iter().copied().filter(|&k| k >= win.end);
-        for k in before.chain(win.clone()).chain(after) {
-            let s = &self.sleepers[k];
+        let mut visit = |s: &Sleeper| {
             if rows.contains(&s.rail) {
                 let (f, kt) = cubic(s.pad_k3, t[s.rail] - t[s.sleeper]);
                 if let Some((ft, _)) = forces.as_mut() {
@@ -128,7 +124,7 @@ impl CubicSprings {
             }
             let weights = s.modes.map(|at| &self.bridge_weights[at..at + b.len()]);
             if !(rows.contains(&s.sleeper) || weights.is_some()) {
-                continue;
+                return;
             }
             let modal: f64 = weights
                 .unwrap_or_default()
@@ -155,6 +151,26 @@ impl CubicSprings {
                     }
                 }
             }
+        };
+        // In track order: the bridge's sleepers before the window, the
+        // window's, the bridge's after it (three plain loops: a chained
+        // iterator's bookkeeping cost as much as the springs).
+        let win = self.window(rows);
+        let (before, after) = {
+            let at = |k: usize| self.on_bridge.partition_point(|&j| j < k);
+            (
+                &self.on_bridge[..at(win.start)],
+                &self.on_bridge[at(win.end)..],
+            )
+        };
+        for &k in before {
+            visit(&self.sleepers[k]);
+        }
+        for s in &self.sleepers[win] {
+            visit(s);
+        }
+        for &k in after {
+            visit(&self.sleepers[k]);
         }
     }
 }
