@@ -435,12 +435,15 @@ fn largest_magnitude(x: &[f64]) -> f64 {
 
 /// Whether modified Newton should refresh its tangent after an iteration
 /// whose increment was `inc` (the one before: `last`) against the goal:
-/// when the kept tangent's contraction inc/last would need more than two
-/// further iterations (a refresh costs about one iteration's time and
-/// leaves two: the quadratic step and the check). Not before a contraction
-/// has been seen. On the nonlinear track's default crossing a step's first
-/// solve then takes four iterations and no refresh (it took five and a
-/// refresh with a refresh every third iteration).
+/// when the kept tangent's contraction inc/last would need more than four
+/// further iterations (a refresh costs about two iterations' time — the
+/// window's tangent assembled and factored — and leaves two: the quadratic
+/// step and the check). Not before a contraction has been seen. Measured on
+/// the nonlinear track's default crossing (bench, alternated four times):
+/// thresholds of 2, 3, 4, 5, 6 and 8 iterations gave 1.13, 0.56, 0.26,
+/// ~0.15, ~0.1 and ~0.05 refreshes and 5.5-7.0 iterations a step, the
+/// time flat from 4 to 8 and ~8 % more at 2 (a refresh every third
+/// iteration, as before: 2 refreshes and 6.3 iterations).
 fn refresh_due(last: Option<f64>, inc: f64, goal: f64) -> bool {
     let Some(last) = last else {
         return false;
@@ -451,7 +454,7 @@ fn refresh_due(last: Option<f64>, inc: f64, goal: f64) -> bool {
     }
     // Iterations left at this rate: rate^k · inc ≤ goal.
     let left = (goal / inc).ln() / rate.ln();
-    left > 2.0
+    left > 4.0
 }
 
 impl TrackBridge {
@@ -591,13 +594,15 @@ mod tests {
     }
 
     #[test]
-    fn the_tangent_is_refreshed_when_its_contraction_needs_more_than_two_iterations() {
+    fn the_tangent_is_refreshed_when_its_contraction_needs_more_than_four_iterations() {
         // No contraction seen yet: keep the step's matrix.
         assert!(!refresh_due(None, 1e-2, 1e-8));
         // 1e-5 at a contraction of 0.03: 3e-7, 9e-9 — two more, no refresh.
         assert!(!refresh_due(Some(1e-5 / 0.03), 1e-5, 1e-8));
-        // At 0.1 it would take three more: refresh.
-        assert!(refresh_due(Some(1e-4), 1e-5, 1e-8));
+        // At 0.1, three more: still cheaper than a refresh.
+        assert!(!refresh_due(Some(1e-4), 1e-5, 1e-8));
+        // At 0.3 it would take six more: refresh.
+        assert!(refresh_due(Some(1e-5 / 0.3), 1e-5, 1e-8));
         // Diverging or undefined: refresh.
         assert!(refresh_due(Some(1e-5), 2e-5, 1e-8));
         assert!(refresh_due(Some(0.0), 0.0, 1e-8));
