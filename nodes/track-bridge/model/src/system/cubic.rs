@@ -107,7 +107,7 @@ impl CubicSprings {
         rows: &Range<usize>,
     ) {
         let (t, b) = u.split_at(n);
-        let mut visit = |s: &Sleeper| {
+        let visit = |s: &Sleeper| {
             if rows.contains(&s.rail) {
                 let (f, kt) = cubic(s.pad_k3, t[s.rail] - t[s.sleeper]);
                 if let Some((ft, _)) = forces.as_mut() {
@@ -152,9 +152,15 @@ impl CubicSprings {
                 }
             }
         };
-        // In track order: the bridge's sleepers before the window, the
-        // window's, the bridge's after it (three plain loops: a chained
-        // iterator's bookkeeping cost as much as the springs).
+        self.each_on(rows, visit);
+    }
+
+    /// `visit` every sleeper with a spring on the rows `rows`, in track
+    /// order: the bridge's sleepers before the window, the window's, the
+    /// bridge's after it (three plain loops: a chained iterator's
+    /// bookkeeping cost as much as the springs).
+    #[inline(always)]
+    fn each_on(&self, rows: &Range<usize>, mut visit: impl FnMut(&Sleeper)) {
         let win = self.window(rows);
         let (before, after) = {
             let at = |k: usize| self.on_bridge.partition_point(|&j| j < k);
@@ -171,6 +177,135 @@ impl CubicSprings {
         }
         for &k in after {
             visit(&self.sleepers[k]);
+        }
+    }
+
+    /// The springs' share of the residual after a Newton step δ (`dt` on
+    /// the banded rows, read as zero off `rows`; `db` on the modes) to `u`, taken with the tangents at `at`:
+    /// r += l·(k·lᵀδ − (f(lᵀu) − f(lᵀu − lᵀδ))), k = 3K₃(lᵀat)². With the
+    /// step solved exactly, A δ = r, this and the contacts' like share are
+    /// the whole new residual: the linear part's product cancels (stepper.rs
+    /// `global_iteration`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_step_residual(
+        &self,
+        n: usize,
+        u: &[f64],
+        dt: &[f64],
+        db: &[f64],
+        at: &[f64],
+        rt: &mut [f64],
+        rb: &mut [f64],
+        rows: &Range<usize>,
+    ) {
+        let (t, b) = u.split_at(n);
+        let (at_t, at_b) = at.split_at(n);
+        let d = |i: usize| if rows.contains(&i) { dt[i] } else { 0.0 };
+        // k·dδ − (f(Δ) − f(Δ − dδ)) of one spring.
+        let share = |k3: f64, delta_u: f64, step: f64, tangent_at: f64| {
+            let old = delta_u - step;
+            let kt = 3.0 * k3 * tangent_at * tangent_at;
+            kt * step - (k3 * delta_u * delta_u * delta_u - k3 * old * old * old)
+        };
+        self.each_on(rows, |s: &Sleeper| {
+            if rows.contains(&s.rail) {
+                let e = share(
+                    s.pad_k3,
+                    t[s.rail] - t[s.sleeper],
+                    d(s.rail) - d(s.sleeper),
+                    at_t[s.rail] - at_t[s.sleeper],
+                );
+                rt[s.rail] += e;
+                rt[s.sleeper] -= e;
+            }
+            let weights = s.modes.map(|at| &self.bridge_weights[at..at + b.len()]);
+            if !(rows.contains(&s.sleeper) || weights.is_some()) {
+                return;
+            }
+            let w = weights.unwrap_or_default();
+            let modal = |x: &[f64]| -> f64 { w.iter().zip(x).map(|(w, q)| w * q).sum() };
+            let e = share(
+                s.ballast_k3,
+                t[s.sleeper] + modal(b),
+                d(s.sleeper) + modal(db),
+                at_t[s.sleeper] + modal(at_b),
+            );
+            rt[s.sleeper] += e;
+            for (x, wc) in rb.iter_mut().zip(w) {
+                *x += wc * e;
+            }
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CubicSprings;
+    use railcosim_dynamics::BorderedSpd;
+
+    #[test]
+    fn a_steps_residual_share_is_the_tangent_times_the_step_less_the_force_change() {
+        // Five sleepers (rail DOF 3k, sleeper DOF 3k+2), the last two on a
+        // two-mode bridge; the window's rows 3..14 leave sleeper 0 held
+        // and the bridge's ballast active beyond the window.
+        let (n, m) = (15, 2);
+        let mut c = CubicSprings::default();
+        for k in 0..5 {
+            let w: &[f64] = if k >= 3 { &[-0.8, 0.3] } else { &[] };
+            c.push(3 * k, 3 * k + 2, 2e13 * (1.0 + k as f64), 5e12, w);
+        }
+        let rows = 3..14;
+        let f = |i: usize, a: f64| 1e-4 * (a * i as f64 + 0.3).sin();
+        let u: Vec<f64> = (0..n + m).map(|i| f(i, 1.3)).collect();
+        let at: Vec<f64> = (0..n + m).map(|i| f(i, 0.7)).collect();
+        // The step: zero off the window's rows (held) but on the modes.
+        let delta: Vec<f64> = (0..n + m)
+            .map(|i| {
+                if i >= n || rows.contains(&i) {
+                    0.2 * f(i, 2.1)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let before: Vec<f64> = u.iter().zip(&delta).map(|(a, d)| a - d).collect();
+        // The reference from the springs' forces and their tangent matrix.
+        let mut tan = BorderedSpd::zeros(n, 4, m);
+        c.add(n, &at, None, Some(&mut tan), &rows);
+        let (mut want_t, mut want_b) = (vec![0.0; n], vec![0.0; m]);
+        tan.mul_add(&delta[..n], &delta[n..], &mut want_t, &mut want_b);
+        let (mut cu_t, mut cu_b) = (vec![0.0; n], vec![0.0; m]);
+        c.add(n, &u, Some((&mut cu_t, &mut cu_b)), None, &rows);
+        let (mut c0_t, mut c0_b) = (vec![0.0; n], vec![0.0; m]);
+        c.add(n, &before, Some((&mut c0_t, &mut c0_b)), None, &rows);
+        let (mut got_t, mut got_b) = (vec![0.0; n], vec![0.0; m]);
+        c.add_step_residual(
+            n,
+            &u,
+            &delta[..n],
+            &delta[n..],
+            &at,
+            &mut got_t,
+            &mut got_b,
+            &rows,
+        );
+        let scale = cu_t.iter().chain(&cu_b).fold(0.0f64, |a, b| a.max(b.abs()));
+        assert!(scale > 1.0);
+        for i in rows.clone() {
+            let want = want_t[i] - (cu_t[i] - c0_t[i]);
+            assert!(
+                (got_t[i] - want).abs() <= 1e-12 * scale,
+                "row {i}: {} vs {want}",
+                got_t[i]
+            );
+        }
+        for j in 0..m {
+            let want = want_b[j] - (cu_b[j] - c0_b[j]);
+            assert!(
+                (got_b[j] - want).abs() <= 1e-12 * scale,
+                "mode {j}: {} vs {want}",
+                got_b[j]
+            );
         }
     }
 }

@@ -16,8 +16,18 @@ pub(super) struct StepCache {
     a: BorderedCholesky,
     /// The predictor the tangent was taken at: the step's first iterate.
     start: Option<Vec<f64>>,
+    /// Where `a`'s nonlinear part was taken (for the residual's update).
+    tangent: Tangent,
     rhs_t: Vec<f64>,
     rhs_b: Vec<f64>,
+}
+
+/// Where an iteration matrix's nonlinear part was taken: the iterate (its
+/// cubic springs' tangents follow from it) and each wheel's contact
+/// stiffness as added (N/m; 0 for a prescribed force).
+pub(super) struct Tangent {
+    at: Vec<f64>,
+    wheel_k: Vec<f64>,
 }
 
 /// A solve's answer, committed by `commit`.
@@ -97,10 +107,11 @@ impl TrackBridge {
         rough: &[f64],
         floor: bool,
         rows: &Range<usize>,
-    ) -> Result<BorderedCholesky, TrackError> {
+    ) -> Result<(BorderedCholesky, Tangent), TrackError> {
         a.copy_active_from(&self.j_lin, rows.clone());
         self.cubic.add(self.n, u, None, Some(&mut a), rows);
         let (t, b) = u.split_at(self.n);
+        let mut wheel_k = vec![0.0; wheels.len()];
         for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
             if w.prescribed_force_n.is_some() {
                 continue;
@@ -111,9 +122,14 @@ impl TrackBridge {
             } else {
                 0.0
             };
-            l.add_outer(k.max(k_min), &mut a);
+            wheel_k[j] = k.max(k_min);
+            l.add_outer(wheel_k[j], &mut a);
         }
-        a.factor().map_err(TrackError::Solver)
+        let tangent = Tangent {
+            at: self.buffers.copy_of(u),
+            wheel_k,
+        };
+        Ok((a.factor().map_err(TrackError::Solver)?, tangent))
     }
 
     /// Contact force of wheel j (N) with the surface under it at `s` (m).
@@ -213,6 +229,7 @@ impl TrackBridge {
                 let storage = match old {
                     Some(c) => {
                         self.buffers.recycle(c.rhs_t);
+                        self.buffers.recycle(c.tangent.at);
                         c.a.into_storage()
                     }
                     None => self.j_lin.clone(),
@@ -220,12 +237,14 @@ impl TrackBridge {
                 // Modified Newton's matrix: the tangent at the first iterate
                 // (with the floor on a lost contact's stiffness).
                 let start = self.predictor(&rows);
-                let a = self.tangent_at(storage, &start, locs, wheels, rough, true, &rows)?;
+                let (a, tangent) =
+                    self.tangent_at(storage, &start, locs, wheels, rough, true, &rows)?;
                 let (rhs_t, rhs_b) = self.committed_rhs(&rows);
                 Ok(StepCache {
                     step,
                     a,
                     start: Some(start),
+                    tangent,
                     rhs_t,
                     rhs_b,
                 })
@@ -256,8 +275,13 @@ impl TrackBridge {
     }
 
     /// One global Newton iteration with the factor `a`: u += A⁻¹ R(u); the
-    /// forces at the start into `forces`; returns the increment's and u's
-    /// size (m; modes by their midspan deflection).
+    /// forces at the start into `forces`; returns the increment (kept for
+    /// the next iteration) and its and u's size (m; modes by their midspan
+    /// deflection). R(u) is the full residual at a solve's first iteration;
+    /// after a step δ solved with a matrix A = J + T (J linear, T the
+    /// springs' and contacts' tangents at `last.2`), A δ = R(u − δ) gives
+    /// R(u) = T δ − (f(u) − f(u − δ)): the springs' and the contacts' shares
+    /// alone, with no product of the window's band (docs/performance.md).
     #[allow(clippy::too_many_arguments)]
     fn global_iteration(
         &self,
@@ -268,29 +292,51 @@ impl TrackBridge {
         wheels: &[WheelState],
         rough: &[f64],
         forces: &mut [f64],
-    ) -> Result<(f64, f64), TrackError> {
+        last: Option<(&[f64], &[f64], &Tangent)>,
+    ) -> Result<(Vec<f64>, Vec<f64>, f64, f64), TrackError> {
         let (n, m) = (self.n, self.m);
         let rows = cache.a.active();
-        // Only the window's rows are read back: the rest of rt and jt may
-        // hold a recycled buffer's values.
-        let (mut rt, mut rb) = (self.buffers.stale(n), cache.rhs_b.clone());
-        rt[rows.clone()].copy_from_slice(&cache.rhs_t[rows.clone()]);
         let (t, b) = u.split_at(n);
-        for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
-            let f = self.force(j, w, l.value(t, b), rough[j])?;
-            forces[j] = f;
-            l.add(f, &mut rt, &mut rb);
-        }
-        let (mut jt, mut jb) = (self.product_buffer(&rows), vec![0.0; m]);
-        self.j_lin
-            .mul_add_rows(t, b, &mut jt, &mut jb, rows.clone());
-        self.cubic.add(n, u, Some((&mut jt, &mut jb)), None, &rows);
-        for i in rows.clone() {
-            rt[i] -= jt[i];
-        }
-        for j in 0..m {
-            rb[j] -= jb[j];
-        }
+        // Only the window's rows are read back: the rest of rt may hold a
+        // recycled buffer's values.
+        let mut rt = self.buffers.stale(n);
+        let rb = match last {
+            Some((dt, db, tan)) => {
+                rt[rows.clone()].iter_mut().for_each(|x| *x = 0.0);
+                let mut rb = vec![0.0; m];
+                for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
+                    let f = self.force(j, w, l.value(t, b), rough[j])?;
+                    let step = l.value(dt, db);
+                    l.add(tan.wheel_k[j] * step + (f - forces[j]), &mut rt, &mut rb);
+                    forces[j] = f;
+                }
+                self.cubic
+                    .add_step_residual(n, u, dt, db, &tan.at, &mut rt, &mut rb, &rows);
+                rb
+            }
+            None => {
+                let mut rb = cache.rhs_b.clone();
+                rt[rows.clone()].copy_from_slice(&cache.rhs_t[rows.clone()]);
+                for (j, (l, w)) in locs.iter().zip(wheels).enumerate() {
+                    let f = self.force(j, w, l.value(t, b), rough[j])?;
+                    forces[j] = f;
+                    l.add(f, &mut rt, &mut rb);
+                }
+                let (mut jt, mut jb) = (self.product_buffer(&rows), vec![0.0; m]);
+                self.j_lin
+                    .mul_add_rows(t, b, &mut jt, &mut jb, rows.clone());
+                self.cubic.add(n, u, Some((&mut jt, &mut jb)), None, &rows);
+                for i in rows.clone() {
+                    rt[i] -= jt[i];
+                }
+                for j in 0..m {
+                    rb[j] -= jb[j];
+                }
+                self.buffers.recycle(jt);
+                rb
+            }
+        };
+        let mut rb = rb;
         a.solve_active_in_place(&mut rt, &mut rb);
         for (x, d) in u[rows.clone()].iter_mut().zip(&rt[rows.clone()]) {
             *x += d;
@@ -305,9 +351,7 @@ impl TrackBridge {
             inc = inc.max((rb[j] * scale).abs());
             umax = umax.max((u[n + j] * scale).abs());
         }
-        self.buffers.recycle(rt);
-        self.buffers.recycle(jt);
-        Ok((inc, umax))
+        Ok((rt, rb, inc, umax))
     }
 
     /// Mode j's largest deflection on the bridge (≈ midspan, m per unit).
@@ -377,15 +421,35 @@ impl TrackBridge {
     ) -> Result<(), TrackError> {
         let rows = cache.a.active();
         let mut spare = self.refresh_storage.take();
-        let mut refreshed: Option<BorderedCholesky> = None;
+        let mut refreshed: Option<(BorderedCholesky, Tangent)> = None;
         let mut forces = vec![0.0; wheels.len()];
         let mut iterations = 0;
         let mut last_inc = None;
+        // The last increment, and whether the refreshed matrix solved it
+        // (else the step's); `retired`: that matrix's tangent when a
+        // refresh has replaced it since.
+        let mut last: Option<(Vec<f64>, Vec<f64>, bool)> = None;
+        let mut retired: Option<Tangent> = None;
         loop {
             iterations += 1;
-            let a = refreshed.as_ref().unwrap_or(&cache.a);
-            let (inc, umax) =
-                self.global_iteration(cache, a, u, locs, wheels, rough, &mut forces)?;
+            let a = refreshed.as_ref().map(|r| &r.0).unwrap_or(&cache.a);
+            let last_step = last.as_ref().map(|(dt, db, by_refreshed)| {
+                let tan = match (by_refreshed, &retired, &refreshed) {
+                    (false, _, _) => &cache.tangent,
+                    (true, Some(t), _) => t,
+                    (true, None, Some(r)) => &r.1,
+                    (true, None, None) => unreachable!("a refreshed matrix solved the last step"),
+                };
+                (dt.as_slice(), db.as_slice(), tan)
+            });
+            let (dt, db, inc, umax) =
+                self.global_iteration(cache, a, u, locs, wheels, rough, &mut forces, last_step)?;
+            if let Some((old, _, _)) = last.replace((dt, db, refreshed.is_some())) {
+                self.buffers.recycle(old);
+            }
+            if let Some(t) = retired.take() {
+                self.buffers.recycle(t.at);
+            }
             let goal = self.newton_tol * umax.max(1e-3);
             if inc <= goal {
                 break;
@@ -395,13 +459,24 @@ impl TrackBridge {
             }
             if refresh_due(last_inc.replace(inc), inc, goal) {
                 let storage = match refreshed.take() {
-                    Some(f) => f.into_storage(),
+                    Some((f, t)) => {
+                        retired = Some(t);
+                        f.into_storage()
+                    }
                     None => spare.take().unwrap_or_else(|| self.j_lin.clone()),
                 };
                 refreshed = Some(self.tangent_at(storage, u, locs, wheels, rough, false, &rows)?);
             }
         }
-        self.refresh_storage = refreshed.map(BorderedCholesky::into_storage).or(spare);
+        if let Some((old, _, _)) = last {
+            self.buffers.recycle(old);
+        }
+        self.refresh_storage = refreshed
+            .map(|(f, t)| {
+                self.buffers.recycle(t.at);
+                f.into_storage()
+            })
+            .or(spare);
         self.count_iterations(iterations);
         Ok(())
     }
