@@ -282,6 +282,9 @@ impl BandedSpd {
             if d <= 0.0 || !d.is_finite() {
                 return Err(DynamicsError::NotPositiveDefinite { index: i, pivot: d });
             }
+            // The row's end as factor_rows writes it, written out: a shared
+            // helper (with or without the scalings) cost 7-27 % of a 2 700-row
+            // factorisation in a side-by-side microbenchmark.
             let rd = 1.0 / d;
             let inv = rd.sqrt();
             self.inv_pivot[i] = rd;

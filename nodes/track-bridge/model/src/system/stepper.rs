@@ -53,12 +53,10 @@ impl TrackBridge {
         let c = &self.coeffs;
         let st = &self.committed;
         // The products read the rows within a half-bandwidth of the window,
-        // the border rows and the modes.
-        let hw = self.j_lin.band.half_bandwidth();
-        let near = rows.start.saturating_sub(hw)..(rows.end + hw).min(n);
-        // Only these entries are read: the rest may hold a buffer's old values.
+        // the border rows and the modes. Only these entries are read: the
+        // rest may hold a buffer's old values.
         let (mut xm, mut xc) = (self.buffers.stale(n + m), self.buffers.stale(n + m));
-        for r in [near, self.j_lin.border_rows(), n..n + m] {
+        for r in [self.near(rows), self.j_lin.border_rows(), n..n + m] {
             let (u, v, a) = (&st.u[r.clone()], &st.v[r.clone()], &st.a[r.clone()]);
             for (((x, u), v), a) in xm[r.clone()].iter_mut().zip(u).zip(v).zip(a) {
                 *x = c.a0 * u + c.a2 * v + c.a3 * a;
@@ -83,14 +81,18 @@ impl TrackBridge {
     /// a band or border product adds (`rows` and a half-bandwidth around
     /// them, the border rows), a recycled buffer's values elsewhere.
     fn product_buffer(&self, rows: &Range<usize>) -> Vec<f64> {
-        let n = self.n;
-        let hw = self.j_lin.band.half_bandwidth();
-        let mut y = self.buffers.stale(n);
-        let near = rows.start.saturating_sub(hw)..(rows.end + hw).min(n);
-        for r in [near, self.j_lin.border_rows()] {
+        let mut y = self.buffers.stale(self.n);
+        for r in [self.near(rows), self.j_lin.border_rows()] {
             y[r].iter_mut().for_each(|x| *x = 0.0);
         }
         y
+    }
+
+    /// The banded rows within a half-bandwidth of `rows` (what a band
+    /// product exact on `rows` reads and writes).
+    fn near(&self, rows: &Range<usize>) -> Range<usize> {
+        let hw = self.j_lin.band.half_bandwidth();
+        rows.start.saturating_sub(hw)..(rows.end + hw).min(self.n)
     }
 
     /// The tangent at iterate `u`: cubic springs and contacts at their
@@ -434,11 +436,12 @@ impl TrackBridge {
             iterations += 1;
             let a = refreshed.as_ref().map(|r| &r.0).unwrap_or(&cache.a);
             let last_step = last.as_ref().map(|(dt, db, by_refreshed)| {
-                let tan = match (by_refreshed, &retired, &refreshed) {
-                    (false, _, _) => &cache.tangent,
-                    (true, Some(t), _) => t,
-                    (true, None, Some(r)) => &r.1,
-                    (true, None, None) => unreachable!("a refreshed matrix solved the last step"),
+                let tan = match *by_refreshed {
+                    false => &cache.tangent,
+                    true => retired
+                        .as_ref()
+                        .or(refreshed.as_ref().map(|r| &r.1))
+                        .expect("a refreshed matrix solved the last step"),
                 };
                 (dt.as_slice(), db.as_slice(), tan)
             });
