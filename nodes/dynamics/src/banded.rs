@@ -570,11 +570,13 @@ impl BorderedSpd {
         for r in [rows.clone(), src.border_rows()] {
             self.band.data[r.start * w..r.end * w]
                 .copy_from_slice(&src.band.data[r.start * w..r.end * w]);
-            for c in 0..self.m() {
-                let (d, s) = (self.border.as_mut_slice(), src.border.as_slice());
-                d[c * n + r.start..c * n + r.end]
-                    .copy_from_slice(&s[c * n + r.start..c * n + r.end]);
-            }
+        }
+        // The border is zero off its rows in both (their shapes agree and
+        // nothing adds to it there): only its rows are copied.
+        let r = src.border_rows();
+        for c in 0..self.m() {
+            let (d, s) = (self.border.as_mut_slice(), src.border.as_slice());
+            d[c * n + r.start..c * n + r.end].copy_from_slice(&s[c * n + r.start..c * n + r.end]);
         }
         self.corner.copy_from(&src.corner);
         self.border_start = src.border_start;
@@ -897,12 +899,12 @@ impl ForwardColumn {
 fn forward_sparse_bw4(band: &BandedSpd, b: &[f64], r0: usize, out: &mut ForwardColumn) {
     let end = band.hi;
     let (mut q0, mut q1, mut q2, mut q3) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    let (mut peak, mut small) = (0.0f64, 0usize);
     out.values.reserve(128);
-    for i in r0..end {
+    // The right-hand side's rows, then the rows it fills (b = +0 there, as
+    // the general loop's b_i·(1/L(i,i)); no branch on it in the long part).
+    let loaded = (r0 + b.len()).min(end);
+    for (i, bi) in (r0..loaded).zip(b) {
         let f = &band.fwd[i * 4..i * 4 + 4];
-        let k = i - r0;
-        let bi = if k < b.len() { b[k] } else { 0.0 };
         // As forward_rows: the zeros before r0 subtract exact zeros.
         let t = (-f[2]).mul_add(
             q2,
@@ -911,9 +913,18 @@ fn forward_sparse_bw4(band: &BandedSpd, b: &[f64], r0: usize, out: &mut ForwardC
         let y = (-f[3]).mul_add(q3, t);
         out.values.push(y);
         (q0, q1, q2, q3) = (q1, q2, q3, y);
+    }
+    let mut peak = out.values.iter().fold(0.0f64, |p, y| p.max(y.abs()));
+    let mut small = 0usize;
+    for i in loaded..end {
+        let f = &band.fwd[i * 4..i * 4 + 4];
+        let t = (-f[2]).mul_add(q2, (-f[1]).mul_add(q1, (-f[0]).mul_add(q0, 0.0)));
+        let y = (-f[3]).mul_add(q3, t);
+        out.values.push(y);
+        (q0, q1, q2, q3) = (q1, q2, q3, y);
         let a = y.abs();
         peak = peak.max(a);
-        if k >= b.len() && a <= POINT_LOAD_CUT * peak {
+        if a <= POINT_LOAD_CUT * peak {
             small += 1;
             if small == TRACK_BW {
                 out.values.truncate(out.values.len() - small);
@@ -951,13 +962,22 @@ impl BorderedCholesky {
             "a point load on rows {r0}..={r1} outside the active rows {active:?}"
         );
         out.start = r0;
-        let mut b = vec![0.0; r1 + 1 - r0];
+        // A wheel's weights span a few rows: no allocation for them.
+        let (mut near, mut far) = ([0.0f64; 8], Vec::new());
+        let span = r1 + 1 - r0;
+        let b: &mut [f64] = if span <= near.len() {
+            &mut near[..span]
+        } else {
+            far.resize(span, 0.0);
+            &mut far
+        };
         for &(i, w) in entries {
             b[i - r0] += w;
         }
+        let b: &[f64] = b;
         let bw = band.bw;
         if band.fixed() {
-            return forward_sparse_bw4(band, &b, r0, out);
+            return forward_sparse_bw4(band, b, r0, out);
         }
         let (mut peak, mut small) = (0.0f64, 0usize);
         for i in r0..active.end {
@@ -1018,6 +1038,13 @@ impl BorderedCholesky {
     pub fn forward_in_place(&self, top: &mut [f64]) {
         let band = &self.0.band;
         band.zero_inactive(top);
+        band.forward_in_place(top, band.active().start);
+    }
+
+    /// L⁻¹ top in place on the active rows only: entries outside them are
+    /// neither read nor written.
+    pub fn forward_active_in_place(&self, top: &mut [f64]) {
+        let band = &self.0.band;
         band.forward_in_place(top, band.active().start);
     }
 

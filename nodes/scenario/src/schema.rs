@@ -362,10 +362,12 @@ pub struct Integration {
     pub newton_max_iterations: usize,
     /// Newton stops when the displacement increment is below this times max(1 mm, |u|) (-).
     pub newton_tolerance: f64,
-    /// Linear track: Newton on the wheels' contact forces alone, with the
-    /// rail's linear part factored once per window (docs/model.md
-    /// "Solution"), converged 1000× tighter; false: global iterations over
-    /// the window (the nonlinear track always uses those).
+    /// Newton on the wheels' contact forces (docs/model.md "Solution"),
+    /// converged 1000× tighter: on the linear track alone, with the rail's
+    /// linear part factored once per window; on the nonlinear track with
+    /// the cubic pads' and ballast's remainder over their tangent iterated
+    /// outside. false: global iterations over the window (as wheels on the
+    /// beam always use).
     #[serde(default = "default_true")]
     pub contact_newton: bool,
 }

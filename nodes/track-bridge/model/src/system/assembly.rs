@@ -176,6 +176,7 @@ impl TrackBridge {
             contact_newton: s.integration.contact_newton,
             rail: None,
             contact_step: None,
+            cubic_step: None,
             places: None,
             columns: Default::default(),
             buffers: Default::default(),

@@ -27,6 +27,7 @@ use std::collections::BTreeMap;
 use std::ops::Range;
 
 /// The wheels seen through a step's factor.
+#[derive(Default)]
 pub(super) struct ContactBasis {
     /// Where the wheels act (the basis belongs to these).
     pub locs: Vec<Location>,
@@ -59,7 +60,6 @@ impl ContactBasis {
         columns: &mut Columns,
         spare: Vec<ForwardColumn>,
     ) -> ContactBasis {
-        let (w, m) = (locs.len(), a.m());
         // The train moves on: DOFs behind the rearmost wheel are not met again.
         if let Some(rear) = locs.iter().flat_map(|l| l.top.iter().map(|e| e.0)).min() {
             columns.retain(|&d, _| d >= rear);
@@ -78,6 +78,32 @@ impl ContactBasis {
                 combine(l, columns, spare.next().unwrap_or_default())
             })
             .collect();
+        Self::of_columns(a, locs, y)
+    }
+
+    /// The wheels through a factor met once (a nonlinear track's step's):
+    /// each yⱼ = L_A⁻¹ lⱼ substituted from the wheel's own weights (one
+    /// sparse substitution a wheel, not one a DOF).
+    pub fn direct(
+        a: &BorderedCholesky,
+        locs: &[Location],
+        spare: Vec<ForwardColumn>,
+    ) -> ContactBasis {
+        let mut spare = spare.into_iter();
+        let y: Vec<ForwardColumn> = locs
+            .iter()
+            .map(|l| {
+                let mut y = spare.next().unwrap_or_default();
+                a.forward_sparse(&l.top, &mut y);
+                y
+            })
+            .collect();
+        Self::of_columns(a, locs, y)
+    }
+
+    /// The basis of the wheels at `locs` whose columns are `y`.
+    fn of_columns(a: &BorderedCholesky, locs: &[Location], y: Vec<ForwardColumn>) -> ContactBasis {
+        let (w, m) = (locs.len(), a.m());
         let mut p = DMatrix::zeros(m, w);
         for (j, yj) in y.iter().enumerate() {
             a.border_dots(yj, &mut p.as_mut_slice()[j * m..(j + 1) * m]);
@@ -129,7 +155,7 @@ impl ContactBasis {
 
     /// s_r = Lᵀ A⁻¹ b = yⱼ·q − pⱼᵀ z from q = L_A⁻¹ b's top and z, the
     /// modal part of A⁻¹ b (m).
-    fn surface(&self, q: &[f64], z: &[f64]) -> Vec<f64> {
+    pub fn surface(&self, q: &[f64], z: &[f64]) -> Vec<f64> {
         (0..self.y.len())
             .map(|j| {
                 let border: f64 = z
@@ -140,6 +166,18 @@ impl ContactBasis {
                 self.y[j].dot_rows(q) - border
             })
             .collect()
+    }
+
+    /// t += Σ yⱼcⱼ: L_A⁻¹ L c added to a forward-substituted right-hand side.
+    pub fn add_loads(&self, c: &[f64], t: &mut [f64]) {
+        for (yj, cj) in self.y.iter().zip(c) {
+            yj.add_scaled_to(*cj, t);
+        }
+    }
+
+    /// The columns yⱼ back, for their storage.
+    pub fn into_columns(self) -> Vec<ForwardColumn> {
+        self.y
     }
 
     /// s += G x.
@@ -215,11 +253,11 @@ fn combine(l: &Location, columns: &Columns, out: ForwardColumn) -> ForwardColumn
 pub(super) struct ContactStep {
     pub step: u64,
     /// q = L_A⁻¹ b_top (zero outside the window).
-    q: Vec<f64>,
+    pub q: Vec<f64>,
     /// b's modal part.
-    b_modes: Vec<f64>,
+    pub b_modes: Vec<f64>,
     /// The modal part of u_r = A⁻¹ b.
-    z: Vec<f64>,
+    pub z: Vec<f64>,
     pub basis: ContactBasis,
     /// s_r = Lᵀ u_r = yⱼ·q − pⱼᵀ z: the surface under each wheel without
     /// contact loads (m).
@@ -288,7 +326,7 @@ impl TrackBridge {
                         ..
                     }) => at(&self.contact_answer(&cs, &c)),
                     Some(Solved {
-                        answer: Answer::Full(u),
+                        answer: Answer::Full { u, .. },
                         ..
                     }) => at(&u),
                     None => locs.iter().map(|l| self.predicted_surface(l)).collect(),
@@ -303,7 +341,8 @@ impl TrackBridge {
         };
         let result = self.contact_newton_iterations(&cs, step, wheels, rough, &mut c);
         self.contact_step = Some(cs);
-        let forces = result?;
+        let (forces, iterations) = result?;
+        self.count_iterations(iterations);
         Ok(Solved {
             step,
             answer: Answer::Contacts(c),
@@ -312,15 +351,16 @@ impl TrackBridge {
         })
     }
 
-    /// The iterations on c = f(s_r + G c); the forces at the answer.
-    fn contact_newton_iterations(
-        &mut self,
+    /// The iterations on c = f(s_r + G c); the forces at the answer and
+    /// the iterations taken.
+    pub(super) fn contact_newton_iterations(
+        &self,
         cs: &ContactStep,
         step: u64,
         wheels: &[WheelState],
         rough: &[f64],
         c: &mut [f64],
-    ) -> Result<Vec<f64>, TrackError> {
+    ) -> Result<(Vec<f64>, usize), TrackError> {
         let (m, nw) = (self.m, wheels.len());
         let g = &cs.basis.g;
         let tol = (CONTACT_TIGHTER * self.newton_tol).max(1e-14) * cs.umax;
@@ -401,12 +441,12 @@ impl TrackBridge {
                 full = Some(lus);
             }
         }
-        self.count_iterations(iterations);
-        wheels
+        let forces = wheels
             .iter()
             .enumerate()
             .map(|(j, w)| self.force(j, w, s[j], rough[j]))
-            .collect()
+            .collect::<Result<_, _>>()?;
+        Ok((forces, iterations))
     }
 
     /// The step's first request: the rail's factor on the window (kept
@@ -499,7 +539,7 @@ impl TrackBridge {
 
     /// b −= the linear part's coupling to the held rows next to the window
     /// (what a product with u over the window's rows would include).
-    fn subtract_held(&self, rows: &Range<usize>, rt: &mut [f64], rb: &mut [f64]) {
+    pub(super) fn subtract_held(&self, rows: &Range<usize>, rt: &mut [f64], rb: &mut [f64]) {
         let (band, u) = (&self.j_lin.band, &self.committed.u);
         let hw = band.half_bandwidth();
         let below = rows.start.saturating_sub(hw)..rows.start;
@@ -525,9 +565,7 @@ impl TrackBridge {
             return u;
         };
         let mut t = self.buffers.copy_of(&cs.q);
-        for (yj, cj) in cs.basis.y.iter().zip(c) {
-            yj.add_scaled_to(*cj, &mut t);
-        }
+        cs.basis.add_loads(c, &mut t);
         let mut b = cs.b_modes.clone();
         rail.solve_after_forward(&mut t, &mut b);
         let rows = rail.active();
@@ -556,15 +594,16 @@ mod tests {
 
     /// A one-car train of rigid wheels rolling onto the bridge: the forces
     /// of Newton on the contact forces against the global iterations at a
-    /// tolerance 1e4 below the default, step by step.
-    #[test]
-    fn newton_on_the_contacts_gives_the_global_iterations_forces() {
+    /// tolerance 1e4 below the default, step by step, on the linear track
+    /// and on the nonlinear one (contact_cubic.rs).
+    fn contacts_against_global_iterations(track: &str) {
         let run = |contact: bool| {
             let o: Vec<String> = [
                 "train.cars=1",
                 "run.approach_m=2",
                 "integration.newton_tolerance=1e-12",
                 &format!("integration.contact_newton={contact}"),
+                &format!("track.model={track}"),
             ]
             .iter()
             .map(|s| s.to_string())
@@ -596,8 +635,14 @@ mod tests {
                 tb.commit().unwrap();
                 out.push(f);
             }
-            assert_eq!(tb.rail.is_some(), contact, "the path taken");
-            if contact {
+            let path = if track == "linear" {
+                tb.rail.is_some()
+            } else {
+                tb.cubic_step.is_some()
+            };
+            assert_eq!(path, contact, "the path taken");
+            assert!(tb.cache.is_some() != contact, "the global iterations");
+            if contact && track == "linear" {
                 // The columns kept across the window's moves are fresh ones,
                 // bit for bit: the factor's rows there are the same bits
                 // (what a resumed run, which starts with none, relies on).
@@ -624,9 +669,19 @@ mod tests {
                 // difference is their iteration errors.
                 assert!(
                     (fa - fb).abs() <= 1e-9 * p,
-                    "step {step} wheel {j}: {fa} vs {fb}"
+                    "{track} track, step {step} wheel {j}: {fa} vs {fb}"
                 );
             }
         }
+    }
+
+    #[test]
+    fn newton_on_the_contacts_gives_the_global_iterations_forces() {
+        contacts_against_global_iterations("linear");
+    }
+
+    #[test]
+    fn the_nonlinear_tracks_passes_give_the_global_iterations_forces() {
+        contacts_against_global_iterations("nonlinear");
     }
 }

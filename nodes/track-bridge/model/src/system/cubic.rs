@@ -181,7 +181,8 @@ impl CubicSprings {
     }
 
     /// The springs' share of the residual after a Newton step δ (`dt` on
-    /// the banded rows, read as zero off `rows`; `db` on the modes) to `u`, taken with the tangents at `at`:
+    /// the banded rows, read as zero off `rows`; `db` on the modes) to `u`,
+    /// taken with the tangents at `at`:
     /// r += l·(k·lᵀδ − (f(lᵀu) − f(lᵀu − lᵀδ))), k = 3K₃(lᵀat)². With the
     /// step solved exactly, A δ = r, this and the contacts' like share are
     /// the whole new residual: the linear part's product cancels (stepper.rs
@@ -198,15 +199,57 @@ impl CubicSprings {
         rb: &mut [f64],
         rows: &Range<usize>,
     ) {
-        let (t, b) = u.split_at(n);
-        let (at_t, at_b) = at.split_at(n);
-        let d = |i: usize| if rows.contains(&i) { dt[i] } else { 0.0 };
         // k·dδ − (f(Δ) − f(Δ − dδ)) of one spring.
         let share = |k3: f64, delta_u: f64, step: f64, tangent_at: f64| {
             let old = delta_u - step;
             let kt = 3.0 * k3 * tangent_at * tangent_at;
             kt * step - (k3 * delta_u * delta_u * delta_u - k3 * old * old * old)
         };
+        self.add_shares(n, u, (dt, db), at, rt, rb, rows, share);
+    }
+
+    /// What a matrix with the springs' tangents at `at` (added on `rows`,
+    /// as `add` does) leaves of their force at `u`, subtracted from
+    /// (`rt`, `rb`): r −= l·(f(lᵀu) − k·lᵀu_w), k = 3K₃(lᵀat)², u_w being u
+    /// with the rows off `rows` (held, outside the matrix) read as zero.
+    /// With A = J + K the window's rows of J u + f(u) = b read
+    /// A u_w = b − J_held u_held − this remainder (contact_cubic.rs).
+    pub fn sub_remainder(
+        &self,
+        n: usize,
+        u: &[f64],
+        at: &[f64],
+        rt: &mut [f64],
+        rb: &mut [f64],
+        rows: &Range<usize>,
+    ) {
+        // −(f(Δ) − k·Δ_w) of one spring.
+        let share = |k3: f64, delta: f64, delta_w: f64, tangent_at: f64| {
+            -(k3 * delta * delta * delta - 3.0 * k3 * tangent_at * tangent_at * delta_w)
+        };
+        self.add_shares(n, u, u.split_at(n), at, rt, rb, rows, share);
+    }
+
+    /// r += l·e over the springs acting on `rows` (as `add` visits them),
+    /// e = share(K₃, lᵀu, lᵀx, lᵀat) with x = (`x.0` on the banded rows,
+    /// read as zero off `rows`; `x.1` on the modes).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn add_shares(
+        &self,
+        n: usize,
+        u: &[f64],
+        x: (&[f64], &[f64]),
+        at: &[f64],
+        rt: &mut [f64],
+        rb: &mut [f64],
+        rows: &Range<usize>,
+        share: impl Fn(f64, f64, f64, f64) -> f64,
+    ) {
+        let (t, b) = u.split_at(n);
+        let (at_t, at_b) = at.split_at(n);
+        let (xt, xb) = x;
+        let d = |i: usize| if rows.contains(&i) { xt[i] } else { 0.0 };
         self.each_on(rows, |s: &Sleeper| {
             if rows.contains(&s.rail) {
                 let e = share(
@@ -227,7 +270,7 @@ impl CubicSprings {
             let e = share(
                 s.ballast_k3,
                 t[s.sleeper] + modal(b),
-                d(s.sleeper) + modal(db),
+                d(s.sleeper) + modal(xb),
                 at_t[s.sleeper] + modal(at_b),
             );
             rt[s.sleeper] += e;
@@ -242,32 +285,73 @@ impl CubicSprings {
 mod tests {
     use super::CubicSprings;
     use railcosim_dynamics::BorderedSpd;
+    use std::ops::Range;
 
-    #[test]
-    fn a_steps_residual_share_is_the_tangent_times_the_step_less_the_force_change() {
-        // Five sleepers (rail DOF 3k, sleeper DOF 3k+2), the last two on a
-        // two-mode bridge; the window's rows 3..14 leave sleeper 0 held
-        // and the bridge's ballast active beyond the window.
+    /// Five sleepers (rail DOF 3k, sleeper DOF 3k+2), the last two on a
+    /// two-mode bridge; the window's rows 3..14 leave sleeper 0 held and
+    /// the bridge's ballast active beyond the window. With a state u and a
+    /// tangent point: (springs, n, m, rows, u, at).
+    fn fixture() -> (CubicSprings, usize, usize, Range<usize>, Vec<f64>, Vec<f64>) {
         let (n, m) = (15, 2);
         let mut c = CubicSprings::default();
         for k in 0..5 {
             let w: &[f64] = if k >= 3 { &[-0.8, 0.3] } else { &[] };
             c.push(3 * k, 3 * k + 2, 2e13 * (1.0 + k as f64), 5e12, w);
         }
-        let rows = 3..14;
         let f = |i: usize, a: f64| 1e-4 * (a * i as f64 + 0.3).sin();
         let u: Vec<f64> = (0..n + m).map(|i| f(i, 1.3)).collect();
         let at: Vec<f64> = (0..n + m).map(|i| f(i, 0.7)).collect();
-        // The step: zero off the window's rows (held) but on the modes.
-        let delta: Vec<f64> = (0..n + m)
+        (c, n, m, 3..14, u, at)
+    }
+
+    /// `x` zero off the window's rows (held), kept on the modes.
+    fn on_solved(x: &[f64], n: usize, rows: &Range<usize>) -> Vec<f64> {
+        (0..x.len())
             .map(|i| {
                 if i >= n || rows.contains(&i) {
-                    0.2 * f(i, 2.1)
+                    x[i]
                 } else {
                     0.0
                 }
             })
+            .collect()
+    }
+
+    #[test]
+    fn the_remainder_is_the_force_less_the_tangent_on_the_solved_rows() {
+        let (c, n, m, rows, u, at) = fixture();
+        let solved = on_solved(&u, n, &rows);
+        // f(u) − K(at)·u_w from the springs' forces and tangent matrix.
+        let mut tan = BorderedSpd::zeros(n, 4, m);
+        c.add(n, &at, None, Some(&mut tan), &rows);
+        let (mut ku_t, mut ku_b) = (vec![0.0; n], vec![0.0; m]);
+        tan.mul_add(&solved[..n], &solved[n..], &mut ku_t, &mut ku_b);
+        let (mut f_t, mut f_b) = (vec![0.0; n], vec![0.0; m]);
+        c.add(n, &u, Some((&mut f_t, &mut f_b)), None, &rows);
+        let (mut got_t, mut got_b) = (vec![0.0; n], vec![0.0; m]);
+        c.sub_remainder(n, &u, &at, &mut got_t, &mut got_b, &rows);
+        let scale = f_t.iter().chain(&f_b).fold(0.0f64, |a, b| a.max(b.abs()));
+        assert!(scale > 1.0);
+        let want = rows
+            .clone()
+            .map(|i| (got_t[i], ku_t[i] - f_t[i]))
+            .chain((0..m).map(|j| (got_b[j], ku_b[j] - f_b[j])));
+        for (k, (got, want)) in want.enumerate() {
+            assert!(
+                (got - want).abs() <= 1e-12 * scale,
+                "entry {k}: {got} vs {want}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_steps_residual_share_is_the_tangent_times_the_step_less_the_force_change() {
+        let (c, n, m, rows, u, at) = fixture();
+        // The step: zero off the window's rows (held) but on the modes.
+        let step: Vec<f64> = (0..n + m)
+            .map(|i| 0.2e-4 * (2.1 * i as f64 + 0.3).sin())
             .collect();
+        let delta = on_solved(&step, n, &rows);
         let before: Vec<f64> = u.iter().zip(&delta).map(|(a, d)| a - d).collect();
         // The reference from the springs' forces and their tangent matrix.
         let mut tan = BorderedSpd::zeros(n, 4, m);

@@ -4,7 +4,8 @@
 //! `assembly` (mesh, numbering, matrices, static equilibrium), `contact`
 //! (Hertz), `window` (the rows a step solves), `stepper` (Newmark with
 //! Newton on the contacts and cubic springs, commit), `contact_space`
-//! (the linear track's Newton on the contact unknowns alone).
+//! (the linear track's Newton on the contact unknowns alone),
+//! `contact_cubic` (the same with the nonlinear track's springs iterated).
 //!
 //! Unknowns: the rail and sleeper DOFs (banded, numbered along the track)
 //! and the bridge's modal coordinates (the border). A step solves the Newmark
@@ -23,6 +24,7 @@ use railcosim_coupling::WheelState;
 
 mod assembly;
 mod contact;
+mod contact_cubic;
 mod contact_space;
 mod cubic;
 mod stepper;
@@ -185,6 +187,8 @@ pub struct TrackBridge {
     columns: std::cell::RefCell<contact_space::Columns>,
     /// The step seen from the contacts (contact_space.rs).
     contact_step: Option<contact_space::ContactStep>,
+    /// The nonlinear track's step seen from the contacts (contact_cubic.rs).
+    cubic_step: Option<contact_cubic::CubicStep>,
     /// Storage for a refreshed tangent (its contents never outlive a solve).
     refresh_storage: Option<BorderedSpd>,
     in_contact: Vec<bool>,
@@ -319,6 +323,7 @@ impl TrackBridge {
         self.marked = None;
         self.cache = None;
         self.contact_step = None;
+        self.cubic_step = None;
         // Caches of the window's factor: a restored model starts as a new one.
         self.rail = None;
         self.columns.borrow_mut().clear();

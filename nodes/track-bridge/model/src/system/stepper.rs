@@ -39,8 +39,8 @@ pub(super) struct Solved {
 }
 
 pub(super) enum Answer {
-    /// The displacements (rows outside the window: committed).
-    Full(Vec<f64>),
+    /// The displacements (rows outside the window `rows`: committed).
+    Full { u: Vec<f64>, rows: Range<usize> },
     /// The contact loads c of u = u_r + A⁻¹ L c (contact_space.rs).
     Contacts(Vec<f64>),
 }
@@ -192,17 +192,17 @@ impl TrackBridge {
                 wheels.iter().map(|w| self.profile.at(w.x_m)).collect(),
             ),
         };
-        // The linear track's contact problem is solved on the contact
-        // forces alone (not so with cubic springs or wheels on the beam).
+        // A track's contact problem is solved on the contact forces (not
+        // so with wheels on the beam): the linear track's alone, the
+        // nonlinear track's with its springs' remainder iterated.
         let on_contacts = self.contact_newton
-            && self.cubic.is_empty()
             && locs
                 .iter()
                 .all(|l| l.bottom.is_empty() && !l.top.is_empty());
-        let solved = if on_contacts {
-            self.solve_on_contacts(step, wheels, &locs, &rough)
-        } else {
-            self.solve_global(step, wheels, &locs, &rough)
+        let solved = match (on_contacts, self.cubic.is_empty()) {
+            (true, true) => self.solve_on_contacts(step, wheels, &locs, &rough),
+            (true, false) => self.solve_on_contacts_cubic(step, wheels, &locs, &rough),
+            (false, _) => self.solve_global(step, wheels, &locs, &rough),
         };
         let solved = solved?;
         self.places = Some((xs, locs, rough));
@@ -383,7 +383,7 @@ impl TrackBridge {
         let mut u = match self.pending.take() {
             Some(Solved {
                 step: s,
-                answer: Answer::Full(u),
+                answer: Answer::Full { u, .. },
                 ..
             }) if s == step => u,
             _ => match cache.start.take() {
@@ -403,7 +403,7 @@ impl TrackBridge {
             .collect::<Result<_, _>>()?;
         Ok(Solved {
             step,
-            answer: Answer::Full(u),
+            answer: Answer::Full { u, rows },
             wheels: wheels.to_vec(),
             forces,
         })
@@ -486,22 +486,28 @@ impl TrackBridge {
 }
 
 /// max |x| over `x`, NaN if any entry is (a non-finite iterate must not
-/// pass for converged). Four running maxima side by side: the comparison
-/// chain of one (f64::max's) cost ~9 % of a nonlinear-track step; a
-/// maximum does not round, so the order does not change the result.
+/// pass for converged).
 fn largest_magnitude(x: &[f64]) -> f64 {
+    largest_by(x.len(), |i| x[i])
+}
+
+/// max |x(i)| over i < len, NaN if any is. Four running maxima side by
+/// side: the comparison chain of one (f64::max's) cost ~9 % of a
+/// nonlinear-track step; a maximum does not round, so the order does not
+/// change the result.
+#[inline(always)]
+pub(super) fn largest_by(len: usize, x: impl Fn(usize) -> f64) -> f64 {
     let mut m = [0.0f64; 4];
     let mut nan = false;
-    let chunks = x.chunks_exact(4);
-    let rest = chunks.remainder();
-    for c in chunks {
+    let whole = len / 4 * 4;
+    for c in (0..whole).step_by(4) {
         for k in 0..4 {
-            let a = c[k].abs();
+            let a = x(c + k).abs();
             nan |= a.is_nan();
             m[k] = if a > m[k] { a } else { m[k] };
         }
     }
-    for a in rest.iter().map(|v| v.abs()) {
+    for a in (whole..len).map(|i| x(i).abs()) {
         nan |= a.is_nan();
         m[0] = if a > m[0] { a } else { m[0] };
     }
@@ -522,7 +528,7 @@ fn largest_magnitude(x: &[f64]) -> f64 {
 /// ~0.15, ~0.1 and ~0.05 refreshes and 5.5-7.0 iterations a step, the
 /// time flat from 4 to 8 and ~8 % more at 2 (a refresh every third
 /// iteration, as before: 2 refreshes and 6.3 iterations).
-fn refresh_due(last: Option<f64>, inc: f64, goal: f64) -> bool {
+pub(super) fn refresh_due(last: Option<f64>, inc: f64, goal: f64) -> bool {
     let Some(last) = last else {
         return false;
     };
@@ -575,16 +581,16 @@ impl TrackBridge {
         if let Some(c) = &mut self.contact_step {
             c.step = 0;
         }
+        if let Some(c) = &mut self.cubic_step {
+            c.step = 0;
+        }
     }
 
     /// Commit the last solve; report the bridge and the contacts.
     pub fn commit(&mut self) -> Result<TrackReport, TrackError> {
         let solved = self.pending.take().ok_or(TrackError::NothingToCommit)?;
         let (u, rows) = match solved.answer {
-            Answer::Full(u) => {
-                let cache = self.cache.as_ref().filter(|c| c.step == solved.step);
-                (u, cache.ok_or(TrackError::NothingToCommit)?.a.active())
-            }
+            Answer::Full { u, rows } => (u, rows),
             Answer::Contacts(c) => self
                 .contact_displacement(solved.step, &c)
                 .ok_or(TrackError::NothingToCommit)?,
