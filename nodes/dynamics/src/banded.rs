@@ -708,12 +708,20 @@ impl BorderedSpd {
     /// The rest of a solve once `top` holds L⁻¹ of the right-hand side's
     /// top (zero outside the active rows) and `bottom` its bottom.
     fn solve_after_forward(&self, top: &mut [f64], bottom: &mut [f64]) {
-        let n = self.n();
         if self.schur.is_some() {
             self.border_answer(top, bottom);
+        }
+        self.solve_with_modes(top, bottom);
+    }
+
+    /// Finish a solve whose forward substitution is done and whose modal
+    /// part `modes` is known: top ← L⁻ᵀ(top − Y modes).
+    fn solve_with_modes(&self, top: &mut [f64], modes: &[f64]) {
+        let n = self.n();
+        if self.schur.is_some() {
             let fill = self.fill.clone();
             let ys = self.y.as_slice();
-            for (c, zc) in bottom.iter().enumerate() {
+            for (c, zc) in modes.iter().enumerate() {
                 let col = &ys[c * n + fill.start..c * n + fill.end];
                 for (t, a) in top[fill.clone()].iter_mut().zip(col) {
                     *t -= a * zc;
@@ -892,16 +900,79 @@ impl ForwardColumn {
     }
 }
 
-/// [`BorderedCholesky::forward_sparse`] at half-bandwidth 4: the last four
-/// values ride in registers (the same operations as the general loop,
-/// with exact zeros before the first row).
+/// A point load's right-hand side: its weights on the rows from `r0` (a
+/// wheel's span a few rows: no allocation for them).
+struct SparseLoad {
+    r0: usize,
+    near: [f64; 8],
+    far: Vec<f64>,
+    span: usize,
+}
+
+impl SparseLoad {
+    /// The load of `entries` (rows in `active`), None without entries.
+    fn of(entries: &[(usize, f64)], active: &std::ops::Range<usize>) -> Option<SparseLoad> {
+        let r0 = entries.iter().map(|e| e.0).min()?;
+        let r1 = entries.iter().map(|e| e.0).max().unwrap_or(r0);
+        assert!(
+            active.contains(&r0) && active.contains(&r1),
+            "a point load on rows {r0}..={r1} outside the active rows {active:?}"
+        );
+        let span = r1 + 1 - r0;
+        let mut load = SparseLoad {
+            r0,
+            near: [0.0; 8],
+            far: Vec::new(),
+            span,
+        };
+        if span > load.near.len() {
+            load.far.resize(span, 0.0);
+        }
+        let b = load.b_mut();
+        for &(i, w) in entries {
+            b[i - r0] += w;
+        }
+        Some(load)
+    }
+
+    fn b_mut(&mut self) -> &mut [f64] {
+        if self.span <= self.near.len() {
+            &mut self.near[..self.span]
+        } else {
+            &mut self.far
+        }
+    }
+
+    fn b(&self) -> &[f64] {
+        if self.span <= self.near.len() {
+            &self.near[..self.span]
+        } else {
+            &self.far
+        }
+    }
+}
+
+/// A half-bandwidth-4 column's substitution past its right-hand side's
+/// rows: the last four values, the peak, the run of negligible values,
+/// the next row.
+struct Fill {
+    q: [f64; 4],
+    peak: f64,
+    small: usize,
+    row: usize,
+    done: bool,
+}
+
+/// [`BorderedCholesky::forward_sparse`] at half-bandwidth 4, the rows of
+/// the right-hand side (the last four values ride in registers; the same
+/// operations as the general loop, with exact zeros before the first row).
 #[inline(always)]
-fn forward_sparse_bw4(band: &BandedSpd, b: &[f64], r0: usize, out: &mut ForwardColumn) {
-    let end = band.hi;
+fn bw4_loaded(band: &BandedSpd, load: &SparseLoad, out: &mut ForwardColumn) -> Fill {
+    let (b, r0, end) = (load.b(), load.r0, band.hi);
     let (mut q0, mut q1, mut q2, mut q3) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    out.start = r0;
+    out.values.clear();
     out.values.reserve(128);
-    // The right-hand side's rows, then the rows it fills (b = +0 there, as
-    // the general loop's b_i·(1/L(i,i)); no branch on it in the long part).
     let loaded = (r0 + b.len()).min(end);
     for (i, bi) in (r0..loaded).zip(b) {
         let f = &band.fwd[i * 4..i * 4 + 4];
@@ -914,26 +985,41 @@ fn forward_sparse_bw4(band: &BandedSpd, b: &[f64], r0: usize, out: &mut ForwardC
         out.values.push(y);
         (q0, q1, q2, q3) = (q1, q2, q3, y);
     }
-    let mut peak = out.values.iter().fold(0.0f64, |p, y| p.max(y.abs()));
-    let mut small = 0usize;
-    for i in loaded..end {
-        let f = &band.fwd[i * 4..i * 4 + 4];
-        let t = (-f[2]).mul_add(q2, (-f[1]).mul_add(q1, (-f[0]).mul_add(q0, 0.0)));
-        let y = (-f[3]).mul_add(q3, t);
-        out.values.push(y);
-        (q0, q1, q2, q3) = (q1, q2, q3, y);
-        let a = y.abs();
-        peak = peak.max(a);
-        if a <= POINT_LOAD_CUT * peak {
-            small += 1;
-            if small == TRACK_BW {
-                out.values.truncate(out.values.len() - small);
-                return;
-            }
-        } else {
-            small = 0;
-        }
+    Fill {
+        q: [q0, q1, q2, q3],
+        peak: out.values.iter().fold(0.0f64, |p, y| p.max(y.abs())),
+        small: 0,
+        row: loaded,
+        done: loaded >= end,
     }
+}
+
+/// One row past the right-hand side (b = +0 there, as the general loop's
+/// b_i·(1/L(i,i))); done when TRACK_BW values in a row are negligible
+/// (those dropped) or at the active rows' end.
+#[inline(always)]
+fn bw4_fill_row(band: &BandedSpd, s: &mut Fill, out: &mut ForwardColumn) {
+    let i = s.row;
+    let f = &band.fwd[i * 4..i * 4 + 4];
+    let [q0, q1, q2, q3] = s.q;
+    let t = (-f[2]).mul_add(q2, (-f[1]).mul_add(q1, (-f[0]).mul_add(q0, 0.0)));
+    let y = (-f[3]).mul_add(q3, t);
+    out.values.push(y);
+    s.q = [q1, q2, q3, y];
+    let a = y.abs();
+    s.peak = s.peak.max(a);
+    if a <= POINT_LOAD_CUT * s.peak {
+        s.small += 1;
+        if s.small == TRACK_BW {
+            out.values.truncate(out.values.len() - s.small);
+            s.done = true;
+            return;
+        }
+    } else {
+        s.small = 0;
+    }
+    s.row += 1;
+    s.done = s.row >= band.hi;
 }
 
 /// The factor of a [`BorderedSpd`]: L, Y = L⁻¹E and the Schur complement's
@@ -952,33 +1038,19 @@ impl BorderedCholesky {
         let band = &self.0.band;
         let active = band.active();
         out.values.clear();
-        let Some(r0) = entries.iter().map(|e| e.0).min() else {
+        let Some(load) = SparseLoad::of(entries, &active) else {
             out.start = active.start;
             return;
         };
-        let r1 = entries.iter().map(|e| e.0).max().unwrap_or(r0);
-        assert!(
-            active.contains(&r0) && active.contains(&r1),
-            "a point load on rows {r0}..={r1} outside the active rows {active:?}"
-        );
-        out.start = r0;
-        // A wheel's weights span a few rows: no allocation for them.
-        let (mut near, mut far) = ([0.0f64; 8], Vec::new());
-        let span = r1 + 1 - r0;
-        let b: &mut [f64] = if span <= near.len() {
-            &mut near[..span]
-        } else {
-            far.resize(span, 0.0);
-            &mut far
-        };
-        for &(i, w) in entries {
-            b[i - r0] += w;
-        }
-        let b: &[f64] = b;
-        let bw = band.bw;
         if band.fixed() {
-            return forward_sparse_bw4(band, b, r0, out);
+            let mut fill = bw4_loaded(band, &load, out);
+            while !fill.done {
+                bw4_fill_row(band, &mut fill, out);
+            }
+            return;
         }
+        let (b, r0, bw) = (load.b(), load.r0, band.bw);
+        out.start = r0;
         let (mut peak, mut small) = (0.0f64, 0usize);
         for i in r0..active.end {
             let bi = b.get(i - r0).copied().unwrap_or(0.0);
@@ -999,6 +1071,57 @@ impl BorderedCholesky {
             } else {
                 small = 0;
             }
+        }
+    }
+
+    with_fma!(
+        /// `forward_sparse` of each of `loads` into `outs` (as many; their
+        /// storage reused), four columns side by side at half-bandwidth 4:
+        /// a column's rows form one dependency chain, so four chains keep
+        /// the core busy where one leaves it waiting (the same operations
+        /// a column as one at a time, the same bits).
+        pub fn forward_sparse_all / forward_sparse_all_fma => forward_sparse_all_body(&self, loads: &[&[(usize, f64)]], outs: &mut [ForwardColumn]));
+
+    #[inline(always)]
+    pub(crate) fn forward_sparse_all_body(
+        &self,
+        loads: &[&[(usize, f64)]],
+        outs: &mut [ForwardColumn],
+    ) {
+        assert_eq!(loads.len(), outs.len(), "a column for each load");
+        let band = &self.0.band;
+        let active = band.active();
+        let mut at = 0;
+        if band.fixed() {
+            while at + 4 <= loads.len() {
+                let sl: Vec<Option<SparseLoad>> = (at..at + 4)
+                    .map(|k| SparseLoad::of(loads[k], &active))
+                    .collect();
+                if sl.iter().any(|l| l.is_none()) {
+                    break;
+                }
+                let group = &mut outs[at..at + 4];
+                let mut fills: [Fill; 4] = std::array::from_fn(|k| {
+                    let load = sl[k].as_ref().expect("checked");
+                    bw4_loaded(band, load, &mut group[k])
+                });
+                loop {
+                    let mut busy = false;
+                    for (fill, out) in fills.iter_mut().zip(group.iter_mut()) {
+                        if !fill.done {
+                            bw4_fill_row(band, fill, out);
+                            busy = true;
+                        }
+                    }
+                    if !busy {
+                        break;
+                    }
+                }
+                at += 4;
+            }
+        }
+        for (entries, out) in loads[at..].iter().zip(&mut outs[at..]) {
+            self.forward_sparse_body(entries, out);
         }
     }
 
@@ -1059,6 +1182,13 @@ impl BorderedCholesky {
     /// sum of [`ForwardColumn`]s), `bottom` its bottom; both become x.
     pub fn solve_after_forward(&self, top: &mut [f64], bottom: &mut [f64]) {
         self.0.solve_after_forward(top, bottom);
+    }
+
+    /// As `solve_after_forward` for a right-hand side whose answer's modal
+    /// part `modes` is known already (e.g. from a contact basis): only the
+    /// banded part is finished, in `top`.
+    pub fn solve_with_modes(&self, top: &mut [f64], modes: &[f64]) {
+        self.0.solve_with_modes(top, modes);
     }
 
     /// Solve in place on the active rows only: entries of `top` outside
@@ -1149,6 +1279,49 @@ mod fma_tests {
             f.forward_sparse_body(&entries, &mut c2);
             assert!(c1.values.len() > 20);
             assert_eq!((c1.start, bits(&c1.values)), (c2.start, bits(&c2.values)));
+        }
+    }
+
+    /// Four columns side by side give each column's bits of one at a time
+    /// (nine loads: two groups of four and one left, one reaching the
+    /// active rows' end, one of a single weight), on either kernel, with
+    /// FMA or portable.
+    #[test]
+    fn columns_side_by_side_are_the_columns_one_at_a_time() {
+        let n = 200;
+        for generic in [false, true] {
+            let mut a = crate::tests::track_like_band(n, 60..90, 3);
+            a.band.force_generic_kernels(generic);
+            a.band.set_active(10, 190);
+            let f = a.factor().unwrap();
+            let loads: Vec<Vec<(usize, f64)>> = (0..9)
+                .map(|k| match k {
+                    3 => vec![(186, 0.4), (188, -0.9)],
+                    5 => vec![(40, 1.0)],
+                    _ => vec![(12 + 17 * k, 0.7), (13 + 17 * k, -0.2), (15 + 17 * k, 1.1)],
+                })
+                .collect();
+            let refs: Vec<&[(usize, f64)]> = loads.iter().map(|l| l.as_slice()).collect();
+            // Stale storage in the outputs: each is overwritten.
+            let stale = ForwardColumn {
+                start: 3,
+                values: vec![9.0; 300],
+            };
+            let (mut all, mut portable) = (vec![stale.clone(); 9], vec![stale; 9]);
+            f.forward_sparse_all(&refs, &mut all);
+            f.forward_sparse_all_body(&refs, &mut portable);
+            for (k, entries) in refs.iter().enumerate() {
+                let mut one = ForwardColumn::default();
+                f.forward_sparse(entries, &mut one);
+                assert!(!one.values.is_empty(), "load {k}");
+                for (what, got) in [("fma", &all[k]), ("portable", &portable[k])] {
+                    assert_eq!(
+                        (got.start, bits(&got.values)),
+                        (one.start, bits(&one.values)),
+                        "load {k}, {what}, generic kernels {generic}"
+                    );
+                }
+            }
         }
     }
 }

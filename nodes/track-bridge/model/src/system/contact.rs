@@ -26,11 +26,7 @@ impl TrackBridge {
         surface: f64,
         rough: f64,
     ) -> Result<(f64, f64), TrackError> {
-        let c = if self.use_compliance {
-            w.compliance_m_per_n.min(0.0)
-        } else {
-            0.0
-        };
+        let c = self.compliance(w);
         let a = self.y0[j] + w.w_m - c * w.assumed_force_n - surface - rough;
         if c == 0.0 || a <= 0.0 {
             return Ok(self.contact_force(a));
@@ -61,5 +57,33 @@ impl TrackBridge {
         let f = f.max(0.0);
         let (_, dh) = self.contact_force(a + c * f);
         Ok((f, dh / (1.0 - c * dh)))
+    }
+
+    /// The wheel's step compliance as the contact takes it (m/N, ≤ 0; 0
+    /// when coupling.wheel_compliance is off).
+    pub(super) fn compliance(&self, w: &WheelState) -> f64 {
+        if self.use_compliance {
+            w.compliance_m_per_n.min(0.0)
+        } else {
+            0.0
+        }
+    }
+
+    /// Wheel j's contact force (N) and stiffness (N/m) with its compliance
+    /// c left to the caller: at s̃ = surface − c·F, F = h(y₀ + w − c·F_assumed
+    /// − s̃ − r) is `wheel_contact`'s force with no iteration of its own
+    /// (contact_cubic.rs puts −c on G's diagonal). A prescribed force: (f, 0).
+    pub(super) fn contact_beside_compliance(
+        &self,
+        j: usize,
+        w: &WheelState,
+        s_tilde: f64,
+        rough: f64,
+    ) -> (f64, f64) {
+        if let Some(f) = w.prescribed_force_n {
+            return (f, 0.0);
+        }
+        let c = self.compliance(w);
+        self.contact_force(self.y0[j] + w.w_m - c * w.assumed_force_n - s_tilde - rough)
     }
 }

@@ -52,6 +52,9 @@ pub(super) struct CubicStep {
     pass: ContactStep,
     /// The contact loads of the last pass (N): the next pass starts there.
     c: Vec<f64>,
+    /// The wheels' −compliance on G's diagonal now (m/N; what
+    /// `contact_beside_compliance` leaves to G).
+    in_g: Vec<f64>,
     /// A pass's answer before it is taken (n long, the window's rows).
     t: Vec<f64>,
 }
@@ -75,6 +78,7 @@ impl TrackBridge {
         if !same_places {
             self.set_cubic_basis(&mut st, locs);
         }
+        self.compliance_into_g(&mut st, wheels);
         // This step's last answer (a coupling iteration moves the wheels
         // little), whose pass's right-hand side serves again: it was
         // taken at an iterate within the tolerance of that answer.
@@ -115,10 +119,26 @@ impl TrackBridge {
         storage.factor().map_err(TrackError::Solver)
     }
 
-    /// The wheels at `locs` through the step's factor.
+    /// The wheels at `locs` through the step's factor (G without the
+    /// wheels' compliance).
     fn set_cubic_basis(&self, st: &mut CubicStep, locs: &[Location]) {
         let spare = std::mem::take(&mut st.pass.basis).into_columns();
         st.pass.basis = ContactBasis::direct(&st.a, locs, spare);
+        st.in_g.iter_mut().for_each(|x| *x = 0.0);
+    }
+
+    /// G(j, j) carries −c of each wheel's compliance c in these requests:
+    /// the contact Newton then evaluates Hertz's law once a wheel and
+    /// iteration instead of solving F = h(a + c·F) for each (the same
+    /// fixed point: s̃ = s − c·F).
+    fn compliance_into_g(&self, st: &mut CubicStep, wheels: &[WheelState]) {
+        for (j, w) in wheels.iter().enumerate() {
+            let want = -self.compliance(w);
+            if want != st.in_g[j] {
+                st.pass.basis.shift_diagonal(j, want - st.in_g[j]);
+                st.in_g[j] = want;
+            }
+        }
     }
 
     /// The step's first request: its window, A (the last step's while the
@@ -209,6 +229,7 @@ impl TrackBridge {
                 umax: 0.0,
             },
             c,
+            in_g: vec![0.0; wheels.len()],
             t,
         })
     }
@@ -241,13 +262,25 @@ impl TrackBridge {
             }
             fresh = true;
             let (forces, _) =
-                self.contact_newton_iterations(&st.pass, step, wheels, rough, &mut st.c)?;
+                self.contact_newton_iterations(&st.pass, step, wheels, rough, &mut st.c, true)?;
             // u′ = A⁻¹(b − g(u) + L c): L_A⁻¹ of it is q + Σ yⱼcⱼ.
             let t = &mut st.t;
             t[rows.clone()].copy_from_slice(&st.pass.q[rows.clone()]);
             st.pass.basis.add_loads(&st.c, t);
-            let mut modes = st.pass.b_modes.clone();
-            st.a.solve_after_forward(t, &mut modes);
+            // Its modes: z − Q c (Q = S⁻¹P, the basis's), not a second
+            // product with the border.
+            let qc = &st.pass.basis.q;
+            let modes: Vec<f64> = (0..m)
+                .map(|i| {
+                    st.pass.z[i]
+                        - st.c
+                            .iter()
+                            .enumerate()
+                            .map(|(j, c)| qc[(i, j)] * c)
+                            .sum::<f64>()
+                })
+                .collect();
+            st.a.solve_with_modes(t, &modes);
             let (t, u_t) = (&t[rows.clone()], &u[rows.clone()]);
             let mut inc = largest_by(t.len(), |k| t[k] - u_t[k]);
             let mut umax = largest_by(t.len(), |k| t[k]);
@@ -279,6 +312,7 @@ impl TrackBridge {
                 st.at.copy_from_slice(u);
                 st.taken = step;
                 self.set_cubic_basis(st, locs);
+                self.compliance_into_g(st, wheels);
             }
         }
     }

@@ -81,23 +81,18 @@ impl ContactBasis {
         Self::of_columns(a, locs, y)
     }
 
-    /// The wheels through a factor met once (a nonlinear track's step's):
+    /// The wheels through a factor met a few times (a nonlinear track's):
     /// each yⱼ = L_A⁻¹ lⱼ substituted from the wheel's own weights (one
-    /// sparse substitution a wheel, not one a DOF).
+    /// sparse substitution a wheel, not one a DOF; four side by side).
     pub fn direct(
         a: &BorderedCholesky,
         locs: &[Location],
         spare: Vec<ForwardColumn>,
     ) -> ContactBasis {
-        let mut spare = spare.into_iter();
-        let y: Vec<ForwardColumn> = locs
-            .iter()
-            .map(|l| {
-                let mut y = spare.next().unwrap_or_default();
-                a.forward_sparse(&l.top, &mut y);
-                y
-            })
-            .collect();
+        let mut y = spare;
+        y.resize_with(locs.len(), ForwardColumn::default);
+        let loads: Vec<&[(usize, f64)]> = locs.iter().map(|l| l.top.as_slice()).collect();
+        a.forward_sparse_all(&loads, &mut y);
         Self::of_columns(a, locs, y)
     }
 
@@ -173,6 +168,16 @@ impl ContactBasis {
         for (yj, cj) in self.y.iter().zip(c) {
             yj.add_scaled_to(*cj, t);
         }
+    }
+
+    /// G(j, j) += d (a wheel's compliance taken into G).
+    pub fn shift_diagonal(&mut self, j: usize, d: f64) {
+        self.g[(j, j)] += d;
+        let at = self.g_cols[j]
+            .iter()
+            .position(|&(i, _)| i == j)
+            .expect("G's diagonal is non-zero");
+        self.g_cols[j][at].1 = self.g[(j, j)];
     }
 
     /// The columns yⱼ back, for their storage.
@@ -339,7 +344,7 @@ impl TrackBridge {
                     .collect::<Result<_, _>>()?
             }
         };
-        let result = self.contact_newton_iterations(&cs, step, wheels, rough, &mut c);
+        let result = self.contact_newton_iterations(&cs, step, wheels, rough, &mut c, false);
         self.contact_step = Some(cs);
         let (forces, iterations) = result?;
         self.count_iterations(iterations);
@@ -352,7 +357,9 @@ impl TrackBridge {
     }
 
     /// The iterations on c = f(s_r + G c); the forces at the answer and
-    /// the iterations taken.
+    /// the iterations taken. With `compliance_in_g` G holds each wheel's
+    /// −c on its diagonal and f is `contact_beside_compliance` (no
+    /// iteration a wheel), else f is `wheel_contact` at the surface.
     pub(super) fn contact_newton_iterations(
         &self,
         cs: &ContactStep,
@@ -360,7 +367,14 @@ impl TrackBridge {
         wheels: &[WheelState],
         rough: &[f64],
         c: &mut [f64],
+        compliance_in_g: bool,
     ) -> Result<(Vec<f64>, usize), TrackError> {
+        let f = |j: usize, s: f64| -> Result<(f64, f64), TrackError> {
+            match compliance_in_g {
+                true => Ok(self.contact_beside_compliance(j, &wheels[j], s, rough[j])),
+                false => self.force_and_tangent(j, &wheels[j], s, rough[j]),
+            }
+        };
         let (m, nw) = (self.m, wheels.len());
         let g = &cs.basis.g;
         let tol = (CONTACT_TIGHTER * self.newton_tol).max(1e-14) * cs.umax;
@@ -373,8 +387,8 @@ impl TrackBridge {
         let mut iterations = 0;
         loop {
             iterations += 1;
-            for (j, w) in wheels.iter().enumerate() {
-                (forces[j], k[j]) = self.force_and_tangent(j, w, s[j], rough[j])?;
+            for j in 0..nw {
+                (forces[j], k[j]) = f(j, s[j])?;
                 rho[j] = forces[j] - c[j];
             }
             // (I + K G) Δc = ρ: with G's diagonal, or all of it.
@@ -421,7 +435,7 @@ impl TrackBridge {
                 let mut kt = vec![0.0; nw];
                 for (j, w) in wheels.iter().enumerate() {
                     if w.prescribed_force_n.is_none() {
-                        kt[j] = self.force_and_tangent(j, w, s[j], rough[j])?.1;
+                        kt[j] = f(j, s[j])?.1;
                     }
                 }
                 let lus = cs
@@ -441,11 +455,9 @@ impl TrackBridge {
                 full = Some(lus);
             }
         }
-        let forces = wheels
-            .iter()
-            .enumerate()
-            .map(|(j, w)| self.force(j, w, s[j], rough[j]))
-            .collect::<Result<_, _>>()?;
+        let forces = (0..nw)
+            .map(|j| Ok(f(j, s[j])?.0))
+            .collect::<Result<_, TrackError>>()?;
         Ok((forces, iterations))
     }
 
@@ -616,6 +628,12 @@ mod tests {
                 .iter()
                 .map(|o| WheelState {
                     x_m: x0 - o,
+                    // A wheelset's step compliance, as a vehicle's response
+                    // gives it (the unsprung mass m's, ~−β Δt²/m ≈ −2e-11
+                    // m/N here; ten times that to weigh): the wheel gives
+                    // way under the change of its force.
+                    compliance_m_per_n: -2e-10,
+                    assumed_force_n: p,
                     ..Default::default()
                 })
                 .collect();
