@@ -16,7 +16,7 @@
 //! the step's change (docs/performance.md, 2026-12-21).
 
 use super::contact_space::{ContactBasis, ContactStep};
-use super::stepper::{largest_by, refresh_due, Answer, Solved};
+use super::stepper::{refresh_due, Answer, Solved};
 use super::{Location, TrackBridge};
 use crate::TrackError;
 use railcosim_coupling::WheelState;
@@ -26,10 +26,10 @@ use std::ops::Range;
 /// Steps a window's A = J + K(at) serves, counted from the step it was
 /// taken at (sooner at a window move or a refresh): the wheels move on
 /// and K under them with them, so the passes' contraction falls with its
-/// age, ~0.005 the step it is taken to ~0.05 eight steps on. Measured on
-/// the nonlinear default crossing (bench, 1500 steps): 1, 2, 4, 8 and
-/// unlimited gave 2.25, 2.39, 2.58, 2.80 and 2.90 passes a solve and
-/// 215, 202, 197, 208 and 209 µs a step (docs/performance.md).
+/// age. Measured on the nonlinear default crossing (bench, 1500 steps,
+/// alternated three times, minimum): 1, 2, 4, 6, 8 and unlimited gave
+/// 2.25, 2.39, 2.58, 2.69, 2.80 and 2.90 passes a solve and 182.7, 170.7,
+/// 167.7, 169.2, 171.4 and 175.6 µs a step (docs/performance.md).
 const CUBIC_TANGENT_STEPS: u64 = 4;
 
 /// A nonlinear-track step seen from the contacts.
@@ -37,9 +37,9 @@ pub(super) struct CubicStep {
     pub step: u64,
     /// A = J + K(at) on the window, factored.
     a: BorderedCholesky,
-    /// Where K was taken: a step's predictor, or the iterate of a refresh,
-    /// at step `taken`.
-    at: Vec<f64>,
+    /// K's springs' tangents (`CubicSprings::tangents`), taken at a step's
+    /// predictor or at the iterate of a refresh, at step `taken`.
+    k: Vec<f64>,
     taken: u64,
     /// The step's first iterate, u + Δt·v (taken by its first pass).
     start: Option<Vec<f64>>,
@@ -107,15 +107,18 @@ impl TrackBridge {
         })
     }
 
-    /// J + K(at) on `rows`, factored, in `storage`.
+    /// J + K(at) on `rows`, factored, in `storage`; K's springs' tangents
+    /// into `k` (`CubicSprings::tangents`).
     fn cubic_tangent(
         &self,
         mut storage: BorderedSpd,
         at: &[f64],
         rows: &Range<usize>,
+        k: &mut Vec<f64>,
     ) -> Result<BorderedCholesky, TrackError> {
         storage.copy_active_from(&self.j_lin, rows.clone());
         self.cubic.add(self.n, at, None, Some(&mut storage), rows);
+        self.cubic.tangents(self.n, at, rows, k);
         storage.factor().map_err(TrackError::Solver)
     }
 
@@ -157,12 +160,12 @@ impl TrackBridge {
         let rows = self.window(wheels);
         let start = self.predictor(&rows);
         let kept = |o: &CubicStep| o.a.active() == rows && step < o.taken + CUBIC_TANGENT_STEPS;
-        let (a, at, taken, spare, pass, t) = match old {
+        let (a, k, taken, spare, pass, t) = match old {
             Some(o) if kept(&o) => {
                 self.buffers.recycle(o.b_t);
                 (
                     o.a,
-                    o.at,
+                    o.k,
                     o.taken,
                     o.pass.basis.into_columns(),
                     (o.pass.q, o.pass.b_modes, o.pass.z),
@@ -170,13 +173,12 @@ impl TrackBridge {
                 )
             }
             old => {
-                let (storage, spare, pass, t) = match old {
+                let (storage, mut k, spare, pass, t) = match old {
                     Some(o) => {
-                        for v in [o.at, o.b_t] {
-                            self.buffers.recycle(v);
-                        }
+                        self.buffers.recycle(o.b_t);
                         (
                             o.a.into_storage(),
+                            o.k,
                             o.pass.basis.into_columns(),
                             (o.pass.q, o.pass.b_modes, o.pass.z),
                             o.t,
@@ -185,14 +187,14 @@ impl TrackBridge {
                     None => (
                         self.j_lin.clone(),
                         Vec::new(),
+                        Vec::new(),
                         (vec![0.0; n], vec![0.0; m], vec![0.0; m]),
                         vec![0.0; n],
                     ),
                 };
-                let at = self.buffers.copy_of(&start);
                 (
-                    self.cubic_tangent(storage, &at, &rows)?,
-                    at,
+                    self.cubic_tangent(storage, &start, &rows, &mut k)?,
+                    k,
                     step,
                     spare,
                     pass,
@@ -214,7 +216,7 @@ impl TrackBridge {
         Ok(CubicStep {
             step,
             a,
-            at,
+            k,
             taken,
             start: Some(start),
             b_t,
@@ -281,15 +283,12 @@ impl TrackBridge {
                 })
                 .collect();
             st.a.solve_with_modes(t, &modes);
-            let (t, u_t) = (&t[rows.clone()], &u[rows.clone()]);
-            let mut inc = largest_by(t.len(), |k| t[k] - u_t[k]);
-            let mut umax = largest_by(t.len(), |k| t[k]);
+            let (mut inc, mut umax) = take_iterate(&mut u[rows.clone()], &t[rows.clone()]);
             for (j, q) in modes.iter().enumerate() {
                 let scale = self.mode_scale(j);
                 inc = inc.max(((q - u[n + j]) * scale).abs());
                 umax = umax.max((q * scale).abs());
             }
-            u[rows.clone()].copy_from_slice(t);
             u[n..n + m].copy_from_slice(&modes);
             let goal = self.newton_tol * umax.max(1e-3);
             if inc <= goal {
@@ -306,10 +305,9 @@ impl TrackBridge {
                     Some(s) => s,
                     None => self.j_lin.clone(),
                 };
-                let fresh_a = self.cubic_tangent(storage, u, &rows)?;
+                let fresh_a = self.cubic_tangent(storage, u, &rows, &mut st.k)?;
                 let old = std::mem::replace(&mut st.a, fresh_a);
                 self.refresh_storage = Some(old.into_storage());
-                st.at.copy_from_slice(u);
                 st.taken = step;
                 self.set_cubic_basis(st, locs);
                 self.compliance_into_g(st, wheels);
@@ -326,7 +324,7 @@ impl TrackBridge {
         cs.q[rows.clone()].copy_from_slice(&st.b_t[rows.clone()]);
         cs.b_modes.copy_from_slice(&st.b_m);
         self.cubic
-            .sub_remainder(self.n, u, &st.at, &mut cs.q, &mut cs.b_modes, rows);
+            .sub_remainder(self.n, u, &st.k, &mut cs.q, &mut cs.b_modes, rows);
         st.a.forward_active_in_place(&mut cs.q);
         cs.z.copy_from_slice(&cs.b_modes);
         st.a.border_answer(&cs.q, &mut cs.z);
@@ -339,5 +337,63 @@ impl TrackBridge {
             umax = umax.max(s.abs());
         }
         cs.umax = umax;
+    }
+}
+
+/// u ← t; returns max |t − u| and max |t| (NaN if any is: a non-finite
+/// iterate must not pass for converged). One sweep, four running maxima
+/// side by side (as stepper.rs `largest_by`; a maximum does not round).
+fn take_iterate(u: &mut [f64], t: &[f64]) -> (f64, f64) {
+    assert_eq!(u.len(), t.len(), "an iterate's rows");
+    let (mut inc, mut big) = ([0.0f64; 4], [0.0f64; 4]);
+    let mut nan = false;
+    let mut lane = |k: usize, u: &mut f64, t: f64| {
+        let (d, a) = ((t - *u).abs(), t.abs());
+        nan |= d.is_nan() | a.is_nan();
+        inc[k] = if d > inc[k] { d } else { inc[k] };
+        big[k] = if a > big[k] { a } else { big[k] };
+        *u = t;
+    };
+    let whole = t.len() / 4 * 4;
+    let (u4s, u_rest) = u.split_at_mut(whole);
+    let (t4s, t_rest) = t.split_at(whole);
+    for (u4, t4) in u4s.chunks_exact_mut(4).zip(t4s.chunks_exact(4)) {
+        for k in 0..4 {
+            lane(k, &mut u4[k], t4[k]);
+        }
+    }
+    for (u1, t1) in u_rest.iter_mut().zip(t_rest) {
+        lane(0, u1, *t1);
+    }
+    if nan {
+        return (f64::NAN, f64::NAN);
+    }
+    let top = |m: [f64; 4]| m.into_iter().fold(0.0, |a, b| if b > a { b } else { a });
+    (top(inc), top(big))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::take_iterate;
+
+    #[test]
+    fn taking_an_iterate_gives_its_change_and_size_and_keeps_a_nan() {
+        let t: Vec<f64> = (0..11)
+            .map(|i| ((i * 7 % 11) as f64 - 5.0) * 0.25)
+            .collect();
+        let mut u: Vec<f64> = (0..11).map(|i| 0.1 * i as f64).collect();
+        let change = t
+            .iter()
+            .zip(&u)
+            .fold(0.0f64, |a, (t, u)| a.max((t - u).abs()));
+        let size = t.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        assert_eq!(take_iterate(&mut u, &t), (change, size));
+        assert_eq!(u, t);
+        let mut v = vec![0.0; 3];
+        assert_eq!(take_iterate(&mut v, &t[..3]), (1.25, 1.25));
+        let mut w = t.clone();
+        w[9] = f64::NAN;
+        let (a, b) = take_iterate(&mut u, &w);
+        assert!(a.is_nan() && b.is_nan());
     }
 }

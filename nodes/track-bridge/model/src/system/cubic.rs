@@ -107,7 +107,7 @@ impl CubicSprings {
         rows: &Range<usize>,
     ) {
         let (t, b) = u.split_at(n);
-        let visit = |s: &Sleeper| {
+        let visit = |_: usize, s: &Sleeper| {
             if rows.contains(&s.rail) {
                 let (f, kt) = cubic(s.pad_k3, t[s.rail] - t[s.sleeper]);
                 if let Some((ft, _)) = forces.as_mut() {
@@ -122,26 +122,18 @@ impl CubicSprings {
                     a.band.add(s.sleeper, s.sleeper, kt);
                 }
             }
-            let weights = s.modes.map(|at| &self.bridge_weights[at..at + b.len()]);
-            if !(rows.contains(&s.sleeper) || weights.is_some()) {
+            let Some((weights, modal)) = self.ballast_on(s, b, rows) else {
                 return;
-            }
-            let modal: f64 = weights
-                .unwrap_or_default()
-                .iter()
-                .zip(b)
-                .map(|(w, q)| w * q)
-                .sum();
+            };
             let (f, kt) = cubic(s.ballast_k3, t[s.sleeper] + modal);
             if let Some((ft, fb)) = forces.as_mut() {
                 ft[s.sleeper] += f;
-                for (x, w) in fb.iter_mut().zip(weights.unwrap_or_default()) {
+                for (x, w) in fb.iter_mut().zip(weights) {
                     *x += w * f;
                 }
             }
             if let Some(a) = tan.as_deref_mut() {
                 a.band.add(s.sleeper, s.sleeper, kt);
-                let weights = weights.unwrap_or_default();
                 for (c, wc) in weights.iter().enumerate() {
                     a.border[(s.sleeper, c)] += kt * wc;
                 }
@@ -155,12 +147,31 @@ impl CubicSprings {
         self.each_on(rows, visit);
     }
 
+    /// A sleeper's ballast when it acts on `rows` (its sleeper solved, or
+    /// on the bridge, whose modes always are): its modal weights −φ_c(x)
+    /// (empty off the bridge) and the bridge's part of its deformation,
+    /// Σ w·q over the modes `b`.
+    #[inline(always)]
+    fn ballast_on<'a>(
+        &'a self,
+        s: &Sleeper,
+        b: &[f64],
+        rows: &Range<usize>,
+    ) -> Option<(&'a [f64], f64)> {
+        let weights = s.modes.map(|at| &self.bridge_weights[at..at + b.len()]);
+        if !(rows.contains(&s.sleeper) || weights.is_some()) {
+            return None;
+        }
+        let w = weights.unwrap_or_default();
+        Some((w, w.iter().zip(b).map(|(w, q)| w * q).sum()))
+    }
+
     /// `visit` every sleeper with a spring on the rows `rows`, in track
     /// order: the bridge's sleepers before the window, the window's, the
     /// bridge's after it (three plain loops: a chained iterator's
     /// bookkeeping cost as much as the springs).
     #[inline(always)]
-    fn each_on(&self, rows: &Range<usize>, mut visit: impl FnMut(&Sleeper)) {
+    fn each_on(&self, rows: &Range<usize>, mut visit: impl FnMut(usize, &Sleeper)) {
         let win = self.window(rows);
         let (before, after) = {
             let at = |k: usize| self.on_bridge.partition_point(|&j| j < k);
@@ -170,13 +181,13 @@ impl CubicSprings {
             )
         };
         for &k in before {
-            visit(&self.sleepers[k]);
+            visit(k, &self.sleepers[k]);
         }
-        for s in &self.sleepers[win] {
-            visit(s);
+        for (k, s) in self.sleepers[win.clone()].iter().enumerate() {
+            visit(win.start + k, s);
         }
         for &k in after {
-            visit(&self.sleepers[k]);
+            visit(k, &self.sleepers[k]);
         }
     }
 
@@ -208,26 +219,58 @@ impl CubicSprings {
         self.add_shares(n, u, (dt, db), at, rt, rb, rows, share);
     }
 
-    /// What a matrix with the springs' tangents at `at` (added on `rows`,
-    /// as `add` does) leaves of their force at `u`, subtracted from
-    /// (`rt`, `rb`): r −= l·(f(lᵀu) − k·lᵀu_w), k = 3K₃(lᵀat)², u_w being u
-    /// with the rows off `rows` (held, outside the matrix) read as zero.
+    /// The tangents k = 3K₃(lᵀat)² of the springs acting on `rows` (as
+    /// `add` takes them, the same bits), pad and ballast by sleeper, into
+    /// `out` (2 a sleeper; the others' entries left as they were).
+    pub fn tangents(&self, n: usize, at: &[f64], rows: &Range<usize>, out: &mut Vec<f64>) {
+        let (t, b) = at.split_at(n);
+        out.resize(2 * self.sleepers.len(), 0.0);
+        self.each_on(rows, |k, s: &Sleeper| {
+            if rows.contains(&s.rail) {
+                out[2 * k] = cubic(s.pad_k3, t[s.rail] - t[s.sleeper]).1;
+            }
+            if let Some((_, modal)) = self.ballast_on(s, b, rows) {
+                out[2 * k + 1] = cubic(s.ballast_k3, t[s.sleeper] + modal).1;
+            }
+        });
+    }
+
+    /// What a matrix with the springs' tangents `k` (from `tangents`,
+    /// added on `rows` as `add` does) leaves of their force at `u`,
+    /// subtracted from (`rt`, `rb`): r −= l·(f(lᵀu) − k·lᵀu_w), u_w being
+    /// u with the rows off `rows` (held, outside the matrix) read as zero.
     /// With A = J + K the window's rows of J u + f(u) = b read
     /// A u_w = b − J_held u_held − this remainder (contact_cubic.rs).
     pub fn sub_remainder(
         &self,
         n: usize,
         u: &[f64],
-        at: &[f64],
+        k: &[f64],
         rt: &mut [f64],
         rb: &mut [f64],
         rows: &Range<usize>,
     ) {
-        // −(f(Δ) − k·Δ_w) of one spring.
-        let share = |k3: f64, delta: f64, delta_w: f64, tangent_at: f64| {
-            -(k3 * delta * delta * delta - 3.0 * k3 * tangent_at * tangent_at * delta_w)
-        };
-        self.add_shares(n, u, u.split_at(n), at, rt, rb, rows, share);
+        let (t, b) = u.split_at(n);
+        let solved = |i: usize| if rows.contains(&i) { t[i] } else { 0.0 };
+        self.each_on(rows, |i, s: &Sleeper| {
+            if rows.contains(&s.rail) {
+                let delta = t[s.rail] - t[s.sleeper];
+                let delta_w = solved(s.rail) - solved(s.sleeper);
+                let e = s.pad_k3 * delta * delta * delta - k[2 * i] * delta_w;
+                rt[s.rail] -= e;
+                rt[s.sleeper] += e;
+            }
+            let Some((w, modal)) = self.ballast_on(s, b, rows) else {
+                return;
+            };
+            let delta = t[s.sleeper] + modal;
+            let delta_w = solved(s.sleeper) + modal;
+            let e = s.ballast_k3 * delta * delta * delta - k[2 * i + 1] * delta_w;
+            rt[s.sleeper] -= e;
+            for (x, wc) in rb.iter_mut().zip(w) {
+                *x -= wc * e;
+            }
+        });
     }
 
     /// r += l·e over the springs acting on `rows` (as `add` visits them),
@@ -250,7 +293,7 @@ impl CubicSprings {
         let (at_t, at_b) = at.split_at(n);
         let (xt, xb) = x;
         let d = |i: usize| if rows.contains(&i) { xt[i] } else { 0.0 };
-        self.each_on(rows, |s: &Sleeper| {
+        self.each_on(rows, |_, s: &Sleeper| {
             if rows.contains(&s.rail) {
                 let e = share(
                     s.pad_k3,
@@ -329,7 +372,9 @@ mod tests {
         let (mut f_t, mut f_b) = (vec![0.0; n], vec![0.0; m]);
         c.add(n, &u, Some((&mut f_t, &mut f_b)), None, &rows);
         let (mut got_t, mut got_b) = (vec![0.0; n], vec![0.0; m]);
-        c.sub_remainder(n, &u, &at, &mut got_t, &mut got_b, &rows);
+        let mut k = Vec::new();
+        c.tangents(n, &at, &rows, &mut k);
+        c.sub_remainder(n, &u, &k, &mut got_t, &mut got_b, &rows);
         let scale = f_t.iter().chain(&f_b).fold(0.0f64, |a, b| a.max(b.abs()));
         assert!(scale > 1.0);
         let want = rows
