@@ -10,10 +10,11 @@
 //! w contact forces through A's factor (contact_space.rs: one forward and
 //! one backward substitution a pass), the springs by the fixed point
 //! u → u′. The Hertz contact is the strong nonlinearity (its tangent at
-//! the predictor left the global iterations a contraction of 0.02-0.08 a
-//! pass, the same on the linear track); what is left here is the springs'
-//! tangent error between the predictor and the answer, second order in
-//! the step's change (docs/performance.md, 2026-12-21).
+//! the predictor left the global iterations a contraction of 0.02-0.08 an
+//! iteration, the same on the linear track); what is left here is the
+//! springs' tangent error between where K was taken and the answer: a
+//! contraction of ~0.005 a pass the step K is taken, ~0.05 four steps on
+//! (docs/performance.md, 2026-12-21).
 
 use super::contact_space::{ContactBasis, ContactStep};
 use super::stepper::{refresh_due, Answer, Solved};
