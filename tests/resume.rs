@@ -144,11 +144,14 @@ fn assert_identical(a: &Path, b: &Path) {
 }
 
 /// Kill `node` at a random step, resume from the log the run left, compare.
+/// `extra` goes to the run and the resume, `scenario` (scenario flags) to
+/// the run alone: a resume runs the log's scenario.
 fn kill_and_resume(
     dir: &Path,
     node: &str,
     also: &str,
     extra: &[&str],
+    scenario: &[&str],
     reference: &(PathBuf, PathBuf),
 ) {
     let tag = format!("{node}{}", also.replace(' ', ""));
@@ -157,7 +160,8 @@ fn kill_and_resume(
         dir.join(format!("{tag}.mcap")),
         dir.join(format!("{tag}.json")),
     );
-    let cli = start(&run_id, &log, &json, extra);
+    let run: Vec<&str> = extra.iter().chain(scenario).copied().collect();
+    let cli = start(&run_id, &log, &json, &run);
     let at = random_step(1000, 8000);
     cli.wait_line(
         &format!("step {at}"),
@@ -228,7 +232,7 @@ fn a_run_that_lost_any_node_resumes_to_the_uninterrupted_bits() {
         "comfort-monitor",
         "mcap-logger",
     ] {
-        kill_and_resume(&dir, node, "", &[], &whole);
+        kill_and_resume(&dir, node, "", &[], &[], &whole);
     }
     // A train split over two vehicle processes; one of them is lost.
     let split = reference(&dir, "split", &["--vehicle-nodes", "2"]);
@@ -237,8 +241,26 @@ fn a_run_that_lost_any_node_resumes_to_the_uninterrupted_bits() {
         "vehicle-node",
         "--cars 3-3",
         &["--vehicle-nodes", "2"],
+        &[],
         &split,
     );
+}
+
+/// The nonlinear track keeps a step's matrix for later steps
+/// (contact_cubic.rs): a run that lost its track node resumes to the same
+/// bits with checkpoints every 250 steps, not a multiple of the four a
+/// matrix serves.
+#[test]
+fn a_nonlinear_track_that_lost_its_node_resumes_to_the_uninterrupted_bits() {
+    let dir = tmp("resume-nonlinear");
+    let nl = [
+        "--track-model",
+        "nonlinear",
+        "--set",
+        "run.checkpoint_every=250",
+    ];
+    let whole = reference(&dir, "whole", &nl);
+    kill_and_resume(&dir, "track-bridge-node", "", &[], &nl, &whole);
 }
 
 #[test]

@@ -136,6 +136,14 @@ impl AffineResponse {
     }
 }
 
+/// Steps between two checkpoints of a run checkpointed every `every` steps
+/// in coupling windows of `window_steps` (`every` rounded up to whole
+/// windows; 0: none). A segment's first step is where a resumed run starts.
+pub fn checkpoint_span(every: u64, window_steps: usize) -> u64 {
+    let k = window_steps.max(1) as u64;
+    every.div_ceil(k) * k
+}
+
 /// A vehicle model as the coupling master sees it. A window of K steps is
 /// one exchange: `begin_advance` predicts steps n+1 … n+K from the committed
 /// step n under K force vectors; `begin_commit` makes a window committed.

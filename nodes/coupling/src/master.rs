@@ -724,8 +724,7 @@ impl<T: TrackParticipant> Master<T> {
     /// Steps between checkpoints for `every` (0: none): rounded up to whole
     /// windows, so that a checkpoint falls where a window ends.
     pub fn checkpoint_span(&self, every: u64) -> u64 {
-        let k = self.settings.window_steps.max(1) as u64;
-        every.div_ceil(k) * k
+        crate::checkpoint_span(every, self.settings.window_steps)
     }
 
     /// As [`Master::run_until`] up to `total_steps` committed steps in all

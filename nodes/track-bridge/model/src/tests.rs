@@ -471,3 +471,67 @@ fn track_solve_is_repeatable_and_refuses_bad_wheels() {
         .to_string()
         .contains("off the modelled rail"));
 }
+
+/// A checkpoint taken at the end of a segment and restored into a model
+/// built anew goes on with the same bits as the run that was not stopped,
+/// on the nonlinear track too, whose passes keep a step's matrix for later
+/// steps (contact_cubic.rs): the segment's first step takes it afresh in
+/// both. Segments of 9 steps, restored at step 27 (where, counting four
+/// steps a matrix from the first, a matrix taken at step 25 would serve).
+#[test]
+fn a_restored_nonlinear_track_goes_on_with_the_same_bits() {
+    let s = scenario(&[
+        "train.cars=1",
+        "track.model=nonlinear",
+        "run.checkpoint_every=9",
+    ]);
+    let p = s.static_axle_load_n();
+    let x0 = s.front_axle_start_m();
+    let start: Vec<WheelState> = s
+        .axle_offsets_m()
+        .iter()
+        .map(|o| WheelState {
+            x_m: x0 - o,
+            compliance_m_per_n: -2e-11,
+            assumed_force_n: p,
+            ..Default::default()
+        })
+        .collect();
+    let dx = s.run.speed_ms() * s.run.dt_s;
+    // Step n's two requests (a coupling iteration moves a wheel a little).
+    let requests = |n: u64| {
+        let mut w = start.clone();
+        for (j, x) in w.iter_mut().enumerate() {
+            x.x_m += dx * n as f64;
+            x.w_m = 1e-5 * (0.3 * n as f64 + j as f64).sin();
+        }
+        let mut second = w.clone();
+        second[1].w_m += 1e-7;
+        (w, second)
+    };
+    let step = |tb: &mut TrackBridge, n: u64| {
+        let (a, b) = requests(n);
+        tb.solve(&a).unwrap();
+        tb.solve(&b).unwrap();
+        tb.commit().unwrap();
+    };
+    let mut run = TrackBridge::new(&s, &start, &[p; 4]).unwrap();
+    let mut snap = None;
+    for n in 1..=45 {
+        step(&mut run, n);
+        if n == 27 {
+            snap = Some(run.snapshot());
+        }
+    }
+    let mut resumed = TrackBridge::new(&s, &start, &[p; 4]).unwrap();
+    resumed.restore(snap.unwrap()).unwrap();
+    for n in 28..=45 {
+        step(&mut resumed, n);
+    }
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let (a, b) = (&run.committed, &resumed.committed);
+    assert_eq!(a.step, 45);
+    assert_eq!(bits(&a.u), bits(&b.u), "displacements");
+    assert_eq!(bits(&a.v), bits(&b.v), "velocities");
+    assert_eq!(bits(&a.forces), bits(&b.forces), "contact forces");
+}

@@ -174,6 +174,10 @@ impl TrackBridge {
             window_margin_m: s.run.moving_window.then_some(s.run.rail_margin_m),
             newton_tol: s.integration.newton_tolerance,
             contact_newton: s.integration.contact_newton,
+            segment_steps: railcosim_coupling::checkpoint_span(
+                s.run.checkpoint_every as u64,
+                s.coupling.window_steps,
+            ),
             rail: None,
             contact_step: None,
             cubic_step: None,

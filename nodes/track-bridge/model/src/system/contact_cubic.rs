@@ -147,8 +147,9 @@ impl TrackBridge {
 
     /// The step's first request: its window, A (the last step's while the
     /// window stays, for CUBIC_TANGENT_STEPS steps from where it was
-    /// taken; else taken at the predictor), the right-hand side, the
-    /// wheels through A, the predictor and its forces.
+    /// taken and within a checkpoint segment; else taken at the
+    /// predictor), the right-hand side, the wheels through A, the
+    /// predictor and its forces.
     fn cubic_step_for(
         &mut self,
         step: u64,
@@ -160,7 +161,12 @@ impl TrackBridge {
         let (n, m) = (self.n, self.m);
         let rows = self.window(wheels);
         let start = self.predictor(&rows);
-        let kept = |o: &CubicStep| o.a.active() == rows && step < o.taken + CUBIC_TANGENT_STEPS;
+        // A segment's first step takes A afresh: a run resumed from the
+        // checkpoint before it has no older one, and must get the same bits.
+        let segment_start = self.segment_steps > 0 && (step - 1).is_multiple_of(self.segment_steps);
+        let kept = |o: &CubicStep| {
+            o.a.active() == rows && step < o.taken + CUBIC_TANGENT_STEPS && !segment_start
+        };
         let (a, k, taken, spare, pass, t) = match old {
             Some(o) if kept(&o) => {
                 self.buffers.recycle(o.b_t);

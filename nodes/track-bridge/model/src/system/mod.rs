@@ -177,6 +177,10 @@ pub struct TrackBridge {
     cache: Option<stepper::StepCache>,
     /// Newton on the contact unknowns where it applies (integration.contact_newton).
     contact_newton: bool,
+    /// Steps between the run's checkpoints (0: none): a resumed run starts
+    /// at a segment's first step, so nothing kept across steps may outlive
+    /// a segment (contact_cubic.rs).
+    segment_steps: u64,
     /// The linear part factored on a window (kept while the window stays).
     rail: Option<railcosim_dynamics::BorderedCholesky>,
     /// Reused full-length buffers.
