@@ -925,22 +925,16 @@ impl SparseLoad {
             far: Vec::new(),
             span,
         };
-        if span > load.near.len() {
+        let b: &mut [f64] = if span <= load.near.len() {
+            &mut load.near[..span]
+        } else {
             load.far.resize(span, 0.0);
-        }
-        let b = load.b_mut();
+            &mut load.far
+        };
         for &(i, w) in entries {
             b[i - r0] += w;
         }
         Some(load)
-    }
-
-    fn b_mut(&mut self) -> &mut [f64] {
-        if self.span <= self.near.len() {
-            &mut self.near[..self.span]
-        } else {
-            &mut self.far
-        }
     }
 
     fn b(&self) -> &[f64] {
@@ -1094,17 +1088,15 @@ impl BorderedCholesky {
         let mut at = 0;
         if band.fixed() {
             while at + 4 <= loads.len() {
-                let sl: Vec<Option<SparseLoad>> = (at..at + 4)
-                    .map(|k| SparseLoad::of(loads[k], &active))
-                    .collect();
-                if sl.iter().any(|l| l.is_none()) {
+                let group: [Option<SparseLoad>; 4] =
+                    std::array::from_fn(|k| SparseLoad::of(loads[at + k], &active));
+                let [Some(l0), Some(l1), Some(l2), Some(l3)] = group else {
                     break;
-                }
+                };
+                let sl = [l0, l1, l2, l3];
                 let group = &mut outs[at..at + 4];
-                let mut fills: [Fill; 4] = std::array::from_fn(|k| {
-                    let load = sl[k].as_ref().expect("checked");
-                    bw4_loaded(band, load, &mut group[k])
-                });
+                let mut fills: [Fill; 4] =
+                    std::array::from_fn(|k| bw4_loaded(band, &sl[k], &mut group[k]));
                 loop {
                     let mut busy = false;
                     for (fill, out) in fills.iter_mut().zip(group.iter_mut()) {

@@ -17,7 +17,7 @@
 //! (docs/performance.md, 2026-12-21).
 
 use super::contact_space::{ContactBasis, ContactStep};
-use super::stepper::{refresh_due, Answer, Solved};
+use super::stepper::{largest_by, refresh_due, Answer, Solved};
 use super::{Location, TrackBridge};
 use crate::TrackError;
 use railcosim_coupling::WheelState;
@@ -164,49 +164,34 @@ impl TrackBridge {
         // A segment's first step takes A afresh: a run resumed from the
         // checkpoint before it has no older one, and must get the same bits.
         let segment_start = self.segment_steps > 0 && (step - 1).is_multiple_of(self.segment_steps);
-        let kept = |o: &CubicStep| {
-            o.a.active() == rows && step < o.taken + CUBIC_TANGENT_STEPS && !segment_start
-        };
-        let (a, k, taken, spare, pass, t) = match old {
-            Some(o) if kept(&o) => {
+        // The last step's storage, taken apart (a new model's: fresh).
+        let (old_a, mut k, taken, spare, pass, t) = match old {
+            Some(o) => {
                 self.buffers.recycle(o.b_t);
+                let pass = (o.pass.q, o.pass.b_modes, o.pass.z);
                 (
-                    o.a,
+                    Some(o.a),
                     o.k,
                     o.taken,
                     o.pass.basis.into_columns(),
-                    (o.pass.q, o.pass.b_modes, o.pass.z),
+                    pass,
                     o.t,
                 )
             }
-            old => {
-                let (storage, mut k, spare, pass, t) = match old {
-                    Some(o) => {
-                        self.buffers.recycle(o.b_t);
-                        (
-                            o.a.into_storage(),
-                            o.k,
-                            o.pass.basis.into_columns(),
-                            (o.pass.q, o.pass.b_modes, o.pass.z),
-                            o.t,
-                        )
-                    }
-                    None => (
-                        self.j_lin.clone(),
-                        Vec::new(),
-                        Vec::new(),
-                        (vec![0.0; n], vec![0.0; m], vec![0.0; m]),
-                        vec![0.0; n],
-                    ),
-                };
-                (
-                    self.cubic_tangent(storage, &start, &rows, &mut k)?,
-                    k,
-                    step,
-                    spare,
-                    pass,
-                    t,
-                )
+            None => {
+                let pass = (vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+                (None, Vec::new(), 0, Vec::new(), pass, vec![0.0; n])
+            }
+        };
+        let (a, taken) = match old_a {
+            Some(a)
+                if a.active() == rows && step < taken + CUBIC_TANGENT_STEPS && !segment_start =>
+            {
+                (a, taken)
+            }
+            old_a => {
+                let storage = old_a.map_or_else(|| self.j_lin.clone(), |a| a.into_storage());
+                (self.cubic_tangent(storage, &start, &rows, &mut k)?, step)
             }
         };
         let (mut b_t, mut b_m) = self.committed_rhs(&rows);
@@ -290,7 +275,10 @@ impl TrackBridge {
                 })
                 .collect();
             st.a.solve_with_modes(t, &modes);
-            let (mut inc, mut umax) = take_iterate(&mut u[rows.clone()], &t[rows.clone()]);
+            let (t, u_t) = (&t[rows.clone()], &mut u[rows.clone()]);
+            let mut inc = largest_by(t.len(), |k| t[k] - u_t[k]);
+            let mut umax = largest_by(t.len(), |k| t[k]);
+            u_t.copy_from_slice(t);
             for (j, q) in modes.iter().enumerate() {
                 let scale = self.mode_scale(j);
                 inc = inc.max(((q - u[n + j]) * scale).abs());
@@ -344,63 +332,5 @@ impl TrackBridge {
             umax = umax.max(s.abs());
         }
         cs.umax = umax;
-    }
-}
-
-/// u ← t; returns max |t − u| and max |t| (NaN if any is: a non-finite
-/// iterate must not pass for converged). One sweep, four running maxima
-/// side by side (as stepper.rs `largest_by`; a maximum does not round).
-fn take_iterate(u: &mut [f64], t: &[f64]) -> (f64, f64) {
-    assert_eq!(u.len(), t.len(), "an iterate's rows");
-    let (mut inc, mut big) = ([0.0f64; 4], [0.0f64; 4]);
-    let mut nan = false;
-    let mut lane = |k: usize, u: &mut f64, t: f64| {
-        let (d, a) = ((t - *u).abs(), t.abs());
-        nan |= d.is_nan() | a.is_nan();
-        inc[k] = if d > inc[k] { d } else { inc[k] };
-        big[k] = if a > big[k] { a } else { big[k] };
-        *u = t;
-    };
-    let whole = t.len() / 4 * 4;
-    let (u4s, u_rest) = u.split_at_mut(whole);
-    let (t4s, t_rest) = t.split_at(whole);
-    for (u4, t4) in u4s.chunks_exact_mut(4).zip(t4s.chunks_exact(4)) {
-        for k in 0..4 {
-            lane(k, &mut u4[k], t4[k]);
-        }
-    }
-    for (u1, t1) in u_rest.iter_mut().zip(t_rest) {
-        lane(0, u1, *t1);
-    }
-    if nan {
-        return (f64::NAN, f64::NAN);
-    }
-    let top = |m: [f64; 4]| m.into_iter().fold(0.0, |a, b| if b > a { b } else { a });
-    (top(inc), top(big))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::take_iterate;
-
-    #[test]
-    fn taking_an_iterate_gives_its_change_and_size_and_keeps_a_nan() {
-        let t: Vec<f64> = (0..11)
-            .map(|i| ((i * 7 % 11) as f64 - 5.0) * 0.25)
-            .collect();
-        let mut u: Vec<f64> = (0..11).map(|i| 0.1 * i as f64).collect();
-        let change = t
-            .iter()
-            .zip(&u)
-            .fold(0.0f64, |a, (t, u)| a.max((t - u).abs()));
-        let size = t.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-        assert_eq!(take_iterate(&mut u, &t), (change, size));
-        assert_eq!(u, t);
-        let mut v = vec![0.0; 3];
-        assert_eq!(take_iterate(&mut v, &t[..3]), (1.25, 1.25));
-        let mut w = t.clone();
-        w[9] = f64::NAN;
-        let (a, b) = take_iterate(&mut u, &w);
-        assert!(a.is_nan() && b.is_nan());
     }
 }

@@ -210,13 +210,41 @@ impl CubicSprings {
         rb: &mut [f64],
         rows: &Range<usize>,
     ) {
+        let (t, b) = u.split_at(n);
+        let (at_t, at_b) = at.split_at(n);
+        let d = |i: usize| if rows.contains(&i) { dt[i] } else { 0.0 };
         // k·dδ − (f(Δ) − f(Δ − dδ)) of one spring.
         let share = |k3: f64, delta_u: f64, step: f64, tangent_at: f64| {
             let old = delta_u - step;
             let kt = 3.0 * k3 * tangent_at * tangent_at;
             kt * step - (k3 * delta_u * delta_u * delta_u - k3 * old * old * old)
         };
-        self.add_shares(n, u, (dt, db), at, rt, rb, rows, share);
+        self.each_on(rows, |_, s: &Sleeper| {
+            if rows.contains(&s.rail) {
+                let e = share(
+                    s.pad_k3,
+                    t[s.rail] - t[s.sleeper],
+                    d(s.rail) - d(s.sleeper),
+                    at_t[s.rail] - at_t[s.sleeper],
+                );
+                rt[s.rail] += e;
+                rt[s.sleeper] -= e;
+            }
+            let Some((w, modal_u)) = self.ballast_on(s, b, rows) else {
+                return;
+            };
+            let modal = |x: &[f64]| -> f64 { w.iter().zip(x).map(|(w, q)| w * q).sum() };
+            let e = share(
+                s.ballast_k3,
+                t[s.sleeper] + modal_u,
+                d(s.sleeper) + modal(db),
+                at_t[s.sleeper] + modal(at_b),
+            );
+            rt[s.sleeper] += e;
+            for (x, wc) in rb.iter_mut().zip(w) {
+                *x += wc * e;
+            }
+        });
     }
 
     /// The tangents k = 3K₃(lᵀat)² of the springs acting on `rows` (as
@@ -269,56 +297,6 @@ impl CubicSprings {
             rt[s.sleeper] -= e;
             for (x, wc) in rb.iter_mut().zip(w) {
                 *x -= wc * e;
-            }
-        });
-    }
-
-    /// r += l·e over the springs acting on `rows` (as `add` visits them),
-    /// e = share(K₃, lᵀu, lᵀx, lᵀat) with x = (`x.0` on the banded rows,
-    /// read as zero off `rows`; `x.1` on the modes).
-    #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
-    fn add_shares(
-        &self,
-        n: usize,
-        u: &[f64],
-        x: (&[f64], &[f64]),
-        at: &[f64],
-        rt: &mut [f64],
-        rb: &mut [f64],
-        rows: &Range<usize>,
-        share: impl Fn(f64, f64, f64, f64) -> f64,
-    ) {
-        let (t, b) = u.split_at(n);
-        let (at_t, at_b) = at.split_at(n);
-        let (xt, xb) = x;
-        let d = |i: usize| if rows.contains(&i) { xt[i] } else { 0.0 };
-        self.each_on(rows, |_, s: &Sleeper| {
-            if rows.contains(&s.rail) {
-                let e = share(
-                    s.pad_k3,
-                    t[s.rail] - t[s.sleeper],
-                    d(s.rail) - d(s.sleeper),
-                    at_t[s.rail] - at_t[s.sleeper],
-                );
-                rt[s.rail] += e;
-                rt[s.sleeper] -= e;
-            }
-            let weights = s.modes.map(|at| &self.bridge_weights[at..at + b.len()]);
-            if !(rows.contains(&s.sleeper) || weights.is_some()) {
-                return;
-            }
-            let w = weights.unwrap_or_default();
-            let modal = |x: &[f64]| -> f64 { w.iter().zip(x).map(|(w, q)| w * q).sum() };
-            let e = share(
-                s.ballast_k3,
-                t[s.sleeper] + modal(b),
-                d(s.sleeper) + modal(xb),
-                at_t[s.sleeper] + modal(at_b),
-            );
-            rt[s.sleeper] += e;
-            for (x, wc) in rb.iter_mut().zip(w) {
-                *x += wc * e;
             }
         });
     }
