@@ -290,7 +290,7 @@ fn wrong_model(fault: &str, expect: &[&str]) {
 #[test]
 fn a_wrong_external_model_is_named_with_its_fault() {
     python_has_zenoh();
-    let who = "vehicle cars-1-2 (python sprung-mass, cars 1-2)";
+    let who = "vehicle python sprung-mass, cars 1-2";
     // The fault starts at step 20; the master asks for two steps at a time
     // (its lookahead), so the answer that holds step 20 is the one for 19-20.
     wrong_model(
@@ -313,7 +313,7 @@ fn a_wrong_external_model_is_named_with_its_fault() {
     wrong_model(
         "protocol",
         &[
-            "vehicle cars-1-2",
+            "vehicle node cars-1-2",
             "protocol version 99; the track-bridge node speaks protocol 3 only",
         ],
     );

@@ -49,10 +49,13 @@ pub struct RunArgs {
     )]
     pub vehicle_nodes: usize,
     /// Start this command (through `sh -c`) as the vehicle instead of the
-    /// built-in vehicle node; repeat for several. `{run_id}`, `{connect}` and
-    /// `{scenario}` in it are replaced (also given as RAILCOSIM_RUN_ID,
-    /// RAILCOSIM_CONNECT, RAILCOSIM_SCENARIO); together the commands' vehicles
-    /// must own every car once.
+    /// built-in vehicle node; repeat for several. In it `{zenoh_config}` (a
+    /// private Zenoh configuration file with the master's endpoint and the
+    /// run's credentials: open your session from it), `{run_id}`,
+    /// `{connect}` (the endpoint alone) and `{scenario}` (the scenario file)
+    /// are replaced (also given as RAILCOSIM_ZENOH_CONFIG, RAILCOSIM_RUN_ID,
+    /// RAILCOSIM_CONNECT, RAILCOSIM_SCENARIO); together the commands'
+    /// vehicles must own every car once.
     #[arg(long, value_name = "COMMAND", conflicts_with = "in_process")]
     pub vehicle_cmd: Vec<String>,
     /// Add this round trip (ms) to every vehicle's link, through a TCP delay

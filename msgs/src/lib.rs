@@ -55,7 +55,7 @@ pub enum WireError {
         field: String,
         value: f64,
     },
-    #[error("{what}: {field} has {got} entries for {steps} steps (steps: 1 to 1000, entries a multiple of it)")]
+    #[error("{what}: {field} has {got} entries for {steps} steps (steps: 1 to 2000, two windows of the largest; entries a multiple of it)")]
     Uneven {
         what: &'static str,
         field: &'static str,

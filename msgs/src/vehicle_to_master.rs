@@ -25,9 +25,13 @@ pub struct Hello {
     pub response: Option<Response>,
 }
 
-/// Largest window a response may cover (steps), and largest response block
-/// (wheelsets): what bounds a hello's work before it is used.
-pub const MAX_LAGS: u32 = 1000;
+/// The largest coupling window (steps; `coupling.window_steps`).
+pub const MAX_WINDOW_STEPS: u32 = 1000;
+/// Most lags a response may give, and most steps a message may carry: two
+/// windows of the largest, what the master's lookahead asks for; and the
+/// largest response block (wheelsets): what bounds a hello's work before it
+/// is used (the payload cap bounds their product).
+pub const MAX_LAGS: u32 = 2 * MAX_WINDOW_STEPS;
 pub const MAX_BLOCK_WHEELS: u32 = 64;
 
 /// How the vehicle's wheelset displacements respond to its contact forces

@@ -60,7 +60,7 @@ pub enum CouplingError {
         iteration: usize,
         wheel: usize,
     },
-    #[error("vehicle {vehicle}: its affine response is unusable: {reason}")]
+    #[error("{vehicle}: its affine response is unusable: {reason}")]
     Response { vehicle: String, reason: String },
 }
 
@@ -147,7 +147,41 @@ impl Block {
         }
         sum
     }
+
+    /// The size of what [`Block::shift`] sums over the lags 0..=`at`: Σ
+    /// |H_l[r][c]|·(|actual| + |assumed|) (m). Both sides of the exactness
+    /// check round relative to it, not to the wheel's own displacement: the
+    /// vehicle integrates the full forces, and the sum cancels terms of this
+    /// size down to a displacement that passes through zero.
+    fn shift_magnitude(
+        &self,
+        r: usize,
+        at: usize,
+        actual: impl Fn(usize, usize) -> f64,
+        assumed: &[Vec<f64>],
+    ) -> f64 {
+        let mut sum = 0.0;
+        for l in 0..=at.min(self.lags.saturating_sub(1)) {
+            for c in 0..self.wheels {
+                let j = self.first + c;
+                sum += self.h(l, r, c).abs() * (actual(at - l, j).abs() + assumed[at - l][j].abs());
+            }
+        }
+        sum
+    }
 }
+
+/// How far an exact response's prediction may be from the vehicle's answer,
+/// relative to the magnitudes both were computed from: |w| before and after
+/// and Σ_l Σ_c |H_l[r][c]|·(|F| + |F⁰|), the lag terms in full forces (the
+/// vehicle integrates the full forces; the response's sum cancels terms of
+/// that size). Measured on the default crossing (10 SKS300 cars, 9 450
+/// steps): at most 1.3e-11 of it at K = 50, 1.4e-12 at K = 200, 2.8e-13 for
+/// sprung masses at K = 50; relative to the wheel's own displacement (the
+/// old scale, which passes through zero) the same rounding was 4e-9 and
+/// stopped the run. 1e-9 leaves a factor 75, and still catches a response a
+/// millionth off (`a_response_a_millionth_off_is_refused`).
+const EXACT_TOLERANCE: f64 = 1e-9;
 
 /// The coupling master: owns the participants and the committed contact forces.
 pub struct Master<T: TrackParticipant> {
@@ -655,13 +689,11 @@ impl<T: TrackParticipant> Master<T> {
             let at = p + i;
             for b in &self.blocks {
                 for r in 0..b.wheels {
-                    let predicted =
-                        w_old[at][b.first + r].w_m + b.shift(r, at, 0..=at, None, actual, f_old);
+                    let before = w_old[at][b.first + r].w_m;
+                    let predicted = before + b.shift(r, at, 0..=at, None, actual, f_old);
                     let got = w_here[b.first + r].w_m;
-                    // Rounding of an exact linear model is ~1e-16 of its
-                    // displacements; 1e-9 leaves room and catches a wrong model.
-                    let scale = predicted.abs().max(got.abs()).max(1e-6);
-                    if (got - predicted).abs() > 1e-9 * scale {
+                    let scale = before.abs() + got.abs() + b.shift_magnitude(r, at, actual, f_old);
+                    if (got - predicted).abs() > EXACT_TOLERANCE * scale {
                         let j = b.first + r;
                         let who = self.vehicle_of(j);
                         return Err(CouplingError::Response {

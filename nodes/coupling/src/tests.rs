@@ -355,7 +355,37 @@ fn a_response_that_is_not_exact_is_refused() {
     let mut m = Master::new(Track::default(), vehicles, settings, vec![F0]).unwrap();
     let e = m.run(STEPS as u64, &mut |_| {}).unwrap_err().to_string();
     assert!(
-        e.starts_with("vehicle test vehicle: its affine response is unusable: it says its response is exact, but at step 2 wheelset 0 moved"),
+        e.starts_with("test vehicle: its affine response is unusable: it says its response is exact, but at step 2 wheelset 0 moved"),
+        "{e}"
+    );
+}
+
+/// The exactness check's scale follows the sizes the response sums (issue
+/// 34), not the wheel's displacement alone; it still catches a vehicle
+/// whose response is a millionth off, at windows of 10 steps, while the
+/// true response passes at the same windows.
+#[test]
+fn a_response_a_millionth_off_is_refused() {
+    let settings = CouplingSettings {
+        max_iterations: 100,
+        tolerance: 1e-13,
+        relaxation: RelaxationKind::Aitken,
+        relaxation_factor: 0.5,
+        window_steps: 10,
+        use_response: true,
+    };
+    let run = |wrong: f64| {
+        let vehicles: Vec<Box<dyn VehicleParticipant>> =
+            vec![Box::new(Vehicle::with_error(true, 20, wrong))];
+        let mut m = Master::new(Track::default(), vehicles, settings, vec![F0]).unwrap();
+        m.run(STEPS as u64, &mut |_| {}).map_err(|e| e.to_string())
+    };
+    run(1.0).unwrap();
+    let e = run(1.0 - 1e-6).unwrap_err();
+    assert!(
+        e.starts_with(
+            "test vehicle: its affine response is unusable: it says its response is exact"
+        ),
         "{e}"
     );
 }

@@ -45,11 +45,11 @@ impl Admission {
             Ok(h) => h,
             Err(WireError::Version { got, expected, .. }) => {
                 return refuse(
-                    format!("vehicle {vid}"),
+                    format!("vehicle node {vid}"),
                     format!("protocol version {got}; the track-bridge node speaks protocol {expected} only (coupling windows and affine responses, docs/protocol.md)"),
                 )
             }
-            Err(e) => return refuse(format!("vehicle {vid}"), format!("malformed hello: {e}")),
+            Err(e) => return refuse(format!("vehicle node {vid}"), format!("malformed hello: {e}")),
         };
         let who = describe_vehicle(vid, &hello);
         if hello.scenario_digest != self.digest {

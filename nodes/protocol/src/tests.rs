@@ -71,7 +71,7 @@ fn admission_refuses_what_docs_protocol_lists() {
     let mut h = hello(1, 1, "d");
     h.protocol = 99;
     let (who, why) = refusal(a.offer("v", &encode(&h)));
-    assert_eq!(who, "vehicle v");
+    assert_eq!(who, "vehicle node v");
     assert_eq!(
         why,
         format!("protocol version 99; the track-bridge node speaks protocol {PROTOCOL_VERSION} only (coupling windows and affine responses, docs/protocol.md)")
@@ -84,7 +84,7 @@ fn admission_refuses_what_docs_protocol_lists() {
     );
     // Another scenario.
     let (who, why) = refusal(a.offer("v", &encode(&hello(1, 1, "other"))));
-    assert_eq!(who, "vehicle v (test, cars 1-1)");
+    assert_eq!(who, "vehicle test (node v, cars 1-1)");
     assert!(why.contains("scenario digest other differs"), "{why}");
     // Cars beyond the train, and none.
     let (_, why) = refusal(a.offer("v", &encode(&hello(3, 2, "d"))));
@@ -104,10 +104,10 @@ fn admission_refuses_what_docs_protocol_lists() {
         Decision::Admit(_)
     ));
     let (who, why) = refusal(a.offer("b", &encode(&hello(2, 2, "d"))));
-    assert_eq!(who, "vehicle b (test, cars 2-3)");
+    assert_eq!(who, "vehicle test (node b, cars 2-3)");
     assert_eq!(
         why,
-        "its cars overlap those of vehicle a (test, cars 1-2) (each car must be owned once)"
+        "its cars overlap those of vehicle test (node a, cars 1-2) (each car must be owned once)"
     );
     // None of the refusals was admitted.
     assert_eq!(a.missing_cars(), vec![3]);
@@ -302,7 +302,7 @@ fn a_vehicle_with_another_scenario_is_refused_and_told_why() {
     let (_token, r) = admit(&bus, &s, Duration::from_secs(1), Duration::from_secs(1));
     let e = r.err().unwrap().to_string();
     assert!(
-        e.starts_with("timed out after 1 s waiting for vehicle nodes for cars 1 of the 1-car train (refused meanwhile: refused vehicle cars-1-1 (vehicle sks300, cars 1-1): scenario digest"),
+        e.starts_with("timed out after 1 s waiting for vehicle nodes for cars 1 of the 1-car train (refused meanwhile: refused vehicle sks300, cars 1-1: scenario digest"),
         "{e}"
     );
     let e = v.join().unwrap().unwrap_err().to_string();
@@ -452,7 +452,7 @@ fn a_lost_vehicle_is_named_with_its_step() {
     v.join().unwrap();
     assert!(
         e.contains(
-            "vehicle cars-1-1 (vehicle sks300, cars 1-1): lost (its liveliness token went away) at step 1, iteration 1"
+            "vehicle sks300, cars 1-1: lost (its liveliness token went away) at step 1, iteration 1"
         ),
         "{e}"
     );
@@ -569,7 +569,7 @@ fn an_answer_to_its_own_request_with_a_nan_stops_the_run_at_once() {
     end_run(&bus);
     v.join().unwrap();
     assert!(
-        e.contains("vehicle cars-1-1 (vehicle sks300, cars 1-1): answered step 1, iteration 1 wrongly: Wheels: wheels[0].x_m is not finite (NaN)"),
+        e.contains("vehicle sks300, cars 1-1: answered step 1, iteration 1 wrongly: Wheels: wheels[0].x_m is not finite (NaN)"),
         "{e}"
     );
 }
@@ -605,7 +605,7 @@ fn a_silent_vehicle_is_named_when_its_answer_does_not_come() {
     end_run(&bus);
     v.join().unwrap();
     assert!(
-        e.starts_with("vehicle cars-1-1 (vehicle sks300, cars 1-1): no answer to step 1, iteration 1 within 0.5 s (last refused message: Wheels: "),
+        e.starts_with("vehicle sks300, cars 1-1: no answer to step 1, iteration 1 within 0.5 s (last refused message: Wheels: "),
         "{e}"
     );
     assert!(e.contains("bytes after the message"), "{e}");

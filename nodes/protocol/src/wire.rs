@@ -168,12 +168,19 @@ pub fn step_message(r: &StepReport, dt_s: f64) -> Step {
     }
 }
 
-/// How messages name a vehicle participant: its id, model and cars.
+/// How messages name a vehicle participant: its model, cars and node id,
+/// each word once ("vehicle sks300, cars 1-10"; the id where it says more
+/// than the cars: "vehicle python (node py, cars 1-2)").
 pub fn describe_vehicle(vid: &str, h: &Hello) -> String {
-    format!(
-        "vehicle {vid} ({}, cars {}-{})",
-        h.model,
-        h.first_car,
-        h.first_car + h.cars.max(1) - 1
-    )
+    let cars = format!("{}-{}", h.first_car, h.first_car + h.cars.max(1) - 1);
+    let model = if h.model.starts_with("vehicle") {
+        h.model.clone()
+    } else {
+        format!("vehicle {}", h.model)
+    };
+    if vid == format!("cars-{cars}") {
+        format!("{model}, cars {cars}")
+    } else {
+        format!("{model} (node {vid}, cars {cars})")
+    }
 }

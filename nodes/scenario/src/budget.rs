@@ -85,36 +85,84 @@ impl Scenario {
         }
     }
 
-    /// Refusals of a scenario whose work exceeds `limits`, naming the fields
-    /// that drive the estimate and the estimate.
+    /// Refusals of a scenario whose work exceeds `limits`. Each names the
+    /// field that drives the estimate furthest from the default scenario
+    /// (the one to change), its value, the estimate and its limit.
     pub fn over_budget(&self, limits: &Limits) -> Vec<ValidationIssue> {
         let e = self.estimate();
         // NaN (it cannot be: the range checks ran first) counts as over.
         let over = |x: f64, limit: u64| x.is_nan() || x > limit as f64;
+        let r = &self.run;
+        let t = &self.train;
+        // What the steps grow with: the distance run (approach, bridge, the
+        // train, settling) and 1/(speed × dt).
+        let distance = [
+            Driver::grows("run.approach_m", r.approach_m, |d| d.run.approach_m),
+            Driver::grows("bridge.length_m", self.bridge.length_m, |d| {
+                d.bridge.length_m
+            }),
+            Driver::grows("train.car_spacing_m", t.car_spacing_m, |d| {
+                d.train.car_spacing_m
+            }),
+            Driver::grows("train.cars", t.cars as f64, |d| d.train.cars as f64),
+            Driver::grows("run.settling_m", r.settling_m, |d| d.run.settling_m),
+        ];
+        let time = [
+            Driver::shrinks("run.dt_s", r.dt_s, |d| d.run.dt_s),
+            Driver::shrinks("run.speed_kmh", r.speed_kmh, |d| d.run.speed_kmh),
+        ];
         let mut out = Vec::new();
         if over(e.steps, limits.max_steps) {
+            let (field, value) = furthest(distance.iter().chain(&time));
             out.push(ValidationIssue {
-                field: "run".into(),
-                value: format!("{:.3e} steps", e.steps),
+                field: field.into(),
+                value: value.to_string(),
                 allowed: format!(
-                    "at most {} steps (--max-steps raises it); the steps are the distance \
+                    "the run would take {:.3e} steps, at most {} allowed: change {field} \
+                     (or --max-steps raises the limit); the steps are the distance \
                      (run.approach_m + bridge.length_m + the train, train.cars × \
                      train.car_spacing_m, + run.settling_m) over run.speed_kmh × run.dt_s",
-                    limits.max_steps
+                    e.steps, limits.max_steps
                 ),
             });
         }
         if over(e.memory_bytes, limits.max_memory_bytes) {
+            // The rail's extent grows with the distance and its margin; the
+            // grid and the rail's nodes with their densities; what is kept
+            // with the steps and the cars.
+            let density = [
+                Driver::grows("run.rail_margin_m", r.rail_margin_m, |d| {
+                    d.run.rail_margin_m
+                }),
+                Driver::shrinks(
+                    "track.psd.sample_spacing_m",
+                    self.track.psd.sample_spacing_m,
+                    |d| d.track.psd.sample_spacing_m,
+                ),
+                Driver::shrinks(
+                    "track.support.sleeper_spacing_m",
+                    self.track.support.sleeper_spacing_m,
+                    |d| d.track.support.sleeper_spacing_m,
+                ),
+                Driver::grows(
+                    "track.elements_per_bay",
+                    self.track.elements_per_bay as f64,
+                    |d| d.track.elements_per_bay as f64,
+                ),
+            ];
+            let (field, value) = furthest(distance.iter().chain(&time).chain(&density));
             out.push(ValidationIssue {
-                field: "memory".into(),
-                value: format!("about {:.3e} bytes", e.memory_bytes),
+                field: field.into(),
+                value: value.to_string(),
                 allowed: format!(
-                    "at most {:.1} GB (--max-memory-gb raises it); the estimate: an \
+                    "the run would need about {:.3e} bytes of memory, at most {:.1} GB allowed: \
+                     change {field} (or --max-memory-gb raises the limit); the estimate: an \
                      irregularity grid of {:.3e} samples (the rail's extent, from run.approach_m, \
                      bridge.length_m, the train, run.settling_m and run.rail_margin_m, over \
                      track.psd.sample_spacing_m), {:.3e} rail nodes \
                      (track.support.sleeper_spacing_m, track.elements_per_bay) and {:.3e} steps \
                      of {} cars kept",
+                    e.memory_bytes,
                     limits.max_memory_bytes as f64 / 1e9,
                     e.irregularity_samples,
                     e.rail_nodes,
@@ -125,4 +173,56 @@ impl Scenario {
         }
         out
     }
+}
+
+/// A field an estimate grows with (or with its inverse), beside its value
+/// in the default scenario.
+struct Driver {
+    field: &'static str,
+    value: f64,
+    /// How many times the default's share of the estimate this field asks for.
+    factor: f64,
+}
+
+impl Driver {
+    fn new(field: &'static str, value: f64, default: f64, grows: bool) -> Self {
+        let factor = if grows {
+            value / default
+        } else {
+            default / value
+        };
+        Driver {
+            field,
+            value,
+            // A default of 0 (or a NaN) says nothing about this field.
+            factor: if factor.is_finite() { factor } else { 0.0 },
+        }
+    }
+
+    fn grows(field: &'static str, value: f64, of: fn(&Scenario) -> f64) -> Self {
+        Self::new(field, value, of(default()), true)
+    }
+
+    fn shrinks(field: &'static str, value: f64, of: fn(&Scenario) -> f64) -> Self {
+        Self::new(field, value, of(default()), false)
+    }
+}
+
+/// The embedded default scenario, unvalidated (validation calls this).
+fn default() -> &'static Scenario {
+    static DEFAULT: std::sync::OnceLock<Scenario> = std::sync::OnceLock::new();
+    DEFAULT.get_or_init(|| {
+        toml::from_str(crate::DEFAULT_SCENARIO_TOML).expect("embedded default scenario parses")
+    })
+}
+
+/// The driver furthest beyond its default value (the first on a tie).
+fn furthest<'a>(drivers: impl Iterator<Item = &'a Driver>) -> (&'static str, f64) {
+    let mut best: Option<&Driver> = None;
+    for d in drivers {
+        if best.is_none_or(|b| d.factor > b.factor) {
+            best = Some(d);
+        }
+    }
+    best.map_or(("run", 0.0), |d| (d.field, d.value))
 }

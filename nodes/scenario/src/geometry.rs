@@ -136,8 +136,8 @@ impl Scenario {
         -self.run.approach_m
     }
 
-    /// Steps of the crossing: from the start until the last wheelset is
-    /// `settling_m` past the bridge exit.
+    /// Steps of the run: from the start until the last wheelset is
+    /// `settling_m` past the bridge exit, or `run.stop_after_steps` if fewer.
     pub fn run_steps(&self) -> u64 {
         self.run_steps_f64() as u64
     }
@@ -147,7 +147,11 @@ impl Scenario {
     pub fn run_steps_f64(&self) -> f64 {
         let dist =
             self.run.approach_m + self.bridge.length_m + self.axle_span_m() + self.run.settling_m;
-        (dist / self.run.speed_ms() / self.run.dt_s).ceil()
+        let crossing = (dist / self.run.speed_ms() / self.run.dt_s).ceil();
+        match self.run.stop_after_steps {
+            0 => crossing,
+            n => crossing.min(n as f64),
+        }
     }
 
     /// Rail extent (m): from behind the last wheelset at start to ahead of the

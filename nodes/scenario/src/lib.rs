@@ -43,6 +43,12 @@ pub enum ScenarioError {
     OverridePath { field: String, reason: String },
     #[error("invalid scenario:\n{}", .0.iter().map(|i| format!("  - {i}")).collect::<Vec<_>>().join("\n"))]
     Invalid(Vec<ValidationIssue>),
+    /// Any of the above in a scenario file: the file is named first.
+    #[error("{path}: {err}")]
+    InFile {
+        path: String,
+        err: Box<ScenarioError>,
+    },
 }
 
 /// A type error names the field it is in: deserialized from a table, serde
@@ -131,7 +137,16 @@ impl Scenario {
                     path: p.to_string(),
                     err,
                 })?;
-                Self::from_toml_str_within(&text, overrides, limits)
+                // The file is named, not an override's own mistake.
+                Self::from_toml_str_within(&text, overrides, limits).map_err(|err| match err {
+                    e @ (ScenarioError::OverrideSyntax(_) | ScenarioError::OverridePath { .. }) => {
+                        e
+                    }
+                    err => ScenarioError::InFile {
+                        path: p.to_string(),
+                        err: Box::new(err),
+                    },
+                })
             }
         }
     }

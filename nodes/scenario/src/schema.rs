@@ -335,6 +335,16 @@ pub struct RunSettings {
     /// so it is part of the scenario.
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: usize,
+    /// Stop after this many steps (0: the whole crossing): a quick look at
+    /// the start of a run, e.g. to compare coupling settings. Left out of
+    /// the canonical TOML when 0, so a whole crossing's digest is the same
+    /// as before the field existed.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub stop_after_steps: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 fn default_checkpoint_every() -> usize {

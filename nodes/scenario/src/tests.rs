@@ -248,3 +248,89 @@ fn work_beyond_the_limits_is_refused_before_it_starts() {
     let s = Scenario::from_toml_str_within(d, &["run.dt_s=1e-8".into()], &big).unwrap();
     assert!(s.estimate().steps > crate::Limits::default().max_steps as f64);
 }
+
+/// Each budget refusal leads with the field to change (the one furthest
+/// beyond the default scenario in the direction that grows the work), its
+/// value, the estimate against its limit and the flag that raises it
+/// (issue 34: `train.car_spacing_m=1e6` spoke of memory, not of the field).
+#[test]
+fn a_budget_refusal_names_the_field_that_drives_it() {
+    let leads = |set: &[&str], line: &str| {
+        let e = refused(set);
+        let first = e.lines().nth(1).unwrap_or_default().trim_start();
+        assert!(first.starts_with(line), "{set:?}: {e}");
+    };
+    // Memory: the train's length makes the rail and its irregularity grid.
+    leads(
+        &["train.cars=2", "train.car_spacing_m=1e6"],
+        "- train.car_spacing_m = 1000000: the run would need about",
+    );
+    leads(
+        &["track.psd.sample_spacing_m=1e-7"],
+        "- track.psd.sample_spacing_m = 0.0000001: the run would need about",
+    );
+    leads(
+        &["run.rail_margin_m=1e7"],
+        "- run.rail_margin_m = 10000000: the run would need about",
+    );
+    leads(
+        &["run.approach_m=1e6"],
+        "- run.approach_m = 1000000: the run would need about",
+    );
+    // Steps: the distance, the step and the speed.
+    leads(
+        &["run.dt_s=1e-12"],
+        "- run.dt_s = 0.000000000001: the run would take 3.780e12 steps",
+    );
+    leads(
+        &["run.speed_kmh=1", "run.dt_s=1e-7"],
+        "- run.dt_s = 0.0000001: the run would take",
+    );
+    leads(
+        &["bridge.length_m=500", "run.settling_m=1e9"],
+        "- run.settling_m = 1000000000: the run would take",
+    );
+    // Both name the limit's flag and what it is.
+    let e = refused(&["train.cars=2", "train.car_spacing_m=1e6"]);
+    assert!(e.contains("at most 4.0 GB allowed: change train.car_spacing_m (or --max-memory-gb raises the limit)"), "{e}");
+    let e = refused(&["run.dt_s=1e-12"]);
+    assert!(
+        e.contains("at most 50000000 allowed: change run.dt_s (or --max-steps raises the limit)"),
+        "{e}"
+    );
+}
+
+/// A scenario file's refusals name the file: not TOML, a field of the wrong
+/// type, a value out of range. An override's own mistake does not.
+#[test]
+fn a_scenario_files_refusals_name_the_file() {
+    let dir = std::env::temp_dir().join(format!("railcosim-scenario-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_string_lossy().into_owned()
+    };
+    let not_toml = write("not.toml", "this is = = not toml");
+    let e = Scenario::load(Some(&not_toml), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with(&format!("{not_toml}: scenario is not valid TOML")),
+        "{e}"
+    );
+    let bad = write(
+        "bad.toml",
+        &DEFAULT_SCENARIO_TOML.replace("speed_kmh = 300.0", "speed_kmh = -3.0"),
+    );
+    let e = Scenario::load(Some(&bad), &[]).unwrap_err().to_string();
+    assert!(
+        e.starts_with(&format!("{bad}: invalid scenario")) && e.contains("run.speed_kmh = -3"),
+        "{e}"
+    );
+    let e = Scenario::load(Some(&bad), &["nonsense".into()])
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("bad override `nonsense`"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -385,17 +385,33 @@ pub fn write(stem: &Path, c: &Chart) -> std::result::Result<(), StudyError> {
     register_font();
     let png = stem.with_extension("png");
     let svg = stem.with_extension("svg");
+    // Drawn into memory and encoded here with the png crate: plotters' own
+    // encoder would bring the whole `image` crate into the build.
+    let mut rgb = vec![0u8; WIDTH as usize * HEIGHT as usize * 3];
     draw(
-        BitMapBackend::new(&png, (WIDTH, HEIGHT)).into_drawing_area(),
+        BitMapBackend::with_buffer(&mut rgb, (WIDTH, HEIGHT)).into_drawing_area(),
         c,
     )
     .map_err(|e| StudyError::Failed(format!("drawing {}: {e}", png.display())))?;
+    write_png(&png, &rgb)
+        .map_err(|e| StudyError::Failed(format!("writing {}: {e}", png.display())))?;
     draw(
         SVGBackend::new(&svg, (WIDTH, HEIGHT)).into_drawing_area(),
         c,
     )
     .map_err(|e| StudyError::Failed(format!("drawing {}: {e}", svg.display())))?;
     Ok(())
+}
+
+/// An RGB8 image of WIDTH × HEIGHT as a PNG file.
+fn write_png(path: &Path, rgb: &[u8]) -> std::result::Result<(), String> {
+    let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), WIDTH, HEIGHT);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut w = enc.write_header().map_err(|e| e.to_string())?;
+    w.write_image_data(rgb).map_err(|e| e.to_string())?;
+    w.finish().map_err(|e| e.to_string())
 }
 
 #[cfg(test)]
