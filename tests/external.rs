@@ -57,7 +57,7 @@ fn python_has_zenoh() {
         .unwrap_or(false);
     assert!(
         ok,
-        "{} cannot import zenoh: `pip install eclipse-zenoh` (.ci/run does)",
+        "{} cannot import zenoh: `pip install eclipse-zenoh` (launch-scripts/test.sh does)",
         python()
     );
 }

@@ -519,6 +519,9 @@ fn fifty_short_runs_with_the_python_vehicle_under_load_all_finish() {
                 "1",
             ])
             .args(["--set", "run.approach_m=1", "--set", "run.settling_m=1"])
+            // What this test is for is each run's start-up and end under
+            // load (the handshake's races): 100 steps of each show them.
+            .args(["--set", "run.stop_after_steps=100"])
             .args(["--vehicle-cmd", &vehicle])
             .output()
             .unwrap();

@@ -112,18 +112,29 @@ impl Scenario {
             Driver::shrinks("run.speed_kmh", r.speed_kmh, |d| d.run.speed_kmh),
         ];
         let mut out = Vec::new();
+        const STEPS_FROM: &str = "the steps are the distance (run.approach_m + \
+             bridge.length_m + the train, train.cars × train.car_spacing_m, + run.settling_m) \
+             over run.speed_kmh × run.dt_s";
         if over(e.steps, limits.max_steps) {
-            let (field, value) = furthest(distance.iter().chain(&time));
-            out.push(ValidationIssue {
-                field: field.into(),
-                value: value.to_string(),
-                allowed: format!(
-                    "the run would take {:.3e} steps, at most {} allowed: change {field} \
-                     (or --max-steps raises the limit); the steps are the distance \
-                     (run.approach_m + bridge.length_m + the train, train.cars × \
-                     train.car_spacing_m, + run.settling_m) over run.speed_kmh × run.dt_s",
-                    e.steps, limits.max_steps
-                ),
+            out.push(match furthest(distance.iter().chain(&time)) {
+                Some((field, value)) => ValidationIssue {
+                    field: field.into(),
+                    value: value.to_string(),
+                    allowed: format!(
+                        "the run would take {:.3e} steps, at most {} allowed: change {field} \
+                         (or --max-steps raises the limit); {STEPS_FROM}",
+                        e.steps, limits.max_steps
+                    ),
+                },
+                // No field beyond the default's: the limit was lowered.
+                None => ValidationIssue {
+                    field: "run".into(),
+                    value: format!("{:.3e} steps", e.steps),
+                    allowed: format!(
+                        "at most {} steps (--max-steps raises it); {STEPS_FROM}",
+                        limits.max_steps
+                    ),
+                },
             });
         }
         if over(e.memory_bytes, limits.max_memory_bytes) {
@@ -150,13 +161,26 @@ impl Scenario {
                     |d| d.track.elements_per_bay as f64,
                 ),
             ];
-            let (field, value) = furthest(distance.iter().chain(&time).chain(&density));
+            let (field, value, change) =
+                match furthest(distance.iter().chain(&time).chain(&density)) {
+                    Some((field, value)) => (
+                        field.to_string(),
+                        value.to_string(),
+                        format!("change {field} (or --max-memory-gb raises the limit)"),
+                    ),
+                    // No field beyond the default's: the limit was lowered.
+                    None => (
+                        "memory".into(),
+                        format!("about {:.3e} bytes", e.memory_bytes),
+                        "--max-memory-gb raises the limit".into(),
+                    ),
+                };
             out.push(ValidationIssue {
-                field: field.into(),
-                value: value.to_string(),
+                field,
+                value,
                 allowed: format!(
                     "the run would need about {:.3e} bytes of memory, at most {:.1} GB allowed: \
-                     change {field} (or --max-memory-gb raises the limit); the estimate: an \
+                     {change}; the estimate: an \
                      irregularity grid of {:.3e} samples (the rail's extent, from run.approach_m, \
                      bridge.length_m, the train, run.settling_m and run.rail_margin_m, over \
                      track.psd.sample_spacing_m), {:.3e} rail nodes \
@@ -216,13 +240,14 @@ fn default() -> &'static Scenario {
     })
 }
 
-/// The driver furthest beyond its default value (the first on a tie).
-fn furthest<'a>(drivers: impl Iterator<Item = &'a Driver>) -> (&'static str, f64) {
+/// The driver furthest beyond its default value (the first on a tie), if
+/// any is beyond it.
+fn furthest<'a>(drivers: impl Iterator<Item = &'a Driver>) -> Option<(&'static str, f64)> {
     let mut best: Option<&Driver> = None;
     for d in drivers {
-        if best.is_none_or(|b| d.factor > b.factor) {
+        if d.factor > 1.0 && best.is_none_or(|b| d.factor > b.factor) {
             best = Some(d);
         }
     }
-    best.map_or(("run", 0.0), |d| (d.field, d.value))
+    best.map(|d| (d.field, d.value))
 }
