@@ -5,7 +5,7 @@
 #   launch-scripts/test.sh [cargo test arguments...]
 #
 # It installs what the tests need and is not there yet, then runs
-# `cargo test --release --workspace`:
+# `cargo test --release --workspace` (or `cargo test --release ARGS`):
 # - Debian's slurmctld, slurmd, slurm-client and munge (tests/slurm.rs brings
 #   up a private single-node Slurm cluster from them): as root, or via sudo;
 # - the third-party Python clients of tests/requirements.txt (eclipse-zenoh for
@@ -57,4 +57,9 @@ if ! command -v sbatch >/dev/null || ! [ -x /usr/sbin/slurmd ] || ! [ -x /usr/sb
 fi
 
 # One release profile for tests and runs: the workspace builds once.
-exec cargo test --release --workspace "$@"
+# Arguments narrow the run (e.g. `-p railcosim-msgs`, `--test windows`);
+# none runs the whole workspace.
+if [ $# -eq 0 ]; then
+    exec cargo test --release --workspace
+fi
+exec cargo test --release "$@"
