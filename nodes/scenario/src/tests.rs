@@ -334,3 +334,58 @@ fn a_scenario_files_refusals_name_the_file() {
     assert!(e.starts_with("bad override `nonsense`"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Every cross-field check names the field it refuses, its value and the
+/// field it is measured against (issue 34: a test per check).
+#[test]
+fn every_cross_field_refusal_names_both_fields() {
+    let cases: [(&[&str], &str, &str); 7] = [
+        (
+            &["train.car.half_wheelbase_m=9"],
+            "train.car.half_wheelbase_m = 9",
+            "train.car.half_bogie_distance_m",
+        ),
+        (
+            &["train.car_spacing_m=20"],
+            "train.car_spacing_m = 20",
+            "train.car.half_bogie_distance_m + train.car.half_wheelbase_m",
+        ),
+        (
+            &["track.psd.min_wavelength_m=40"],
+            "track.psd.min_wavelength_m = 40",
+            "track.psd.max_wavelength_m",
+        ),
+        (
+            &["track.psd.sample_spacing_m=0.01"],
+            "track.psd.sample_spacing_m = 0.01",
+            "track.psd.min_wavelength_m",
+        ),
+        (
+            &["bridge.support=\"elastic\"", "bridge.support_ratio=0"],
+            "bridge.support_ratio = 0",
+            "bridge.support",
+        ),
+        (
+            &["run.dt_s=0.01"],
+            "run.dt_s = 0.01",
+            "contact.hertz_constant_n_per_m1_5",
+        ),
+        (
+            &[
+                "integration.newmark_gamma=0.9",
+                "integration.newmark_beta=0.25",
+            ],
+            "integration.newmark_beta = 0.25",
+            "γ = 0.9",
+        ),
+    ];
+    for (set, field, other) in cases {
+        let e = refused(set);
+        assert!(e.contains(field) && e.contains(other), "{set:?}: {e}");
+    }
+    let e = refused(&["bridge.rigid=true", "track.present=false"]);
+    assert!(
+        e.contains("track.present = false") && e.contains("rigid bridge"),
+        "{e}"
+    );
+}
