@@ -151,6 +151,36 @@ fn physics_and_format_packages_never_depend_on_zenoh() {
     }
 }
 
+/// Issue 29: the MCAP format is what a third party links to read our logs:
+/// no physics, no coupling, no bus in its dependency tree.
+#[test]
+fn the_mcap_format_crate_holds_no_physics() {
+    let (members, deps, names) = metadata();
+    let id = &members["railcosim-mcap"];
+    for banned in [
+        "railcosim-dynamics",
+        "railcosim-vehicle",
+        "railcosim-track-bridge",
+        "railcosim-comfort",
+        "railcosim-coupling",
+        "railcosim-run",
+        "railcosim-scenario",
+        "railcosim-protocol",
+        "railcosim-bus",
+        "nalgebra",
+        "rustfft",
+        "zenoh",
+    ] {
+        assert!(
+            members.contains_key(banned) || !banned.starts_with("railcosim"),
+            "{banned} is not a member any more: update this list"
+        );
+        if let Some(chain) = path_to(id, banned, &deps, &names) {
+            panic!("railcosim-mcap reaches {banned}: {}", chain.join(" -> "));
+        }
+    }
+}
+
 fn rust_lines(dir: &Path) -> usize {
     let mut n = 0;
     for e in std::fs::read_dir(dir).unwrap().flatten() {
@@ -177,5 +207,63 @@ fn the_cli_only_parses_dispatches_and_prints() {
         share < 0.15,
         "cli/ holds {cli} of {all} lines ({:.0}%): move the logic to a library",
         100.0 * share
+    );
+}
+
+/// The Rust sources of the workspace's libraries and binaries, test code
+/// left out (files named tests.rs or *_tests.rs, and what follows a
+/// `#[cfg(test)]`).
+fn product_sources() -> Vec<(std::path::PathBuf, String)> {
+    fn walk(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let p = e.path();
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            if p.is_dir() && name != "target" && name != "tests" && name != "vendor" {
+                walk(&p, out);
+            } else if name.ends_with(".rs") && name != "tests.rs" && !name.ends_with("_tests.rs") {
+                out.push(p);
+            }
+        }
+    }
+    let mut files = Vec::new();
+    for top in ["cli", "nodes", "msgs", "examples"] {
+        walk(&workspace_root().join(top), &mut files);
+    }
+    files.sort();
+    files
+        .into_iter()
+        .map(|p| {
+            let text = std::fs::read_to_string(&p).unwrap();
+            let product = text.split("#[cfg(test)]").next().unwrap().to_string();
+            (p, product)
+        })
+        .collect()
+}
+
+/// Issue 29: a failure is a type. What a run does after a failure (restart,
+/// exit code, its last line) is decided by matching variants; no product
+/// code looks for words in a message. A `.contains("…")` on a string is
+/// how text matching starts: none is allowed outside test code.
+#[test]
+fn no_error_is_matched_by_its_text() {
+    let mut found = Vec::new();
+    for (p, text) in product_sources() {
+        for (i, line) in text.lines().enumerate() {
+            let l = line.trim_start();
+            if l.starts_with("//") {
+                continue;
+            }
+            if l.contains(".contains(\"")
+                || l.contains(".starts_with(\"error")
+                || l.contains(".strip_prefix(\"error")
+            {
+                found.push(format!("{}:{}: {}", p.display(), i + 1, l));
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "text matched in product code (match a typed error instead):\n{}",
+        found.join("\n")
     );
 }

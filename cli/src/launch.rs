@@ -13,13 +13,13 @@ use crate::print::format_summary;
 use crate::run::RunArgs;
 use crate::CliError;
 use anyhow::{anyhow, Context};
+use railcosim_args::{Failure, FailureKind, Status};
 use railcosim_bus::security::{write_file, RunSecret};
 use railcosim_bus::Role;
 use railcosim_run::Summary;
 use railcosim_scenario::CarRange;
-use std::io::BufRead;
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStderr, Command, Stdio};
+use std::process::{Child, ChildStdout, Command, Stdio};
 use std::sync::atomic::Ordering;
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -33,60 +33,63 @@ const STOP_TIMEOUT: Duration = Duration::from_secs(15);
 /// How long the master may take to report the port it listens on.
 const LISTEN_TIMEOUT: Duration = Duration::from_secs(30);
 
-/// Steps between the master's progress reports when the user asked for none
-/// (they drive this process's progress bar).
-const BAR_EVERY: u64 = 64;
+/// What the launcher heard from one node's status lines
+/// (docs/protocol.md "Status lines").
+#[derive(Default)]
+struct Heard {
+    /// The failure it reported, if it ended with one.
+    failure: Option<Failure>,
+    /// When the master said it resumed (the end of a restart's lost time).
+    resumed_at: Option<Instant>,
+}
 
-/// Forward the master's stderr to ours, line by line, and hand over the
-/// endpoint it reports listening on (it listens on port 0: the kernel picks
-/// a free port, so no one probes for one and races to bind it). Its step
-/// reports drive our progress bar (the master's own would not show: its
-/// stderr is a pipe); they are printed only when the user asked for them
-/// (`--report-every`, `print_every`).
+/// Read the master's status lines: hand over the endpoint it reports
+/// listening on (it listens on port 0: the kernel picks a free port, so no
+/// one probes for one and races to bind it), drive our progress bar from
+/// its progress, and keep what else it says. Its stderr is the user's.
 fn watch_master(
-    stderr: ChildStderr,
+    stdout: ChildStdout,
     mut bar: railcosim_args::Progress,
-    print_every: u64,
-    last_error: Arc<Mutex<Option<String>>>,
-    resumed_at: Arc<Mutex<Option<Instant>>>,
+    heard: Arc<Mutex<Heard>>,
 ) -> mpsc::Receiver<String> {
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
         let mut tx = Some(tx);
-        for line in std::io::BufReader::new(stderr).lines() {
-            let Ok(line) = line else { break };
-            if let Some(e) = line.strip_prefix("error: ") {
-                if let Ok(mut l) = last_error.lock() {
-                    *l = Some(e.to_string());
-                }
-            }
-            if line.starts_with("track-bridge-node: resumed at step ") {
-                if let Ok(mut r) = resumed_at.lock() {
-                    *r = Some(Instant::now());
-                }
-            }
-            if let Some(ep) = line.strip_prefix("track-bridge-node: listening on ") {
+        railcosim_args::read_status_lines("track-bridge-node", stdout, |st| match st {
+            Status::Listening { endpoint, .. } => {
                 if let Some(tx) = tx.take() {
-                    let _ = tx.send(ep.trim().to_string());
+                    let _ = tx.send(endpoint);
                 }
-                continue;
             }
-            if let Some(step) = line
-                .strip_prefix("track-bridge-node: step ")
-                .and_then(|r| r.split(' ').next())
-                .and_then(|n| n.parse::<u64>().ok())
-            {
-                bar.update_to(step);
-                if print_every > 0 && step.is_multiple_of(print_every) {
-                    eprintln!("{line}");
+            Status::Progress { step, .. } => bar.update_to(step),
+            Status::Resumed { .. } => {
+                if let Ok(mut h) = heard.lock() {
+                    h.resumed_at = Some(Instant::now());
                 }
-                continue;
             }
-            eprintln!("{line}");
-        }
+            Status::Failed { failure } => {
+                if let Ok(mut h) = heard.lock() {
+                    h.failure = Some(failure);
+                }
+            }
+            Status::AwaitingRejoin { .. } | Status::Rejoined { .. } => {}
+        });
         bar.finish();
     });
     rx
+}
+
+/// Keep the failure a node other than the master reports.
+fn watch_node(name: String, stdout: ChildStdout, heard: Arc<Mutex<Heard>>) {
+    std::thread::spawn(move || {
+        railcosim_args::read_status_lines(&name, stdout, |st| {
+            if let Status::Failed { failure } = st {
+                if let Ok(mut h) = heard.lock() {
+                    h.failure = Some(failure);
+                }
+            }
+        });
+    });
 }
 
 fn node_binary(name: &str) -> anyhow::Result<PathBuf> {
@@ -108,6 +111,32 @@ struct Node {
     name: String,
     child: Child,
     status: Option<std::process::ExitStatus>,
+    /// What its status lines said (a `--vehicle-cmd` says nothing).
+    heard: Arc<Mutex<Heard>>,
+}
+
+impl Node {
+    /// Why it failed: the failure it reported, else what its exit status
+    /// tells (killed by a signal: it died; a code: it failed unexplained).
+    fn failure(&self) -> Option<Failure> {
+        let st = self.status.filter(|s| !s.success())?;
+        if let Some(f) = self.heard.lock().ok().and_then(|h| h.failure.clone()) {
+            return Some(f);
+        }
+        use std::os::unix::process::ExitStatusExt;
+        let kind = if st.signal().is_some() {
+            FailureKind::Killed
+        } else {
+            FailureKind::Exited
+        };
+        Some(Failure {
+            kind,
+            node: self.name.clone(),
+            participant: None,
+            step: None,
+            message: format!("exited with {}", describe(st)),
+        })
+    }
 }
 
 /// Kill every node's process group (a `--vehicle-cmd` shell's children
@@ -172,26 +201,26 @@ pub struct Restart {
     pub lost_log: String,
 }
 
-/// A failure that a restart can mend: a node that died or hung (lost, no
-/// answer, killed by a signal), not a model's error, which would recur.
-fn restartable(cause: &str) -> bool {
-    [
-        "lost (",
-        "lost:",
-        "no answer",
-        "signal",
-        "track-bridge node lost",
-    ]
-    .iter()
-    .any(|k| cause.contains(k))
-}
-
 /// `railcosim run` with `--restart N`: a run that loses a node is resumed
 /// from the latest checkpoint of its log, up to N times; each lost attempt's
 /// log is kept beside the final one, which continues them.
 pub fn with_restarts(a: RunArgs) -> Result<(), CliError> {
+    restarting(a).map_err(|e| match e {
+        // The run's last line, rendered once from the failure.
+        CliError::Run(f) if f.kind != FailureKind::Interrupted => CliError::Run(Failure {
+            message: format!("the distributed run failed: {}: {}", f.node, f.message),
+            ..f
+        }),
+        e => e,
+    })
+}
+
+/// [`with_restarts`] before its failure is rendered: a restart is decided
+/// by the failure's kind ([`FailureKind::restartable`]: a node that died or
+/// hung; a model's error would recur, an interrupt was asked for).
+fn restarting(a: RunArgs) -> Result<(), CliError> {
     if a.restart == 0 {
-        return distributed(a, None).map(|_| ());
+        return distributed(a, Default::default()).map(|_| ());
     }
     let run_id = a.run_id();
     let Some(out) = a.log_path(&run_id) else {
@@ -207,30 +236,27 @@ pub fn with_restarts(a: RunArgs) -> Result<(), CliError> {
     let mut from_step = 0u64;
     loop {
         let t0 = Instant::now();
-        let resumed_at = Arc::new(Mutex::new(None));
-        let result = distributed(current.clone(), Some(resumed_at.clone()));
+        let heard = Arc::new(Mutex::new(Heard::default()));
+        let result = distributed(current.clone(), heard.clone());
         // The restart's share of the time lost: until the master was back.
-        if let (Some(r), Some(at)) = (restarts.last_mut(), *resumed_at.lock().unwrap()) {
+        let resumed_at = heard.lock().ok().and_then(|h| h.resumed_at);
+        if let (Some(r), Some(at)) = (restarts.last_mut(), resumed_at) {
             r.time_lost_s += at.duration_since(t0).as_secs_f64();
         }
-        let e = match result {
+        let f = match result {
             Ok(summary_path) => {
                 report_restarts(&restarts, summary_path.as_deref())?;
                 return Ok(());
             }
-            Err(e @ CliError::BadInput(_)) => return Err(e),
-            Err(CliError::Failed(e)) => e,
-        };
-        let cause = format!("{e:#}")
-            .trim_start_matches("the distributed run failed: ")
-            .to_string();
-        let interrupted = cause.contains("interrupted");
-        if restarts.len() >= current.restart || interrupted || !restartable(&cause) {
-            if !restarts.is_empty() {
-                let _ = report_restarts(&restarts, None);
+            Err(CliError::Run(f)) if f.kind.restartable() && restarts.len() < current.restart => f,
+            Err(e) => {
+                if !restarts.is_empty() {
+                    let _ = report_restarts(&restarts, None);
+                }
+                return Err(e);
             }
-            return Err(CliError::Failed(e));
-        }
+        };
+        let cause = format!("{}: {}", f.node, f.message);
         let wall = t0.elapsed().as_secs_f64();
         // Keep the lost attempt's log; the next one writes the run's.
         let lost = format!("{out}.lost-{}.mcap", restarts.len() + 1);
@@ -297,10 +323,8 @@ fn report_restarts(restarts: &[Restart], summary_json: Option<&str>) -> Result<(
 }
 
 /// One distributed run; its summary JSON's path when one was asked for.
-pub fn distributed(
-    a: RunArgs,
-    resumed_at: Option<Arc<Mutex<Option<Instant>>>>,
-) -> Result<Option<String>, CliError> {
+/// `master_heard` receives what the master's status lines say.
+fn distributed(a: RunArgs, master_heard: Arc<Mutex<Heard>>) -> Result<Option<String>, CliError> {
     let s = a.load_scenario()?;
     let run_id = a.run_id();
     let log = a.log_path(&run_id);
@@ -383,12 +407,10 @@ pub fn distributed(
         master_args.extend(["--startup-timeout-s".to_string(), t.clone()]);
         vehicle_extra.extend(["--timeout-s".to_string(), t]);
     }
-    let report = if a.report_every > 0 {
-        a.report_every
-    } else {
-        BAR_EVERY
-    };
-    master_args.extend(["--report-every".to_string(), report.to_string()]);
+    if a.report_every > 0 {
+        master_args.extend(["--report-every".to_string(), a.report_every.to_string()]);
+    }
+    master_args.push("--status-lines".into());
     // Everything that can be refused is checked before the first process starts.
     let ranges = split_train(s.train.cars, a.vehicle_nodes)?;
     if let Some(ms) = a.link_delay_ms {
@@ -407,7 +429,8 @@ pub fn distributed(
     ] {
         bins.insert(name, node_binary(name).map_err(CliError::Failed)?);
     }
-    let mut specs: Vec<(String, Command)> = Vec::new();
+    // Each node: its name, its command, and whether it is ours (it writes status lines).
+    let mut specs: Vec<(String, Command, bool)> = Vec::new();
     let node = |name: &str, args: Vec<String>| -> (String, Command) {
         let bin = &bins[name];
         let mut c = match a.pin_core {
@@ -423,25 +446,22 @@ pub fn distributed(
     };
     // The master first: the others connect to the port it got.
     let (_, mut master) = node("track-bridge-node", master_args);
-    let master_error = Arc::new(Mutex::new(None));
     let interrupted = railcosim_args::stop_flag()?;
     let mut master = own_group(&mut master)
         .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
+        .stdout(Stdio::piped())
         .spawn()
         .map_err(|e| CliError::Failed(anyhow!("starting track-bridge-node: {e}")))?;
     let listening = watch_master(
-        master.stderr.take().expect("piped stderr"),
+        master.stdout.take().expect("piped stdout"),
         railcosim_args::Progress::new(s.run_steps(), a.quiet),
-        a.report_every,
-        master_error.clone(),
-        resumed_at.unwrap_or_default(),
+        master_heard.clone(),
     );
     let mut nodes: Vec<Node> = vec![Node {
         name: "track-bridge-node".into(),
         child: master,
         status: None,
+        heard: master_heard.clone(),
     }];
     let endpoint = match listening.recv_timeout(LISTEN_TIMEOUT) {
         Ok(ep) => ep,
@@ -500,6 +520,7 @@ pub fn distributed(
             configs[&role].clone(),
             "--connect".into(),
             to.to_string(),
+            "--status-lines".into(),
         ];
         v.extend(extra.iter().cloned());
         v
@@ -525,7 +546,7 @@ pub fn distributed(
                     .concat(),
                 ),
             );
-            specs.push((format!("{name} (cars {r})"), c));
+            specs.push((format!("{name} (cars {r})"), c, true));
         }
     } else {
         for cmd in &a.vehicle_cmd {
@@ -542,30 +563,37 @@ pub fn distributed(
                 .env("RAILCOSIM_CONNECT", &vehicle_endpoint)
                 .env("RAILCOSIM_ZENOH_CONFIG", zc)
                 .env("RAILCOSIM_SCENARIO", &sc);
-            specs.push((format!("vehicle command `{cmd}`"), c));
+            specs.push((format!("vehicle command `{cmd}`"), c, false));
         }
     }
-    specs.push(node(
-        "comfort-monitor",
-        connect(Role::Monitor, &monitor_args),
-    ));
+    let (name, c) = node("comfort-monitor", connect(Role::Monitor, &monitor_args));
+    specs.push((name, c, true));
     if let Some(p) = &log {
-        specs.push(node(
+        let (name, c) = node(
             "mcap-logger",
             connect(Role::Logger, &["--out".into(), p.clone()]),
-        ));
+        );
+        specs.push((name, c, true));
     }
-    for (name, mut cmd) in specs {
-        // The vehicle command's output is the user's to see; the nodes' stdout is not.
-        if !name.starts_with("vehicle command") {
-            cmd.stdout(Stdio::null());
+    for (name, mut cmd, ours) in specs {
+        // The vehicle command's output is the user's to see; our nodes'
+        // stdout carries their status lines.
+        if ours {
+            cmd.stdout(Stdio::piped());
         }
         match own_group(&mut cmd).stdin(Stdio::null()).spawn() {
-            Ok(child) => nodes.push(Node {
-                name,
-                child,
-                status: None,
-            }),
+            Ok(mut child) => {
+                let heard = Arc::new(Mutex::new(Heard::default()));
+                if let Some(out) = child.stdout.take() {
+                    watch_node(name.clone(), out, heard.clone());
+                }
+                nodes.push(Node {
+                    name,
+                    child,
+                    status: None,
+                    heard,
+                })
+            }
             Err(e) => {
                 stop_all(&mut nodes);
                 return Err(CliError::Failed(anyhow!("starting {name}: {e}")));
@@ -585,20 +613,26 @@ pub fn distributed(
             forwarded = Some(Instant::now());
         }
         if forwarded.is_some_and(|t| t.elapsed() > STOP_TIMEOUT) {
-            break Err(format!(
-                "track-bridge-node did not stop within {} s of the signal",
-                STOP_TIMEOUT.as_secs()
-            ));
+            break Err(Failure {
+                kind: FailureKind::NoAnswer,
+                node: "track-bridge-node".into(),
+                participant: None,
+                step: None,
+                message: format!(
+                    "did not stop within {} s of the signal",
+                    STOP_TIMEOUT.as_secs()
+                ),
+            });
         }
-        let mut failure: Option<String> = None;
+        let mut failure: Option<Failure> = None;
         for n in nodes.iter_mut() {
             if n.status.is_none() {
                 if let Ok(Some(st)) = n.child.try_wait() {
                     n.status = Some(st);
-                    if !st.success() && forwarded.is_none() {
-                        failure.get_or_insert_with(|| {
-                            format!("{} exited with {}", n.name, describe(st))
-                        });
+                    if forwarded.is_none() {
+                        if let Some(f) = n.failure() {
+                            failure.get_or_insert(f);
+                        }
                     }
                 }
             }
@@ -611,14 +645,11 @@ pub fn distributed(
         }
         std::thread::sleep(Duration::from_millis(20));
     };
-    // The master's own error names the node that failed and why.
-    let blame = |master: &Node, first: String| -> String {
-        let master_failed = master.status.is_some_and(|s| !s.success());
-        match (
-            master_failed,
-            master_error.lock().ok().and_then(|e| e.clone()),
-        ) {
-            (true, Some(e)) => format!("track-bridge-node: {e}"),
+    // The master's own failure names the participant that failed and how;
+    // a node it has not reported is blamed by its own.
+    let blame = |master: &Node, first: Failure| -> Failure {
+        match master.failure() {
+            Some(f) if master_said(master) => f,
             _ => first,
         }
     };
@@ -634,10 +665,7 @@ pub fn distributed(
                 std::thread::sleep(Duration::from_millis(20));
             }
             stop_all(&mut nodes);
-            Err(CliError::Failed(anyhow!(
-                "the distributed run failed: {}",
-                blame(&nodes[0], f)
-            )))
+            Err(CliError::Run(blame(&nodes[0], f)))
         }
         Ok(()) => {
             // The others end on the master's end message. The monitor runs
@@ -661,21 +689,19 @@ pub fn distributed(
                 .filter(|n| n.status.is_none())
                 .map(|n| n.name.to_string())
                 .collect();
-            let bad: Vec<String> = nodes
+            let bad: Vec<Failure> = nodes
                 .iter()
                 .filter(|n| forwarded.is_none() || n.name != "track-bridge-node")
-                .filter_map(|n| {
-                    n.status
-                        .filter(|s| !s.success())
-                        .map(|s| format!("{} exited with {}", n.name, describe(s)))
-                })
+                .filter_map(Node::failure)
                 .collect();
             stop_all(&mut nodes);
-            if !bad.is_empty() {
-                return Err(CliError::Failed(anyhow!(
-                    "the distributed run failed: {}",
-                    blame(&nodes[0], bad.join("; "))
-                )));
+            if let Some(first) = bad.first() {
+                let mut f = blame(&nodes[0], first.clone());
+                for other in bad.iter().skip(1) {
+                    f.message
+                        .push_str(&format!("; {}: {}", other.node, other.message));
+                }
+                return Err(CliError::Run(f));
             }
             if !late.is_empty() {
                 return Err(CliError::Failed(anyhow!(
@@ -690,11 +716,17 @@ pub fn distributed(
                 std::fs::copy(&summary_path, p).with_context(|| format!("writing {p}"))?;
             }
             if forwarded.is_some() {
-                return Err(CliError::Failed(anyhow!(
-                    "interrupted: the run stopped at step {} of {} (the summary above is of those steps)",
-                    summary.steps,
-                    s.run_steps()
-                )));
+                return Err(CliError::Run(Failure {
+                    kind: FailureKind::Interrupted,
+                    node: "railcosim".into(),
+                    participant: None,
+                    step: Some(summary.steps),
+                    message: format!(
+                        "interrupted: the run stopped at step {} of {} (the summary above is of those steps)",
+                        summary.steps,
+                        s.run_steps()
+                    ),
+                }));
             }
             Ok(a.summary_json.clone())
         }
@@ -721,6 +753,11 @@ fn split_train(cars: usize, n: usize) -> Result<Vec<CarRange>, CliError> {
     Ok(out)
 }
 
+/// The master reported its own failure (a status line), rather than dying.
+fn master_said(master: &Node) -> bool {
+    master.heard.lock().is_ok_and(|h| h.failure.is_some())
+}
+
 fn describe(s: std::process::ExitStatus) -> String {
     use std::os::unix::process::ExitStatusExt;
     match (s.code(), s.signal()) {
@@ -734,4 +771,72 @@ fn read_summary(p: &Path) -> Result<Summary, CliError> {
     let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
     let v: serde_json::Value = serde_json::from_str(&text).context("summary JSON")?;
     Ok(serde_json::from_value(v).context("summary fields")?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A node that has ended as `script` ends.
+    fn ended(script: &str) -> Node {
+        let mut child = Command::new("sh").arg("-c").arg(script).spawn().unwrap();
+        let status = Some(child.wait().unwrap());
+        Node {
+            name: "vehicle-node (cars 1-10)".into(),
+            child,
+            status,
+            heard: Default::default(),
+        }
+    }
+
+    /// What a node said decides; else its exit status: a signal is a death
+    /// (restartable), a code an unexplained failure (not).
+    #[test]
+    fn a_node_is_blamed_by_what_it_said_else_by_how_it_ended() {
+        assert!(ended("exit 0").failure().is_none());
+        let f = ended("exit 3").failure().unwrap();
+        assert_eq!(f.kind, FailureKind::Exited);
+        assert!(!f.kind.restartable());
+        assert_eq!(
+            (f.node.as_str(), f.message.as_str()),
+            ("vehicle-node (cars 1-10)", "exited with code 3")
+        );
+        let f = ended("kill -9 $$").failure().unwrap();
+        assert_eq!(f.kind, FailureKind::Killed);
+        assert!(f.kind.restartable());
+        let n = ended("exit 1");
+        n.heard.lock().unwrap().failure = Some(Failure {
+            kind: FailureKind::Model,
+            node: "vehicle-node".into(),
+            participant: None,
+            step: Some(9),
+            message: "diverged".into(),
+        });
+        let f = n.failure().unwrap();
+        assert_eq!((f.kind, f.step), (FailureKind::Model, Some(9)));
+        assert!(master_said(&n));
+    }
+
+    /// A status line stream as a launcher reads it: each line in order, a
+    /// bad one skipped, an over-long one ends the reading.
+    #[test]
+    fn status_lines_are_read_in_order_and_bad_ones_skipped() {
+        let progress = |step| Status::Progress { step, steps: 9 }.to_line();
+        let long = "x".repeat(railcosim_msgs::node_to_launcher::MAX_STATUS_LINE_BYTES + 10);
+        let text = format!(
+            "{}\nnot json\n{}\n{long}\n{}\n",
+            progress(1),
+            progress(2),
+            progress(3)
+        );
+        let mut seen = Vec::new();
+        railcosim_args::read_status_lines("test", text.as_bytes(), |s| seen.push(s));
+        assert_eq!(
+            seen,
+            vec![
+                Status::Progress { step: 1, steps: 9 },
+                Status::Progress { step: 2, steps: 9 }
+            ]
+        );
+    }
 }

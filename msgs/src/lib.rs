@@ -16,6 +16,7 @@ pub mod master_to_logger;
 pub mod master_to_nodes;
 pub mod master_to_vehicle;
 pub mod monitor_to_nodes;
+pub mod node_to_launcher;
 pub mod to_monitor;
 pub mod vehicle_to_master;
 

@@ -199,3 +199,7 @@ unconverged u64, deflection_max_m f64, acceleration_max_ms2 f64, out_of_contact_
         Ok(())
     }
 }
+
+/// Topic of the checkpoint records in a run's log (below the run's root):
+/// the master's [`Checkpoint`] at every segment's end.
+pub const CHECKPOINT_TOPIC: &str = "checkpoint/track-bridge";

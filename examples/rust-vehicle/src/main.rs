@@ -108,7 +108,7 @@ impl VehicleParticipant for MyVehicle {
             .iter()
             .any(|f| f.len() != self.wheel_count())
         {
-            return Err(ParticipantError::new(self.name(), "wrong force count"));
+            return Err(ParticipantError::model(self.name(), "wrong force count"));
         }
         let k = contact_forces_n.len() as u64;
         self.predicted = Some(self.committed + k);
@@ -133,7 +133,7 @@ impl VehicleParticipant for MyVehicle {
             (Some(f), _) if !f.is_empty() => f.len() as u64,
             (None, Some(to)) => to - self.committed,
             _ => {
-                return Err(ParticipantError::new(
+                return Err(ParticipantError::out_of_order(
                     self.name(),
                     "commit without an advance",
                 ))

@@ -2,6 +2,8 @@
 //! exit codes and error printing, logging, the progress bar.
 
 use clap::Args;
+pub use railcosim_msgs::node_to_launcher::{Failure, FailureKind, Status};
+use railcosim_protocol::ProtocolError;
 use railcosim_scenario::Scenario;
 use std::time::Instant;
 
@@ -202,8 +204,12 @@ pub fn seconds(flag: &str, s: f64) -> Result<std::time::Duration, CliError> {
 pub enum CliError {
     /// Exit 2: arguments or scenario.
     BadInput(anyhow::Error),
-    /// Exit 1: a run or check failed.
+    /// Exit 1: a run or check failed, of no kind a launcher acts on.
     Failed(anyhow::Error),
+    /// A failure whose kind decides what happens next (a restart, the exit
+    /// code, the run's last line): a lost or silent participant, an
+    /// interrupted run, a model's error…
+    Run(Failure),
 }
 
 impl From<anyhow::Error> for CliError {
@@ -212,11 +218,75 @@ impl From<anyhow::Error> for CliError {
     }
 }
 
+impl From<Failure> for CliError {
+    fn from(f: Failure) -> Self {
+        CliError::Run(f)
+    }
+}
+
 impl CliError {
     pub fn code(&self) -> u8 {
+        self.kind().exit_code()
+    }
+
+    pub fn kind(&self) -> FailureKind {
         match self {
-            CliError::BadInput(_) => 2,
-            CliError::Failed(_) => 1,
+            CliError::BadInput(_) => FailureKind::BadInput,
+            CliError::Failed(_) => FailureKind::Other,
+            CliError::Run(f) => f.kind,
+        }
+    }
+
+    /// As a typed failure reported by `node`. An untyped failure takes the
+    /// kind of the protocol error in its chain of causes, if any (found by
+    /// its type: a lost peer, a start-up timeout, a refusal).
+    pub fn into_failure(self, node: &str) -> Failure {
+        let kind = self.kind();
+        match self {
+            CliError::Run(f) => f,
+            CliError::BadInput(m) | CliError::Failed(m) => Failure {
+                kind: m
+                    .chain()
+                    .find_map(|c| c.downcast_ref::<ProtocolError>())
+                    .map(ProtocolError::kind)
+                    .filter(|_| kind != FailureKind::BadInput)
+                    .unwrap_or(kind),
+                node: node.to_string(),
+                participant: None,
+                step: None,
+                message: format!("{m:#}"),
+            },
+        }
+    }
+}
+
+/// A failure of `kind` reported by `node`.
+pub fn failure(kind: FailureKind, node: &str, message: impl std::fmt::Display) -> CliError {
+    CliError::Run(Failure {
+        kind,
+        node: node.to_string(),
+        participant: None,
+        step: None,
+        message: message.to_string(),
+    })
+}
+
+/// Where a node's status lines go (docs/protocol.md "Status lines"): its
+/// stdout, one JSON object a line, when its launcher asked with
+/// `--status-lines`; else nowhere (a person reads stderr).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StatusLines {
+    pub enabled: bool,
+}
+
+impl StatusLines {
+    /// Write `s` as one line and flush it (a launcher acts on it at once).
+    /// A closed stdout is ignored: the launcher is gone, stderr still tells.
+    pub fn send(&self, s: &Status) {
+        if self.enabled {
+            use std::io::Write;
+            let mut out = std::io::stdout().lock();
+            let _ = writeln!(out, "{}", s.to_line()).and_then(|_| out.flush());
         }
     }
 }
@@ -250,9 +320,21 @@ pub struct BusArgs {
     /// <role>.key). Endpoints become tls/HOST:PORT.
     #[arg(long, value_name = "DIR")]
     pub tls: Option<std::path::PathBuf>,
+    /// Write status lines (JSON, one a line: listening, progress, resumed,
+    /// failed with its kind) on stdout for the program that launched this
+    /// node (docs/protocol.md "Status lines").
+    #[arg(long)]
+    pub status_lines: bool,
 }
 
 impl BusArgs {
+    /// This node's status lines (on when `--status-lines` was given).
+    pub fn status(&self) -> StatusLines {
+        StatusLines {
+            enabled: self.status_lines,
+        }
+    }
+
     /// Open this node's session; with a port-0 listener, print the endpoint
     /// it got on stderr (`<node>: listening on tcp/HOST:PORT`), which
     /// `railcosim run` and the tests read to connect the others.
@@ -261,7 +343,15 @@ impl BusArgs {
         let bus = railcosim_bus::open(&o).map_err(|e| CliError::BadInput(e.into()))?;
         if o.listen.iter().any(|e| e.ends_with(":0")) {
             for e in railcosim_bus::listening(&o).map_err(failed)? {
-                eprintln!("{node}: listening on {e}");
+                // For a launcher as a status line, else for people.
+                if self.status_lines {
+                    self.status().send(&Status::Listening {
+                        node: node.to_string(),
+                        endpoint: e,
+                    });
+                } else {
+                    eprintln!("{node}: listening on {e}");
+                }
             }
         }
         Ok(bus)
@@ -316,26 +406,31 @@ pub fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>, CliE
     Ok(stop)
 }
 
-/// A node's result, its error explained where the bus's lease may be the
-/// cause: a lost peer (its token went away) or a start-up that timed out.
-/// A link whose round trip exceeds the lease is dropped by Zenoh; the user
-/// needs to know the value and the flag.
-pub fn with_lease_hint(lease_ms: u64, r: Result<(), CliError>) -> Result<(), CliError> {
-    let hint = |m: anyhow::Error| {
-        let text = format!("{m:#}");
-        if text.contains("liveliness token went away") || text.contains("timed out after") {
-            anyhow::anyhow!(
-                "{text} (the bus's lease is {lease_ms} ms: a link silent for longer, a hung \
-                 peer or a round trip over {lease_ms} ms, is dropped; --lease-ms changes it)"
-            )
-        } else {
-            m
+/// Read a node's status lines from `out` until it closes, handing each to
+/// `on`; a line that is not a status, or longer than
+/// [`railcosim_msgs::node_to_launcher::MAX_STATUS_LINE_BYTES`], is reported
+/// on stderr (naming `node`) and skipped; an over-long one ends the reading.
+pub fn read_status_lines(node: &str, out: impl std::io::Read, mut on: impl FnMut(Status)) {
+    use std::io::{BufRead, Read};
+    let max = railcosim_msgs::node_to_launcher::MAX_STATUS_LINE_BYTES;
+    let mut r = std::io::BufReader::new(out);
+    let mut buf = Vec::new();
+    loop {
+        buf.clear();
+        match r.by_ref().take(max as u64 + 1).read_until(b'\n', &mut buf) {
+            Ok(0) | Err(_) => return,
+            Ok(_) => {}
         }
-    };
-    r.map_err(|e| match e {
-        CliError::BadInput(m) => CliError::BadInput(m),
-        CliError::Failed(m) => CliError::Failed(hint(m)),
-    })
+        if buf.last() != Some(&b'\n') && buf.len() > max {
+            eprintln!("railcosim: {node} wrote a status line over {max} bytes: its status is no longer read");
+            return;
+        }
+        let line = String::from_utf8_lossy(&buf);
+        match Status::from_line(line.trim_end()) {
+            Ok(s) => on(s),
+            Err(e) => eprintln!("railcosim: refused a status line of {node}: {e}"),
+        }
+    }
 }
 
 /// Print an error and turn it into the process exit code.
@@ -343,9 +438,36 @@ pub fn exit_with(result: Result<(), CliError>) -> std::process::ExitCode {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            let (CliError::BadInput(m) | CliError::Failed(m)) = &e;
-            eprintln!("error: {m:#}");
+            match &e {
+                CliError::BadInput(m) | CliError::Failed(m) => eprintln!("error: {m:#}"),
+                CliError::Run(f) => eprintln!("error: {f}"),
+            }
             std::process::ExitCode::from(e.code())
+        }
+    }
+}
+
+/// How a node binary ends: its error (with a hint naming the bus's lease
+/// where a lost peer, a silent one or a start-up timeout may be its doing) on stderr for people, as a `failed` status line for its
+/// launcher, and as the exit code its kind gives.
+pub fn node_exit(node: &str, bus: &BusArgs, r: Result<(), CliError>) -> std::process::ExitCode {
+    match r {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            let mut f = e.into_failure(node);
+            if f.kind.lease_may_explain() {
+                // A link whose round trip exceeds the lease is dropped by
+                // Zenoh: the user needs the value and the flag.
+                let ms = bus.lease_ms;
+                f.message = format!(
+                    "{} (the bus's lease is {ms} ms: a link silent for longer, a hung peer or \
+                     a round trip over {ms} ms, is dropped; --lease-ms changes it)",
+                    f.message
+                );
+            }
+            eprintln!("error: {f}");
+            bus.status().send(&Status::Failed { failure: f.clone() });
+            std::process::ExitCode::from(f.kind.exit_code())
         }
     }
 }

@@ -47,21 +47,91 @@ pub struct CarAcceleration {
     pub rear_ms2: f64,
 }
 
+/// What went wrong with a participant. The variant decides what a run does
+/// next: a node that went away or went silent may be restarted from a
+/// checkpoint ([`ParticipantError::node_lost`]); a model's error or a wrong
+/// answer would recur. Each names the participant once, and the step it was
+/// at where the participant knows it.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParticipantError {
+    /// Its node went away: its liveliness token was deleted (it died, or
+    /// the bus dropped its link).
+    #[error("{participant}: lost (its liveliness token went away) at {at}")]
+    Lost { participant: String, at: String },
+    /// No answer within the step timeout: its node hangs or its link is gone.
+    #[error("{participant}: no answer to {at} within {timeout_s} s{}", last_refusal.as_ref().map(|r| format!(" (last refused message: {r})")).unwrap_or_default())]
+    NoAnswer {
+        participant: String,
+        at: String,
+        timeout_s: f64,
+        /// The last message of it that was refused while waiting, if any.
+        last_refusal: Option<String>,
+    },
+    /// It answered, but wrongly (a count that does not fit, a non-finite
+    /// value): the model is wrong, asking again will not help.
+    #[error("{participant}: answered {at} wrongly: {why}")]
+    WrongAnswer {
+        participant: String,
+        at: String,
+        why: String,
+    },
+    /// The model itself failed (a solve that diverged, a state it refuses).
     #[error("{participant}: {message}")]
-    Failed {
+    Model {
+        participant: String,
+        message: String,
+    },
+    /// The transport under a remote participant failed.
+    #[error("{participant}: transport: {message}")]
+    Transport {
+        participant: String,
+        message: String,
+    },
+    /// Called out of the advance/commit order (a bug in the caller).
+    #[error("{participant}: called out of order: {message}")]
+    OutOfOrder {
         participant: String,
         message: String,
     },
 }
 
 impl ParticipantError {
-    pub fn new(participant: impl Into<String>, message: impl Into<String>) -> Self {
-        ParticipantError::Failed {
+    /// The model's own failure.
+    pub fn model(participant: impl Into<String>, message: impl Into<String>) -> Self {
+        ParticipantError::Model {
             participant: participant.into(),
             message: message.into(),
         }
+    }
+
+    /// A call out of the advance/commit order.
+    pub fn out_of_order(participant: impl Into<String>, message: impl Into<String>) -> Self {
+        ParticipantError::OutOfOrder {
+            participant: participant.into(),
+            message: message.into(),
+        }
+    }
+
+    /// The participant as the error names it.
+    pub fn participant(&self) -> &str {
+        match self {
+            ParticipantError::Lost { participant, .. }
+            | ParticipantError::NoAnswer { participant, .. }
+            | ParticipantError::WrongAnswer { participant, .. }
+            | ParticipantError::Model { participant, .. }
+            | ParticipantError::Transport { participant, .. }
+            | ParticipantError::OutOfOrder { participant, .. } => participant,
+        }
+    }
+
+    /// Its node died or hung (lost, or silent past the timeout): a new
+    /// instance brought to a checkpoint may go on. Every other variant
+    /// would happen again.
+    pub fn node_lost(&self) -> bool {
+        matches!(
+            self,
+            ParticipantError::Lost { .. } | ParticipantError::NoAnswer { .. }
+        )
     }
 }
 
@@ -173,7 +243,7 @@ pub trait VehicleParticipant {
     ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError>;
     /// The answer to the advance that `begin_advance` started with `None`.
     fn finish_advance(&mut self) -> Result<Vec<Vec<WheelState>>, ParticipantError> {
-        Err(ParticipantError::new(
+        Err(ParticipantError::out_of_order(
             self.name(),
             "finish_advance without a pending advance",
         ))

@@ -64,6 +64,26 @@ pub enum CouplingError {
     Response { vehicle: String, reason: String },
 }
 
+impl CouplingError {
+    /// The participant whose failure it is, where it is one.
+    pub fn participant(&self) -> Option<&ParticipantError> {
+        match self {
+            CouplingError::Participant { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+
+    /// The step it happened at, where known.
+    pub fn step(&self) -> Option<u64> {
+        match self {
+            CouplingError::Participant { step, .. }
+            | CouplingError::Shape { step, .. }
+            | CouplingError::NonFinite { step, .. } => Some(*step),
+            CouplingError::Response { .. } => None,
+        }
+    }
+}
+
 /// What one coupled step did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepReport {

@@ -389,3 +389,53 @@ fn a_response_a_millionth_off_is_refused() {
         "{e}"
     );
 }
+
+/// Issue 29: only a node that died or hung may be brought back (a restart,
+/// a rejoin); each variant is decided by what it is, not by its wording.
+#[test]
+fn only_a_lost_or_silent_participant_counts_as_a_lost_node() {
+    let p = || "vehicle sks300, cars 1-10".to_string();
+    let cases = [
+        (
+            ParticipantError::Lost {
+                participant: p(),
+                at: "step 3".into(),
+            },
+            true,
+        ),
+        (
+            ParticipantError::NoAnswer {
+                participant: p(),
+                at: "step 3".into(),
+                timeout_s: 5.0,
+                last_refusal: None,
+            },
+            true,
+        ),
+        (
+            ParticipantError::WrongAnswer {
+                participant: p(),
+                at: "step 3".into(),
+                why: "2 wheels for 4".into(),
+            },
+            false,
+        ),
+        (ParticipantError::model(p(), "diverged"), false),
+        (
+            ParticipantError::Transport {
+                participant: p(),
+                message: "closed".into(),
+            },
+            false,
+        ),
+        (ParticipantError::out_of_order(p(), "no advance"), false),
+    ];
+    for (e, lost) in cases {
+        assert_eq!(e.node_lost(), lost, "{e:?}");
+        assert_eq!(e.participant(), p());
+        // Named once, at the start.
+        let text = e.to_string();
+        assert!(text.starts_with(&p()), "{text}");
+        assert_eq!(text.matches(&p()).count(), 1, "{text}");
+    }
+}

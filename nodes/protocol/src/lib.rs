@@ -35,6 +35,7 @@ pub use railcosim_coupling::{
     WheelState,
 };
 
+use railcosim_msgs::node_to_launcher::{Failure, FailureKind};
 use railcosim_msgs::WireError;
 
 #[derive(Debug, thiserror::Error)]
@@ -58,6 +59,33 @@ pub enum ProtocolError {
     /// An id that cannot be a key chunk.
     #[error("{0}")]
     BadId(String),
+}
+
+impl ProtocolError {
+    /// What kind of failure it is, for the node's launcher.
+    pub fn kind(&self) -> FailureKind {
+        match self {
+            ProtocolError::Transport(_) => FailureKind::Transport,
+            ProtocolError::Wire(_) | ProtocolError::Refused(_) => FailureKind::Refused,
+            ProtocolError::Timeout { .. } => FailureKind::Timeout,
+            ProtocolError::Lost { .. } => FailureKind::Lost,
+            // The master ended the run with a failure: it reports it.
+            ProtocolError::Stopped(_) => FailureKind::Other,
+            ProtocolError::Model(_) => FailureKind::Model,
+            ProtocolError::BadId(_) => FailureKind::BadInput,
+        }
+    }
+
+    /// As a failure reported by `node`.
+    pub fn failure(&self, node: &str) -> Failure {
+        Failure {
+            kind: self.kind(),
+            node: node.to_string(),
+            participant: None,
+            step: None,
+            message: self.to_string(),
+        }
+    }
 }
 
 #[cfg(test)]

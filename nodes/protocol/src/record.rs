@@ -82,7 +82,10 @@ impl Recorded {
         self.sink
             .borrow_mut()
             .push(&format!("{dir}/{}/{kind}", self.vid), data)
-            .map_err(|e| ParticipantError::new(self.inner.name(), format!("writing the log: {e}")))
+            .map_err(|e| ParticipantError::Transport {
+                participant: self.inner.name(),
+                message: format!("writing the log: {e}"),
+            })
     }
 }
 
@@ -127,7 +130,7 @@ impl VehicleParticipant for Recorded {
         let (header, w) = self
             .pending
             .take()
-            .ok_or_else(|| ParticipantError::new(self.inner.name(), "nothing pending"))?;
+            .ok_or_else(|| ParticipantError::out_of_order(self.inner.name(), "nothing pending"))?;
         let w = match w {
             Some(w) => w,
             None => self.inner.finish_advance()?,
@@ -156,10 +159,9 @@ impl VehicleParticipant for Recorded {
         Ok(())
     }
     fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError> {
-        let (header, _) = self
-            .committing
-            .take()
-            .ok_or_else(|| ParticipantError::new(self.inner.name(), "no commit pending"))?;
+        let (header, _) = self.committing.take().ok_or_else(|| {
+            ParticipantError::out_of_order(self.inner.name(), "no commit pending")
+        })?;
         let cars = self.inner.finish_commit()?;
         self.write(
             "vehicle_to_master",

@@ -89,8 +89,23 @@ impl RemoteVehicle {
         describe_vehicle(&self.vid, &self.hello)
     }
 
-    fn fail(&self, m: impl Into<String>) -> ParticipantError {
-        ParticipantError::new(self.who(), m.into())
+    fn out_of_order(&self, m: impl Into<String>) -> ParticipantError {
+        ParticipantError::out_of_order(self.who(), m)
+    }
+
+    fn transport(&self, e: impl std::fmt::Display) -> ParticipantError {
+        ParticipantError::Transport {
+            participant: self.who(),
+            message: e.to_string(),
+        }
+    }
+
+    fn wrong(&self, at: String, why: impl std::fmt::Display) -> ParticipantError {
+        ParticipantError::WrongAnswer {
+            participant: self.who(),
+            at,
+            why: why.to_string(),
+        }
     }
 
     /// Wait for the answer of `kind` (`wheels`, `committed`) to `header`,
@@ -115,22 +130,20 @@ impl RemoteVehicle {
                 self.lost |= self.presence.poll().contains(&node);
                 if self.lost {
                     self.early = held;
-                    return Err(
-                        self.fail(format!("lost (its liveliness token went away) at {when}"))
-                    );
+                    return Err(ParticipantError::Lost {
+                        participant: self.who(),
+                        at: when,
+                    });
                 }
                 let left = self.timeout.saturating_sub(t0.elapsed());
                 if left.is_zero() {
                     self.early = held;
-                    let refused = self
-                        .last_refusal
-                        .as_ref()
-                        .map(|r| format!(" (last refused message: {r})"))
-                        .unwrap_or_default();
-                    return Err(self.fail(format!(
-                        "no answer to {when} within {} s{refused}",
-                        self.timeout.as_secs_f64()
-                    )));
+                    return Err(ParticipantError::NoAnswer {
+                        participant: self.who(),
+                        at: when,
+                        timeout_s: self.timeout.as_secs_f64(),
+                        last_refusal: self.last_refusal.clone(),
+                    });
                 }
                 let sample = match self
                     .inbox
@@ -138,7 +151,7 @@ impl RemoteVehicle {
                 {
                     Ok(Some(s)) => s,
                     Ok(None) => continue,
-                    Err(e) => return Err(self.fail(e.to_string())),
+                    Err(e) => return Err(self.transport(e)),
                 };
                 (sample.suffix().to_string(), sample.payload)
             };
@@ -174,7 +187,7 @@ impl RemoteVehicle {
                     | WireError::Uneven { .. }),
                 ) if peek_header(&bytes) == Some(header) => {
                     self.early = held;
-                    return Err(self.fail(format!("answered {when} wrongly: {e}")));
+                    return Err(self.wrong(when, e));
                 }
                 Err(e) => {
                     // Refused, reported, and the wait goes on: a valid answer may still come.
@@ -200,10 +213,10 @@ impl RemoteVehicle {
         header: StepHeader,
     ) -> Result<(), ParticipantError> {
         expect_count(what, field, got, want).map_err(|e| {
-            self.fail(format!(
-                "answered step {}, iteration {} wrongly: {e}",
-                header.step, header.iteration
-            ))
+            self.wrong(
+                format!("step {}, iteration {}", header.step, header.iteration),
+                e,
+            )
         })
     }
 
@@ -251,14 +264,14 @@ impl VehicleParticipant for RemoteVehicle {
         };
         self.advance
             .put(encode(&m))
-            .map_err(|e| self.fail(e.to_string()))?;
+            .map_err(|e| self.transport(e))?;
         self.pending = Some((header, forces.len()));
         Ok(None)
     }
     fn finish_advance(&mut self) -> Result<Vec<Vec<WheelState>>, ParticipantError> {
         let (header, steps) = self
             .pending
-            .ok_or_else(|| self.fail("finish_advance without a pending advance"))?;
+            .ok_or_else(|| self.out_of_order("finish_advance without a pending advance"))?;
         let w: Wheels = self.await_answer("wheels", header, "advance")?;
         self.pending = None;
         self.answered = Some(steps);
@@ -282,7 +295,7 @@ impl VehicleParticipant for RemoteVehicle {
         // them, or none be needed); else the prediction answered last.
         let answered = self.answered.take();
         let Some(steps) = final_forces_n.map(|f| f.len()).or(answered) else {
-            return Err(self.fail(format!(
+            return Err(self.out_of_order(format!(
                 "commit of step {} without an answered advance",
                 self.committed_step + 1
             )));
@@ -293,9 +306,7 @@ impl VehicleParticipant for RemoteVehicle {
             steps: steps as u32,
             contact_forces_n: final_forces_n.map(|f| f.iter().flatten().copied().collect()),
         };
-        self.commit
-            .put(encode(&m))
-            .map_err(|e| self.fail(e.to_string()))?;
+        self.commit.put(encode(&m)).map_err(|e| self.transport(e))?;
         self.committing = Some((header, steps));
         self.committed_step += steps as u64;
         self.iteration = 0;
@@ -304,7 +315,7 @@ impl VehicleParticipant for RemoteVehicle {
     fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError> {
         let (header, steps) = self
             .committing
-            .ok_or_else(|| self.fail("finish_commit without a commit"))?;
+            .ok_or_else(|| self.out_of_order("finish_commit without a commit"))?;
         let c: Committed = self.await_answer("committed", header, "commit")?;
         self.committing = None;
         self.expect(

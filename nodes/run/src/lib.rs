@@ -10,8 +10,10 @@ pub use resume::{fast_forward, Restore, WindowInput};
 
 use railcosim_comfort::{CarIndicators, Indicators, Monitor};
 use railcosim_coupling::{
-    CouplingError, CouplingSettings, Master, RelaxationKind, StepReport, VehicleParticipant,
+    CouplingError, CouplingSettings, Master, ParticipantError, RelaxationKind, StepReport,
+    VehicleParticipant,
 };
+use railcosim_msgs::node_to_launcher::{Failure, FailureKind};
 use railcosim_scenario::{Relaxation, Scenario};
 use railcosim_track_bridge::{TrackBridge, TrackError};
 use railcosim_vehicle::VehicleError;
@@ -27,6 +29,57 @@ pub enum RunError {
     Coupling(CouplingError),
     #[error("resume: {0}")]
     Resume(String),
+}
+
+impl RunError {
+    /// The failure as a launcher acts on it: what happened (the variant
+    /// decides: a lost or silent participant, a wrong answer, a model's
+    /// error), to whom, at which step; reported by `node`.
+    pub fn failure(&self, node: &str) -> Failure {
+        let (kind, participant, step) = match self {
+            RunError::Vehicle(_) | RunError::Track(_) => (FailureKind::Model, None, None),
+            RunError::Resume(_) => (FailureKind::BadInput, None, None),
+            RunError::Coupling(c) => {
+                let kind = match c {
+                    CouplingError::Participant { source, .. } => participant_kind(source),
+                    CouplingError::Shape { .. } | CouplingError::NonFinite { .. } => {
+                        FailureKind::WrongAnswer
+                    }
+                    CouplingError::Response { .. } => FailureKind::Model,
+                };
+                (
+                    kind,
+                    c.participant().map(|p| p.participant().to_string()),
+                    c.step(),
+                )
+            }
+        };
+        Failure {
+            kind,
+            node: node.to_string(),
+            participant,
+            step,
+            message: self.to_string(),
+        }
+    }
+
+    /// A participant's node died or hung: a new instance may go on from a
+    /// checkpoint.
+    pub fn node_lost(&self) -> bool {
+        matches!(self, RunError::Coupling(c) if c.participant().is_some_and(|p| p.node_lost()))
+    }
+}
+
+/// The kind of a participant's failure.
+pub fn participant_kind(e: &ParticipantError) -> FailureKind {
+    match e {
+        ParticipantError::Lost { .. } => FailureKind::Lost,
+        ParticipantError::NoAnswer { .. } => FailureKind::NoAnswer,
+        ParticipantError::WrongAnswer { .. } => FailureKind::WrongAnswer,
+        ParticipantError::Model { .. } => FailureKind::Model,
+        ParticipantError::Transport { .. } => FailureKind::Transport,
+        ParticipantError::OutOfOrder { .. } => FailureKind::Other,
+    }
 }
 
 /// Per car: the three points' indicators.

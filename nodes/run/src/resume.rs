@@ -253,7 +253,7 @@ pub fn restore(
 }
 
 /// Topic of the checkpoint records (below the run's root).
-pub const CHECKPOINT_TOPIC: &str = "checkpoint/track-bridge";
+pub use railcosim_msgs::master_to_logger::CHECKPOINT_TOPIC;
 
 /// Where a log lets a run restart, read from its wire records in order.
 #[derive(Debug, Clone, Default)]

@@ -394,3 +394,80 @@ fn a_vehicle_without_a_response_gives_the_same_answer() {
         );
     }
 }
+
+/// Issue 29: a run's failure reaches its launcher typed; the kind follows
+/// the variant, and the participant and step travel with it.
+#[test]
+fn a_run_error_becomes_the_failure_of_its_variant() {
+    use railcosim_coupling::ParticipantError;
+    use railcosim_msgs::node_to_launcher::FailureKind;
+    let who = "vehicle sks300, cars 1-10";
+    let at = |source: ParticipantError| {
+        RunError::Coupling(CouplingError::Participant {
+            step: 208,
+            iteration: 1,
+            source,
+        })
+    };
+    let cases = [
+        (
+            at(ParticipantError::Lost {
+                participant: who.into(),
+                at: "step 208, iteration 1".into(),
+            }),
+            FailureKind::Lost,
+            true,
+        ),
+        (
+            at(ParticipantError::NoAnswer {
+                participant: who.into(),
+                at: "step 208, iteration 1".into(),
+                timeout_s: 5.0,
+                last_refusal: Some("a malformed wheels".into()),
+            }),
+            FailureKind::NoAnswer,
+            true,
+        ),
+        (
+            at(ParticipantError::WrongAnswer {
+                participant: who.into(),
+                at: "step 208, iteration 1".into(),
+                why: "NaN".into(),
+            }),
+            FailureKind::WrongAnswer,
+            false,
+        ),
+        (
+            at(ParticipantError::model(who, "singular")),
+            FailureKind::Model,
+            false,
+        ),
+        (
+            at(ParticipantError::Transport {
+                participant: who.into(),
+                message: "closed".into(),
+            }),
+            FailureKind::Transport,
+            false,
+        ),
+    ];
+    for (e, kind, lost) in cases {
+        let f = e.failure("track-bridge-node");
+        assert_eq!(f.kind, kind, "{e}");
+        assert_eq!(e.node_lost(), lost, "{e}");
+        assert_eq!(f.participant.as_deref(), Some(who));
+        assert_eq!(f.step, Some(208));
+        assert_eq!(f.node, "track-bridge-node");
+        assert_eq!(f.message.matches(who).count(), 1, "{}", f.message);
+    }
+    let r = RunError::Coupling(CouplingError::Response {
+        vehicle: who.into(),
+        reason: "off".into(),
+    });
+    assert_eq!(r.failure("n").kind, FailureKind::Model);
+    assert!(!r.node_lost());
+    assert_eq!(
+        RunError::Resume("x".into()).failure("n").kind,
+        FailureKind::BadInput
+    );
+}

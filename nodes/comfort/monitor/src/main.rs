@@ -13,7 +13,7 @@ use railcosim_comfort::{Indicators, Monitor};
 use railcosim_msgs::monitor_to_nodes::{CarComfort, MonitorRunning, MonitorSummary, PointComfort};
 use railcosim_msgs::to_monitor::{End, Step, Steps};
 use railcosim_msgs::{decode, keys};
-use railcosim_protocol::{Outlet, Presence, Sample, Transport};
+use railcosim_protocol::{Outlet, Presence, ProtocolError, Sample, Transport};
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -66,8 +66,8 @@ struct Args {
 fn main() -> std::process::ExitCode {
     railcosim_args::init_logging();
     let a = Args::parse();
-    let lease_ms = a.bus.lease_ms;
-    railcosim_args::exit_with(railcosim_args::with_lease_hint(lease_ms, run(a)))
+    let bus = a.bus.clone();
+    railcosim_args::node_exit("comfort-monitor", &bus, run(a))
 }
 
 fn point(i: &Indicators) -> PointComfort {
@@ -187,15 +187,16 @@ fn run(a: Args) -> Result<(), CliError> {
         }
         master_seen |= live.is_alive("track-bridge");
         if !master_seen && started.elapsed() > startup {
-            return Err(failed(anyhow!(
-                "timed out after {} s waiting for the track-bridge node to join",
-                startup.as_secs_f64()
-            )));
+            return Err(failed(ProtocolError::Timeout {
+                what: "the track-bridge node to join".into(),
+                seconds: startup.as_secs_f64(),
+            }));
         }
         if master_seen && !live.is_alive("track-bridge") {
-            return Err(failed(anyhow!(
-                "track-bridge node lost (its liveliness token went away) after step {last}"
-            )));
+            return Err(failed(ProtocolError::Lost {
+                node: "track-bridge".into(),
+                when: format!("after step {last}"),
+            }));
         }
         if let Some(s) = steps
             .recv_timeout(Duration::from_millis(100))

@@ -244,7 +244,7 @@ struct Recorded {
 
 impl Recorded {
     fn stop(&self, why: &str) -> ParticipantError {
-        ParticipantError::new("replay", why.to_string())
+        ParticipantError::model("replay", why.to_string())
     }
 
     /// The next recorded request of this kind, checked against the one asked;

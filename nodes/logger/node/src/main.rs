@@ -40,8 +40,8 @@ struct Args {
 fn main() -> std::process::ExitCode {
     railcosim_args::init_logging();
     let a = Args::parse();
-    let lease_ms = a.bus.lease_ms;
-    railcosim_args::exit_with(railcosim_args::with_lease_hint(lease_ms, run(a)))
+    let bus = a.bus.clone();
+    railcosim_args::node_exit("mcap-logger", &bus, run(a))
 }
 
 fn run(a: Args) -> Result<(), CliError> {

@@ -51,10 +51,11 @@ impl TrackParticipant for TrackBridge {
     }
     fn solve(&mut self, wheels: &[WheelState]) -> Result<Vec<f64>, ParticipantError> {
         TrackBridge::solve(self, wheels)
-            .map_err(|e| ParticipantError::new("track-bridge", e.to_string()))
+            .map_err(|e| ParticipantError::model("track-bridge", e.to_string()))
     }
     fn commit(&mut self) -> Result<TrackReport, ParticipantError> {
-        TrackBridge::commit(self).map_err(|e| ParticipantError::new("track-bridge", e.to_string()))
+        TrackBridge::commit(self)
+            .map_err(|e| ParticipantError::model("track-bridge", e.to_string()))
     }
     fn mark(&mut self) {
         TrackBridge::mark(self)

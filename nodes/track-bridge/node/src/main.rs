@@ -7,7 +7,7 @@
 
 use anyhow::anyhow;
 use clap::Parser;
-use railcosim_args::{failed, BusArgs, CliError, ScenarioArgs};
+use railcosim_args::{failed, BusArgs, CliError, FailureKind, ScenarioArgs, Status};
 use railcosim_coupling::VehicleParticipant;
 use railcosim_msgs::master_to_logger::{Journal, Record};
 use railcosim_msgs::to_monitor::{End, Step, Steps};
@@ -299,11 +299,18 @@ fn resume_point(
 fn main() -> std::process::ExitCode {
     railcosim_args::init_logging();
     let a = Args::parse();
-    let lease_ms = a.bus.lease_ms;
-    railcosim_args::exit_with(railcosim_args::with_lease_hint(lease_ms, run(a)))
+    let bus = a.bus.clone();
+    railcosim_args::node_exit("track-bridge-node", &bus, run(a))
 }
 
+/// Steps between progress status lines (they drive the launcher's bar).
+const STATUS_EVERY: u64 = 64;
+
+/// How this node names itself in its failures and status lines.
+const NODE: &str = "track-bridge-node";
+
 fn run(a: Args) -> Result<(), CliError> {
+    let status = a.bus.status();
     let s = a.scenario.load()?;
     // A resume reads the old log while the bus comes up and the other
     // nodes start (they wait for the scenario query and the welcome).
@@ -432,9 +439,14 @@ fn run(a: Args) -> Result<(), CliError> {
                     "track-bridge-node: resumed at step {from} (the log holds {}; the steps after the checkpoint are run again)",
                     p.last_step
                 );
+                status.send(&Status::Resumed {
+                    step: from,
+                    log_last_step: p.last_step,
+                });
             }
             if rejoining {
                 eprintln!("track-bridge-node: rejoined at step {from}");
+                status.send(&Status::Rejoined { step: from });
             }
             reached = from;
             let window = s.coupling.window_steps.max(1) as u64;
@@ -482,6 +494,12 @@ fn run(a: Args) -> Result<(), CliError> {
                         if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
                             eprintln!("track-bridge-node: step {} of {total}", r.step);
                         }
+                        if r.step.is_multiple_of(STATUS_EVERY) || r.step == total {
+                            status.send(&Status::Progress {
+                                step: r.step,
+                                steps: total,
+                            });
+                        }
                         progress.update(r.step);
                     },
                     clock: &clock,
@@ -492,15 +510,13 @@ fn run(a: Args) -> Result<(), CliError> {
             let outcome = match outcome {
                 Ok(o) => o,
                 Err(e) => {
-                    let why = e.to_string();
-                    let lost = why.contains("lost (") || why.contains("no answer");
-                    if rejoin.is_zero() || !lost {
-                        return Err(failed(anyhow!("{e}")));
+                    let mut f = e.failure(NODE);
+                    if rejoin.is_zero() || !e.node_lost() {
+                        return Err(CliError::Run(f));
                     }
                     if count > 1 {
-                        return Err(failed(anyhow!(
-                            "{e} (a lost vehicle rejoins only when it is the run's one vehicle participant: the others cannot go back to the checkpoint; resume the run from its log instead)"
-                        )));
+                        f.message.push_str(" (a lost vehicle rejoins only when it is the run's one vehicle participant: the others cannot go back to the checkpoint; resume the run from its log instead)");
+                        return Err(CliError::Run(f));
                     }
                     // Back to the latest checkpoint the logger and the monitor have.
                     let mut st = streams.borrow_mut();
@@ -514,6 +530,11 @@ fn run(a: Args) -> Result<(), CliError> {
                         rejoin.as_secs_f64(),
                         p.step()
                     );
+                    status.send(&Status::AwaitingRejoin {
+                        step: p.step(),
+                        timeout_s: rejoin.as_secs_f64(),
+                        cause: f,
+                    });
                     point = Some(p);
                     continue;
                 }
@@ -574,17 +595,24 @@ fn run(a: Args) -> Result<(), CliError> {
                 std::thread::sleep(Duration::from_millis(10));
             }
             match stopped {
-                Some(why) => Err(failed(anyhow!("{why}; the summary is of the steps run"))),
+                Some(why) => Err(railcosim_args::failure(
+                    FailureKind::Interrupted,
+                    NODE,
+                    format!("{why}; the summary is of the steps run"),
+                )),
                 None => Ok(()),
             }
         }
         Err(e) => {
-            let (CliError::BadInput(m) | CliError::Failed(m)) = &e;
+            let reason = match &e {
+                CliError::BadInput(m) | CliError::Failed(m) => format!("{m:#}"),
+                CliError::Run(f) => f.to_string(),
+            };
             let end = End {
                 protocol: PROTOCOL_VERSION,
                 ok: false,
                 steps: reached,
-                reason: format!("{m:#}"),
+                reason,
                 summary_json: String::new(),
             };
             // The logger keeps every step committed before the failure.

@@ -205,7 +205,7 @@ impl<M: VehicleModel> Participant<M> {
     }
 
     fn fail(&self, e: VehicleError) -> ParticipantError {
-        ParticipantError::new(&self.name, e.to_string())
+        ParticipantError::model(&self.name, e.to_string())
     }
 
     /// The states of the window's steps from the committed one.

@@ -54,8 +54,8 @@ fn main() -> std::process::ExitCode {
         Ok(a) => a,
         Err(e) => e.exit(),
     };
-    let lease_ms = args.bus.lease_ms;
-    railcosim_args::exit_with(railcosim_args::with_lease_hint(lease_ms, run(args)))
+    let bus = args.bus.clone();
+    railcosim_args::node_exit("vehicle-node", &bus, run(args))
 }
 
 fn run(a: Args) -> Result<(), CliError> {

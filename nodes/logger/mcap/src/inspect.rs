@@ -108,7 +108,7 @@ pub fn inspect(c: &LogContents) -> Inspection {
         summary,
         resumed_from: c.metadata.get(crate::META_RESUME).cloned(),
         checkpoints: c
-            .topic(railcosim_run::resume::CHECKPOINT_TOPIC)
+            .topic(railcosim_msgs::master_to_logger::CHECKPOINT_TOPIC)
             .fold((0, 0, 0), |(n, _, b), m| {
                 (n + 1, m.step, b + m.data.len() as u64)
             }),
