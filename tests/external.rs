@@ -230,17 +230,18 @@ fn a_train_can_mix_builtin_and_external_cars() {
 /// model: the same bits as the built-in one.
 #[test]
 fn the_rust_template_equals_the_builtin_moving_force() {
-    // `cargo test` builds other packages' binaries only as test harnesses:
-    // build the workspace's binaries (the same features as the test build, so
-    // only the template links).
-    let built = std::process::Command::new(env!("CARGO"))
-        .args(["build", "--release", "--workspace", "--bins"])
-        .arg("--manifest-path")
-        .arg(repo().join("Cargo.toml"))
-        .status()
-        .unwrap();
-    assert!(built.success(), "building examples/rust-vehicle failed");
+    // `cargo test --workspace` builds it (its package has an integration
+    // test); run alone, this test builds that one package.
     let exe = PathBuf::from(BIN).parent().unwrap().join("rust-vehicle");
+    if !exe.exists() {
+        let built = std::process::Command::new(env!("CARGO"))
+            .args(["build", "--release", "-p", "railcosim-example-rust-vehicle"])
+            .arg("--manifest-path")
+            .arg(repo().join("Cargo.toml"))
+            .status()
+            .unwrap();
+        assert!(built.success(), "building examples/rust-vehicle failed");
+    }
     assert!(exe.exists(), "{} not built", exe.display());
     let dir = tmp("template");
     let s = flags(
