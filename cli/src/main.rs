@@ -23,6 +23,7 @@ macro_rules! out {
 }
 
 mod bench;
+mod children;
 mod launch;
 mod logs;
 mod net;

@@ -50,6 +50,19 @@ pub struct Failure {
     pub message: String,
 }
 
+impl Failure {
+    /// A failure of `kind` that `node` reports, of no participant or step.
+    pub fn new(kind: FailureKind, node: &str, message: impl std::fmt::Display) -> Failure {
+        Failure {
+            kind,
+            node: node.to_string(),
+            participant: None,
+            step: None,
+            message: message.to_string(),
+        }
+    }
+}
+
 impl std::fmt::Display for Failure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(&self.message)

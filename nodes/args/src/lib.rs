@@ -218,12 +218,6 @@ impl From<anyhow::Error> for CliError {
     }
 }
 
-impl From<Failure> for CliError {
-    fn from(f: Failure) -> Self {
-        CliError::Run(f)
-    }
-}
-
 impl CliError {
     pub fn code(&self) -> u8 {
         self.kind().exit_code()
@@ -244,31 +238,22 @@ impl CliError {
         let kind = self.kind();
         match self {
             CliError::Run(f) => f,
-            CliError::BadInput(m) | CliError::Failed(m) => Failure {
-                kind: m
+            CliError::BadInput(m) | CliError::Failed(m) => {
+                let kind = m
                     .chain()
                     .find_map(|c| c.downcast_ref::<ProtocolError>())
                     .map(ProtocolError::kind)
                     .filter(|_| kind != FailureKind::BadInput)
-                    .unwrap_or(kind),
-                node: node.to_string(),
-                participant: None,
-                step: None,
-                message: format!("{m:#}"),
-            },
+                    .unwrap_or(kind);
+                Failure::new(kind, node, format_args!("{m:#}"))
+            }
         }
     }
 }
 
 /// A failure of `kind` reported by `node`.
 pub fn failure(kind: FailureKind, node: &str, message: impl std::fmt::Display) -> CliError {
-    CliError::Run(Failure {
-        kind,
-        node: node.to_string(),
-        participant: None,
-        step: None,
-        message: message.to_string(),
-    })
+    CliError::Run(Failure::new(kind, node, message))
 }
 
 /// Where a node's status lines go (docs/protocol.md "Status lines"): its

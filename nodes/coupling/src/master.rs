@@ -144,6 +144,27 @@ impl Block {
         self.h[lag * w * w + r * w + c]
     }
 
+    /// Σ over the lags `lags` (cut at the block's) and its wheelsets c (j
+    /// in the master's numbering, leaving out column `skip`) of
+    /// `term(H_l[r][c], at − l, j)`.
+    fn sum_lags(
+        &self,
+        r: usize,
+        at: usize,
+        lags: std::ops::RangeInclusive<usize>,
+        skip: Option<usize>,
+        term: impl Fn(f64, usize, usize) -> f64,
+    ) -> f64 {
+        let mut sum = 0.0;
+        let last = (*lags.end()).min(self.lags.saturating_sub(1));
+        for l in *lags.start()..=last {
+            for c in (0..self.wheels).filter(|&c| Some(c) != skip) {
+                sum += term(self.h(l, r, c), at - l, self.first + c);
+            }
+        }
+        sum
+    }
+
     /// What the response says wheelset r of the block moves at step index
     /// `at` of a trajectory: Σ H_l[r][c]·(actual(at − l, j) − assumed[at − l][j])
     /// over the lags `lags` (cut at the block's) and its wheelsets c (j in
@@ -157,15 +178,9 @@ impl Block {
         actual: impl Fn(usize, usize) -> f64,
         assumed: &[Vec<f64>],
     ) -> f64 {
-        let mut sum = 0.0;
-        let last = (*lags.end()).min(self.lags.saturating_sub(1));
-        for l in *lags.start()..=last {
-            for c in (0..self.wheels).filter(|&c| Some(c) != skip) {
-                let j = self.first + c;
-                sum += self.h(l, r, c) * (actual(at - l, j) - assumed[at - l][j]);
-            }
-        }
-        sum
+        self.sum_lags(r, at, lags, skip, |h, m, j| {
+            h * (actual(m, j) - assumed[m][j])
+        })
     }
 
     /// The size of what [`Block::shift`] sums over the lags 0..=`at`: Σ
@@ -180,14 +195,9 @@ impl Block {
         actual: impl Fn(usize, usize) -> f64,
         assumed: &[Vec<f64>],
     ) -> f64 {
-        let mut sum = 0.0;
-        for l in 0..=at.min(self.lags.saturating_sub(1)) {
-            for c in 0..self.wheels {
-                let j = self.first + c;
-                sum += self.h(l, r, c).abs() * (actual(at - l, j).abs() + assumed[at - l][j].abs());
-            }
-        }
-        sum
+        self.sum_lags(r, at, 0..=at, None, |h, m, j| {
+            h.abs() * (actual(m, j).abs() + assumed[m][j].abs())
+        })
     }
 }
 

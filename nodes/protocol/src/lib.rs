@@ -35,7 +35,7 @@ pub use railcosim_coupling::{
     WheelState,
 };
 
-use railcosim_msgs::node_to_launcher::{Failure, FailureKind};
+use railcosim_msgs::node_to_launcher::FailureKind;
 use railcosim_msgs::WireError;
 
 #[derive(Debug, thiserror::Error)]
@@ -73,17 +73,6 @@ impl ProtocolError {
             ProtocolError::Stopped(_) => FailureKind::Other,
             ProtocolError::Model(_) => FailureKind::Model,
             ProtocolError::BadId(_) => FailureKind::BadInput,
-        }
-    }
-
-    /// As a failure reported by `node`.
-    pub fn failure(&self, node: &str) -> Failure {
-        Failure {
-            kind: self.kind(),
-            node: node.to_string(),
-            participant: None,
-            step: None,
-            message: self.to_string(),
         }
     }
 }

@@ -55,11 +55,9 @@ impl RunError {
             }
         };
         Failure {
-            kind,
-            node: node.to_string(),
             participant,
             step,
-            message: self.to_string(),
+            ..Failure::new(kind, node, self)
         }
     }
 
