@@ -7,10 +7,13 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
 /// The packages that may reach Zenoh: the bus itself, the flags crate that
-/// opens it for the binaries, and the binaries.
+/// opens it for the binaries, the run session that starts the nodes (and
+/// the studies, which run their sweeps through it), and the binaries.
 const MAY_USE_ZENOH: &[&str] = &[
     "railcosim-bus",
     "railcosim-args",
+    "railcosim-launch",
+    "railcosim-studies",
     "railcosim-cli",
     "railcosim-vehicle-node",
     "railcosim-track-bridge-node",
@@ -203,11 +206,39 @@ fn the_cli_only_parses_dispatches_and_prints() {
     let cli = rust_lines(&root.join("cli"));
     let all = cli + rust_lines(&root.join("nodes")) + rust_lines(&root.join("msgs"));
     let share = cli as f64 / all as f64;
+    // Issue 29: starting, watching and resuming a run is a library
+    // (railcosim-launch); what is left in cli/ parses and prints.
     assert!(
-        share < 0.15,
+        share < 0.10,
         "cli/ holds {cli} of {all} lines ({:.0}%): move the logic to a library",
         100.0 * share
     );
+}
+
+/// Issue 29: files with one job. A source file past 700 lines holds
+/// several; split it where its jobs part.
+#[test]
+fn no_source_file_is_over_700_lines() {
+    fn walk(dir: &Path, out: &mut Vec<String>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let p = e.path();
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            if p.is_dir() && !["target", "vendor", ".git"].contains(&name.as_str()) {
+                walk(&p, out);
+            } else if name.ends_with(".rs") {
+                let n = std::fs::read_to_string(&p).unwrap().lines().count();
+                if n > 700 {
+                    out.push(format!("{} ({n} lines)", p.display()));
+                }
+            }
+        }
+    }
+    let mut long = Vec::new();
+    for top in ["cli", "nodes", "msgs", "examples", "tests"] {
+        walk(&workspace_root().join(top), &mut long);
+    }
+    long.sort();
+    assert!(long.is_empty(), "files over 700 lines: {long:#?}");
 }
 
 /// The Rust sources of the workspace's libraries and binaries, test code

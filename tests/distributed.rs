@@ -512,3 +512,48 @@ fn malformed_payloads_are_refused_without_a_crash() {
     assert!(o.status.success(), "{}{}", text(&o.stdout), text(&o.stderr));
     assert!(text(&o.stdout).contains("identical"), "{}", text(&o.stdout));
 }
+
+/// The run session as a library: the same plan's scenario, in process and
+/// as nodes (the train split over two vehicle nodes), gives the same bits;
+/// resumed from the distributed log's checkpoint, the same again, and the
+/// log continues the first one.
+#[test]
+fn the_session_library_gives_the_same_bits_in_process_as_nodes_and_resumed() {
+    use railcosim_launch::{supervise, Nodes, Plan, Vehicles};
+    let s = railcosim_scenario::Scenario::load(
+        None,
+        &[
+            "train.cars=2".to_string(),
+            "run.approach_m=5".into(),
+            "run.settling_m=5".into(),
+            "run.checkpoint_every=500".into(),
+        ],
+    )
+    .unwrap();
+    let dir = tmp("session");
+    let alone = supervise(&Plan::in_process(s.clone())).unwrap();
+    let nodes = || Nodes {
+        vehicles: Vehicles::Split(2),
+        bin_dir: Some(PathBuf::from(BIN).parent().unwrap().to_path_buf()),
+        ..Nodes::default()
+    };
+    let log = dir.join("run.mcap");
+    let apart = supervise(&Plan {
+        log: Some(log.clone()),
+        run_id: "session-a".into(),
+        ..Plan::nodes(s.clone(), nodes())
+    })
+    .unwrap();
+    assert_eq!(apart.summary.deterministic(), alone.summary.deterministic());
+    let resumed = supervise(&Plan {
+        log: Some(dir.join("resumed.mcap")),
+        resume: Some(log),
+        run_id: "session-b".into(),
+        ..Plan::nodes(s, nodes())
+    })
+    .unwrap();
+    assert_eq!(
+        resumed.summary.deterministic(),
+        alone.summary.deterministic()
+    );
+}

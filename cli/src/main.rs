@@ -23,13 +23,10 @@ macro_rules! out {
 }
 
 mod bench;
-mod children;
-mod launch;
 mod logs;
 mod net;
 mod physics;
 mod print;
-mod proxy;
 mod run;
 mod studies;
 
@@ -105,23 +102,12 @@ enum Command {
     BenchEcho(bench::EchoArgs),
 }
 
-/// A run in this process or as nodes, then its figures if `--plots` asks.
-fn run_or_launch(a: run::RunArgs) -> Result<(), CliError> {
-    run::with_plots(a, |a| {
-        if a.in_process {
-            run::in_process(a)
-        } else {
-            launch::with_restarts(a)
-        }
-    })
-}
-
 fn main() -> ExitCode {
     railcosim_args::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run(a) => run_or_launch(a),
-        Command::Resume(a) => run_or_launch(a.into_run()),
+        Command::Run(a) => run::run(a),
+        Command::Resume(a) => run::run(a.into_run()),
         Command::Modes { scenario, json } => physics::modes(&scenario, json),
         Command::Rubber { scenario, out } => physics::rubber(&scenario, &out),
         Command::ValidateScenario { file, set } => physics::validate(&file, &set),

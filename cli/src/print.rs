@@ -6,12 +6,6 @@ use railcosim_comfort::comfort_label;
 use railcosim_run::Summary;
 use railcosim_scenario::Scenario;
 use std::fmt::Write as _;
-use std::time::Instant;
-
-pub fn wall_clock() -> impl Fn() -> f64 {
-    let t0 = Instant::now();
-    move || t0.elapsed().as_secs_f64()
-}
 
 pub fn write_json(path: &str, value: &impl serde::Serialize) -> Result<(), CliError> {
     let text = serde_json::to_string_pretty(value).context("serialising JSON")?;

@@ -1,18 +1,14 @@
-//! `railcosim run`: its flags, and the crossing in this process (the
-//! distributed run is `launch`).
+//! `railcosim run` and `resume`: their flags as a session's plan
+//! (railcosim-launch runs it), and what is printed and written of it.
 
-use crate::print::{format_summary, wall_clock, write_json};
+use crate::print::format_summary;
 use crate::{CliError, ScenarioArgs};
 use anyhow::Context;
 use clap::Args;
-use railcosim_args::Progress;
-use railcosim_log::RunLog;
-use railcosim_msgs::to_monitor::End;
-use railcosim_msgs::{encode, keys, PROTOCOL_VERSION};
-use railcosim_protocol::{step_message, Recorded, Sink, VehicleIdentity};
-use std::cell::RefCell;
-use std::path::Path;
-use std::rc::Rc;
+use railcosim_args::{Failure, FailureKind};
+use railcosim_launch::{LaunchError, Live, Nodes, Participants, Plan, Vehicles};
+use std::path::PathBuf;
+use std::time::Duration;
 
 #[derive(Args, Clone)]
 pub struct RunArgs {
@@ -140,22 +136,6 @@ impl RunArgs {
         Ok(s)
     }
 
-    /// Refuse to write the resumed log over the one it reads.
-    pub fn check_out(&self, out: Option<&str>) -> Result<(), CliError> {
-        if let (Some(log), Some(out)) = (&self.resume, out) {
-            let same = match (std::fs::canonicalize(log), std::fs::canonicalize(out)) {
-                (Ok(a), Ok(b)) => a == b,
-                _ => false,
-            };
-            if same {
-                return Err(CliError::BadInput(anyhow::anyhow!(
-                    "--out {out} is the log being resumed: write the continuation elsewhere"
-                )));
-            }
-        }
-        Ok(())
-    }
-
     /// The run id: given, or run-<pid>.
     pub fn run_id(&self) -> String {
         self.run_id
@@ -173,165 +153,101 @@ impl RunArgs {
     }
 }
 
-/// Run `go(a)`, then draw its figures from its log when `--plots` asks.
-pub fn with_plots(
-    a: RunArgs,
-    go: impl FnOnce(RunArgs) -> Result<(), CliError>,
-) -> Result<(), CliError> {
-    let plots = a.plots.clone();
-    let log = a.log_path(&a.run_id());
-    go(a)?;
-    match (plots, log) {
-        (Some(dir), Some(log)) => crate::logs::plots(&log, &dir),
-        _ => Ok(()),
+impl RunArgs {
+    /// The session these flags ask for.
+    pub fn plan(&self) -> Result<Plan, CliError> {
+        let scenario = self.load_scenario()?;
+        let run_id = self.run_id();
+        let participants = if self.in_process {
+            Participants::InProcess
+        } else {
+            let link_delay = match self.link_delay_ms {
+                Some(ms) if !(ms.is_finite() && (0.0..=60_000.0).contains(&ms)) => {
+                    return Err(CliError::BadInput(anyhow::anyhow!(
+                        "--link-delay-ms {ms}: an added round trip is 0 to 60000 ms"
+                    )))
+                }
+                Some(ms) => Some(Duration::from_secs_f64(ms / 1e3)),
+                None => None,
+            };
+            let live = match &self.live {
+                Some(address) => Some(Live {
+                    address: address.clone(),
+                    wait_clients: self.live_wait_clients,
+                    wait_timeout: railcosim_args::seconds(
+                        "live-wait-timeout-s",
+                        self.live_wait_timeout_s,
+                    )?,
+                }),
+                None => None,
+            };
+            Participants::Nodes(Nodes {
+                vehicles: match self.vehicle_cmd.is_empty() {
+                    true => Vehicles::Split(self.vehicle_nodes),
+                    false => Vehicles::Commands(self.vehicle_cmd.clone()),
+                },
+                bin_dir: None,
+                pin_core: self.pin_core,
+                link_delay,
+                live,
+                restarts: self.restart,
+            })
+        };
+        Ok(Plan {
+            given: self.scenario.given(),
+            limit_flags: self.scenario.limit_flags(),
+            log: self.log_path(&run_id).map(PathBuf::from),
+            run_id,
+            participants,
+            resume: self.resume.clone(),
+            csv: self.csv.as_ref().map(PathBuf::from),
+            quiet: self.quiet,
+            on_progress: None,
+            report_every: self.report_every,
+            scenario,
+        })
     }
 }
 
-/// The in-process run: the same coupling, the same log, the same bits.
-pub fn in_process(a: RunArgs) -> Result<(), CliError> {
-    let s = a.load_scenario()?;
-    let total = s.run_steps();
-    let run_id = a.run_id();
-    a.check_out(a.log_path(&run_id).as_deref())?;
-    let point = match &a.resume {
-        Some(log) => {
-            let c = railcosim_log::read_run(log).map_err(|e| CliError::BadInput(e.into()))?;
-            let p = railcosim_log::resume_point(&c)
-                .map_err(|e| CliError::BadInput(anyhow::anyhow!("{}: {e}", log.display())))?;
-            let old_id = c
-                .metadata
-                .get(railcosim_log::META_RUN)
-                .and_then(|m| m.get("run_id"))
-                .cloned()
-                .unwrap_or_default();
-            let abs = std::fs::canonicalize(log).unwrap_or_else(|_| log.clone());
-            Some((abs.display().to_string(), old_id, p))
+/// `railcosim run` and `resume`: the session, its summary printed and
+/// written, then its figures from its log when `--plots` asks.
+pub fn run(a: RunArgs) -> Result<(), CliError> {
+    let plan = a.plan()?;
+    let report = railcosim_launch::supervise(&plan).map_err(|e| match e {
+        // The run's last line, rendered once from the failure.
+        LaunchError::Run(f) if f.kind != FailureKind::Interrupted => {
+            let message = match a.in_process {
+                true => format!("the run failed: {}", f.message),
+                false => format!("the distributed run failed: {}: {}", f.node, f.message),
+            };
+            CliError::Run(Failure { message, ..f })
         }
-        None => None,
-    };
-    let mut reply = railcosim_run::scenario_reply(&s, a.scenario.given());
-    if let Some((log, run_id, p)) = &point {
-        reply.resumed_from = Some(railcosim_msgs::master_to_nodes::ResumedFrom {
-            log: log.clone(),
-            run_id: run_id.clone(),
-            step: p.step(),
-        });
+        e => e.into(),
+    })?;
+    let s = &plan.scenario;
+    out!("{}", format_summary(s, &report.summary));
+    for (i, r) in report.restarts.iter().enumerate() {
+        outln!("restart {}: {r}", i + 1);
     }
-    // The same log as the distributed run's: the wire messages the vehicle
-    // would exchange with the master, every step, the end.
-    let log = match a.log_path(&run_id) {
-        Some(p) => Some(Rc::new(RefCell::new(
-            RunLog::create(Path::new(&p), &run_id, &reply).map_err(railcosim_args::failed)?,
-        ))),
-        None => None,
-    };
-    let mut vehicle = railcosim_vehicle::build(&s)
-        .map_err(|e| CliError::BadInput(anyhow::anyhow!("vehicle: {e}")))?;
-    // The in-process vehicle of the whole train, named as the vehicle node names it.
-    let id = VehicleIdentity::new(keys::vehicle_id(1, s.train.cars), 1, s.digest());
-    let from = point.as_ref().map(|p| p.2.step()).unwrap_or(0);
-    if let Some((_, _, p)) = &point {
-        let Some((hello, script)) = p.vehicles.get(&id.vid) else {
-            return Err(CliError::BadInput(anyhow::anyhow!(
-                "resume: the log's vehicles are {}; in this process the train is one vehicle, {}: resume it without --in-process",
-                p.vehicles.keys().cloned().collect::<Vec<_>>().join(", "),
-                id.vid
-            )));
-        };
-        // As the distributed master checks a vehicle that comes back.
-        if *hello != railcosim_msgs::encode(&railcosim_protocol::hello_of(&id, &*vehicle)) {
-            return Err(railcosim_args::failed(anyhow::anyhow!(
-                "resume: vehicle {}'s hello ({}) is not the one in the log: a resumed run needs the same model",
-                id.vid,
-                vehicle.name()
-            )));
-        }
-        railcosim_run::fast_forward(vehicle.as_mut(), script)
-            .map_err(|e| railcosim_args::failed(anyhow::anyhow!("{e}")))?;
-    }
-    if let Some(l) = &log {
-        let sink: Rc<RefCell<dyn Sink>> = l.clone();
-        vehicle = match &point {
-            Some(_) => Box::new(Recorded::resumed(vehicle, &id.vid, sink, from)),
-            None => Box::new(Recorded::new(vehicle, &id, sink).map_err(railcosim_args::failed)?),
-        };
-    }
-    let mut progress = Progress::new(total, a.quiet);
-    let clock = wall_clock();
-    let mut log_error = None;
-    let dt = s.run.dt_s;
-    let log2 = log.clone();
-    let result = railcosim_run::drive_with(
-        &s,
-        vec![vehicle],
-        railcosim_run::Drive {
-            keep_history: a.csv.is_some(),
-            on_checkpoint: &mut |c| {
-                if let Some(l) = &log2 {
-                    let _ = l
-                        .borrow_mut()
-                        .push(railcosim_run::resume::CHECKPOINT_TOPIC, encode(c));
-                }
-            },
-            restore: point.as_ref().and_then(|p| p.2.restore.as_ref()),
-            stop: &|| false,
-            on_step: &mut |r, _| {
-                if let (Some(l), None) = (&log, &log_error) {
-                    if let Err(e) = l
-                        .borrow_mut()
-                        .push("to_monitor/step", encode(&step_message(r, dt)))
-                    {
-                        log_error = Some(e);
-                    }
-                }
-                if a.report_every > 0 && r.step.is_multiple_of(a.report_every) {
-                    eprintln!("railcosim: step {} of {total}", r.step);
-                }
-                progress.update(r.step)
-            },
-            clock: &clock,
-        },
-    );
-    drop(log2);
-    let end = match &result {
-        Ok(o) => End {
-            protocol: PROTOCOL_VERSION,
-            ok: true,
-            steps: o.summary.steps,
-            reason: String::new(),
-            summary_json: serde_json::to_string_pretty(&o.summary).context("summary")?,
-        },
-        Err(e) => End {
-            protocol: PROTOCOL_VERSION,
-            ok: false,
-            steps: 0,
-            reason: e.to_string(),
-            summary_json: String::new(),
-        },
-    };
-    if let Some(l) = log {
-        let mut l = Rc::try_unwrap(l)
-            .map_err(|_| anyhow::anyhow!("the log is still shared"))?
-            .into_inner();
-        l.push("control/end", encode(&end))
-            .map_err(railcosim_args::failed)?;
-        l.finish(end.ok).map_err(railcosim_args::failed)?;
-    }
-    if let Some(e) = log_error {
-        return Err(railcosim_args::failed(
-            anyhow::Error::new(e).context("writing the log"),
-        ));
-    }
-    let outcome =
-        result.map_err(|e| CliError::Failed(anyhow::Error::new(e).context("the run failed")))?;
-    progress.finish();
-    out!("{}", format_summary(&s, &outcome.summary));
     if let Some(p) = &a.summary_json {
-        write_json(p, &outcome.summary)?;
+        std::fs::write(p, report.summary_json()?).with_context(|| format!("writing {p}"))?;
     }
-    if let (Some(dir), Some(h)) = (&a.csv, &outcome.history) {
-        railcosim_log::tables::write_history(Path::new(dir), h)
-            .with_context(|| format!("writing CSV to {dir}"))?;
+    if report.interrupted {
+        let steps = report.summary.steps;
+        return Err(CliError::Run(Failure {
+            step: Some(steps),
+            ..Failure::new(
+                FailureKind::Interrupted,
+                "railcosim",
+                format_args!(
+                    "interrupted: the run stopped at step {steps} of {} (the summary above is of those steps)",
+                    s.run_steps()
+                ),
+            )
+        }));
     }
-    Ok(())
+    match (&a.plots, &plan.log) {
+        (Some(dir), Some(log)) => crate::logs::plots(&log.display().to_string(), dir),
+        _ => Ok(()),
+    }
 }

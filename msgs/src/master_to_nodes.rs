@@ -33,7 +33,7 @@ pub struct ResumedFrom {
 }
 
 /// How the scenario was given to the master.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Given {
     /// The scenario file, or null for the embedded default.

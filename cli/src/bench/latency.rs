@@ -36,13 +36,10 @@ pub(super) fn latency_bench(a: &BenchArgs) -> Result<(), CliError> {
         base.run_steps(),
         base.run.dt_s
     );
-    let clock = crate::print::wall_clock();
     let mut inproc = Vec::new();
     for &k in &a.windows {
         let s = with_k(k)?;
-        let r = railcosim_run::run_in_process(&s, false, &mut |_, _| {}, &clock)
-            .map_err(|e| CliError::Failed(e.into()))?
-            .summary;
+        let r = session(&s, Participants::InProcess, false)?;
         outln!(
             "  in-process, K = {k:<3}: {:7.3} ms/step, RTF {:.3}",
             1e3 * r.wall_time_s / r.steps as f64,
@@ -53,13 +50,11 @@ pub(super) fn latency_bench(a: &BenchArgs) -> Result<(), CliError> {
     let mut rows = Vec::new();
     for &d in &a.latency {
         for (k, twin) in &inproc {
-            let extra = vec![
-                "--coupling-window".to_string(),
-                k.to_string(),
-                "--link-delay-ms".into(),
-                d.to_string(),
-            ];
-            let r = distributed_run(&a.scenario, &extra, false).map_err(CliError::Failed)?;
+            let nodes = Nodes {
+                link_delay: Some(std::time::Duration::from_secs_f64(d / 1e3)),
+                ..Nodes::default()
+            };
+            let r = session(&with_k(*k)?, Participants::Nodes(nodes), false)?;
             if r.deterministic() != twin.deterministic() {
                 return Err(CliError::Failed(anyhow::anyhow!(
                     "K = {k}, {d} ms: the distributed summary differs from the in-process one"

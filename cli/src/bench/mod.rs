@@ -11,9 +11,10 @@ use crate::{CliError, ScenarioArgs};
 use anyhow::Context;
 use clap::Args;
 use railcosim_coupling::{
-    AffineResponse, CarAcceleration, Master, ParticipantError, TrackParticipant, TrackReport,
-    VehicleParticipant, WheelState,
+    CarAcceleration, Master, ParticipantError, TrackParticipant, TrackReport, VehicleParticipant,
+    WheelState,
 };
+use railcosim_launch::{Nodes, Participants, Plan};
 use railcosim_protocol::Transport;
 use railcosim_scenario::Scenario;
 use std::cell::Cell;
@@ -90,24 +91,7 @@ struct TimedVehicle {
 }
 
 impl VehicleParticipant for TimedVehicle {
-    fn name(&self) -> String {
-        self.inner.name()
-    }
-    fn wheel_count(&self) -> usize {
-        self.inner.wheel_count()
-    }
-    fn car_count(&self) -> usize {
-        self.inner.car_count()
-    }
-    fn static_contact_forces(&self) -> Vec<f64> {
-        self.inner.static_contact_forces()
-    }
-    fn committed_wheels(&self) -> Vec<WheelState> {
-        self.inner.committed_wheels()
-    }
-    fn response(&self) -> Option<AffineResponse> {
-        self.inner.response()
-    }
+    railcosim_coupling::delegate_vehicle_description!(inner);
     fn begin_advance(
         &mut self,
         f: &[Vec<f64>],
@@ -343,7 +327,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     let dist = if a.no_distributed {
         None
     } else {
-        Some(distributed(&a, &base).map_err(CliError::Failed)?)
+        Some(distributed(&base).map_err(CliError::Failed)?)
     };
     if let Some(p) = &a.json {
         crate::print::write_json(
@@ -356,19 +340,18 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
 
 /// Full crossings of the base scenario: in-process, distributed (spread and
 /// pinned to one core), and the raw Zenoh round trip of a `Wheels` payload.
-fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
+fn distributed(s: &Scenario) -> anyhow::Result<Distributed> {
     outln!(
         "distributed vs in-process, full crossing of the base case ({} steps):",
         s.run_steps()
     );
-    let clock = crate::print::wall_clock();
-    let inproc = railcosim_run::run_in_process(s, false, &mut |_, _| {}, &clock)?.summary;
+    let inproc = session(s, Participants::InProcess, false)?;
     let dist_run = |pin: bool, log: bool| -> anyhow::Result<railcosim_run::Summary> {
-        let mut extra: Vec<String> = Vec::new();
-        if pin {
-            extra.extend(["--pin-core".into(), "0".into()]);
-        }
-        distributed_run(&a.scenario, &extra, log)
+        let nodes = Nodes {
+            pin_core: pin.then_some(0),
+            ..Nodes::default()
+        };
+        session(s, Participants::Nodes(nodes), log)
     };
     // With and without the logger, alternated (A B A B) so drift on a
     // shared machine falls on both; the faster of each pair is kept.
@@ -447,38 +430,21 @@ fn distributed(a: &BenchArgs, s: &Scenario) -> anyhow::Result<Distributed> {
     Ok(d)
 }
 
-/// One distributed crossing as `railcosim run` in a child process, with
-/// the bench's scenario flags and `extra`; its summary.
-fn distributed_run(
-    sc: &ScenarioArgs,
-    extra: &[String],
+/// One crossing of `s` by a session of `participants` (with a log, in a
+/// scratch directory, when `log`); its summary.
+pub(crate) fn session(
+    s: &Scenario,
+    participants: Participants,
     log: bool,
 ) -> anyhow::Result<railcosim_run::Summary> {
     let dir = std::env::temp_dir().join(format!("railcosim-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let json = dir.join("summary.json");
-    let mut cmd = std::process::Command::new(std::env::current_exe()?);
-    cmd.args(["run", "--quiet", "--summary-json"]).arg(&json);
-    if let Some(f) = &sc.scenario {
-        cmd.args(["--scenario", f]);
-    }
-    for o in sc.overrides() {
-        cmd.args(["--set", &o]);
-    }
-    cmd.args(extra);
-    if log {
-        cmd.arg("--out").arg(dir.join("bench.mcap"));
-    } else {
-        cmd.arg("--no-log");
-    }
-    let out = cmd.stdout(std::process::Stdio::null()).output()?;
-    if !out.status.success() {
-        anyhow::bail!(
-            "distributed run failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-    Ok(serde_json::from_str(&std::fs::read_to_string(&json)?)?)
+    let plan = Plan {
+        participants,
+        log: log.then(|| dir.join("bench.mcap")),
+        ..Plan::in_process(s.clone())
+    };
+    Ok(railcosim_launch::supervise(&plan)?.summary)
 }
 
 /// The speed sweep of one track condition: wall time on 1 and on all cores,

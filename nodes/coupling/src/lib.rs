@@ -267,6 +267,34 @@ pub trait VehicleParticipant {
     fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError>;
 }
 
+/// The part of [`VehicleParticipant`] that a wrapper (a recorder, a timer)
+/// passes unchanged to the vehicle in its field `$inner`: who it is, its
+/// wheels and cars, its static loads, its committed state and its response.
+/// Used inside the wrapper's `impl VehicleParticipant`.
+#[macro_export]
+macro_rules! delegate_vehicle_description {
+    ($inner:ident) => {
+        fn name(&self) -> String {
+            self.$inner.name()
+        }
+        fn wheel_count(&self) -> usize {
+            self.$inner.wheel_count()
+        }
+        fn car_count(&self) -> usize {
+            self.$inner.car_count()
+        }
+        fn static_contact_forces(&self) -> Vec<f64> {
+            self.$inner.static_contact_forces()
+        }
+        fn committed_wheels(&self) -> Vec<$crate::WheelState> {
+            self.$inner.committed_wheels()
+        }
+        fn response(&self) -> Option<$crate::AffineResponse> {
+            self.$inner.response()
+        }
+    };
+}
+
 /// What the track-bridge side reports at a committed step.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TrackReport {

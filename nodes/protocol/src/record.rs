@@ -3,9 +3,7 @@
 //! same as the logger node's, and `railcosim diff` finds the two identical.
 
 use crate::wire::{committed_of, hello_of, wheels_of, VehicleIdentity};
-use railcosim_coupling::{
-    AffineResponse, CarAcceleration, ParticipantError, VehicleParticipant, WheelState,
-};
+use railcosim_coupling::{CarAcceleration, ParticipantError, VehicleParticipant, WheelState};
 use railcosim_msgs::master_to_vehicle::{Advance, Commit, Welcome};
 use railcosim_msgs::{encode, StepHeader};
 use std::cell::RefCell;
@@ -90,24 +88,7 @@ impl Recorded {
 }
 
 impl VehicleParticipant for Recorded {
-    fn name(&self) -> String {
-        self.inner.name()
-    }
-    fn wheel_count(&self) -> usize {
-        self.inner.wheel_count()
-    }
-    fn car_count(&self) -> usize {
-        self.inner.car_count()
-    }
-    fn static_contact_forces(&self) -> Vec<f64> {
-        self.inner.static_contact_forces()
-    }
-    fn committed_wheels(&self) -> Vec<WheelState> {
-        self.inner.committed_wheels()
-    }
-    fn response(&self) -> Option<AffineResponse> {
-        self.inner.response()
-    }
+    railcosim_coupling::delegate_vehicle_description!(inner);
     fn begin_advance(
         &mut self,
         f: &[Vec<f64>],

@@ -27,8 +27,12 @@ pub enum RunError {
     Track(TrackError),
     #[error("coupling: {0}")]
     Coupling(CouplingError),
+    /// The log to resume is unusable, or lacks what this run needs.
     #[error("resume: {0}")]
     Resume(String),
+    /// A resumed run's participant is not the one the log recorded.
+    #[error("resume: {0}")]
+    Refused(String),
 }
 
 impl RunError {
@@ -39,6 +43,7 @@ impl RunError {
         let (kind, participant, step) = match self {
             RunError::Vehicle(_) | RunError::Track(_) => (FailureKind::Model, None, None),
             RunError::Resume(_) => (FailureKind::BadInput, None, None),
+            RunError::Refused(_) => (FailureKind::Refused, None, None),
             RunError::Coupling(c) => {
                 let kind = match c {
                     CouplingError::Participant { source, .. } => participant_kind(source),

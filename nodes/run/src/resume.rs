@@ -12,8 +12,10 @@ use crate::{Accumulator, RunError};
 use railcosim_coupling::{CarAcceleration, CouplingState, Master, VehicleParticipant, WheelState};
 use railcosim_msgs::master_to_logger::{Checkpoint, CouplingCheckpoint, TrackCheckpoint};
 use railcosim_msgs::to_monitor::Step;
-use railcosim_msgs::vehicle_to_master::Wheel;
 use railcosim_msgs::PROTOCOL_VERSION;
+use railcosim_protocol::{
+    per_step, wheel_from_wire, wheel_to_wire, Recorded, SharedSink, VehicleIdentity,
+};
 use railcosim_scenario::Scenario;
 use railcosim_track_bridge::{TrackBridge, TrackSnapshot, TrackState};
 
@@ -135,28 +137,6 @@ pub fn fast_forward(
     Ok(step)
 }
 
-fn wheel_of(w: &WheelState) -> Wheel {
-    Wheel {
-        x_m: w.x_m,
-        w_m: w.w_m,
-        v_ms: w.v_ms,
-        prescribed_force_n: w.prescribed_force_n,
-        assumed_force_n: w.assumed_force_n,
-    }
-}
-
-fn wheel_from(w: &Wheel) -> WheelState {
-    WheelState {
-        x_m: w.x_m,
-        w_m: w.w_m,
-        v_ms: w.v_ms,
-        prescribed_force_n: w.prescribed_force_n,
-        assumed_force_n: w.assumed_force_n,
-        // Set by the master for each solve; a committed state's is not used.
-        compliance_m_per_n: 0.0,
-    }
-}
-
 /// The run's state at a checkpoint (between two segments).
 pub fn checkpoint_of(s: &Scenario, master: &Master<TrackBridge>, acc: &Accumulator) -> Checkpoint {
     let c = master.state();
@@ -173,7 +153,7 @@ pub fn checkpoint_of(s: &Scenario, master: &Master<TrackBridge>, acc: &Accumulat
             u: t.committed.u,
             v: t.committed.v,
             a: t.committed.a,
-            wheels: t.committed.wheels.iter().map(wheel_of).collect(),
+            wheels: t.committed.wheels.iter().map(wheel_to_wire).collect(),
             forces_n: t.committed.forces,
             in_contact: t.in_contact,
             contact_loss_events: t.contact_loss_events,
@@ -231,7 +211,7 @@ pub fn restore(
                 u: t.u.clone(),
                 v: t.v.clone(),
                 a: t.a.clone(),
-                wheels: t.wheels.iter().map(wheel_from).collect(),
+                wheels: t.wheels.iter().map(wheel_from_wire).collect(),
                 forces: t.forces_n.clone(),
             },
             in_contact: t.in_contact.clone(),
@@ -272,6 +252,50 @@ pub struct ResumePoint {
     pub last_step: u64,
 }
 
+/// A vehicle joining the run as `id`: at a resume, brought to the
+/// checkpoint (the log must hold it, with the same hello: the same model,
+/// cars and scenario); with a log, recorded as the logger node records the
+/// bus, so the in-process and the distributed run write the same log.
+/// `hello` is its hello's bytes as it gave it; `missing` is said when the
+/// log has no vehicle of that id.
+pub fn enrol(
+    mut v: Box<dyn VehicleParticipant>,
+    id: &VehicleIdentity,
+    hello: &[u8],
+    point: Option<&ResumePoint>,
+    sink: Option<SharedSink>,
+    missing: &str,
+) -> Result<Box<dyn VehicleParticipant>, RunError> {
+    let resume = |m: String| RunError::Resume(m);
+    if let Some(p) = point {
+        let Some((logged, script)) = p.vehicles.get(&id.vid) else {
+            return Err(resume(format!(
+                "vehicle {} is not in the log (it has {}): {missing}",
+                id.vid,
+                p.vehicles.keys().cloned().collect::<Vec<_>>().join(", ")
+            )));
+        };
+        if logged.as_slice() != hello {
+            return Err(RunError::Refused(format!(
+                "vehicle {}'s hello ({}) is not the one in the log: a resumed run needs the same model",
+                id.vid,
+                v.name()
+            )));
+        }
+        fast_forward(v.as_mut(), script).map_err(|e| match e {
+            RunError::Resume(m) => RunError::Refused(m),
+            e => e,
+        })?;
+    }
+    Ok(match (sink, point) {
+        (Some(s), Some(p)) => Box::new(Recorded::resumed(v, &id.vid, s, p.step())),
+        (Some(s), None) => Box::new(
+            Recorded::new(v, id, s).map_err(|e| resume(format!("recording the handshake: {e}")))?,
+        ),
+        (None, _) => v,
+    })
+}
+
 impl ResumePoint {
     pub fn step(&self) -> u64 {
         self.restore
@@ -279,15 +303,6 @@ impl ResumePoint {
             .map(|r| r.checkpoint.step)
             .unwrap_or(0)
     }
-}
-
-fn per_step(v: &[f64], steps: usize) -> Vec<Vec<f64>> {
-    if steps == 0 {
-        return Vec::new();
-    }
-    v.chunks((v.len() / steps).max(1))
-        .map(<[f64]>::to_vec)
-        .collect()
 }
 
 /// Read the records of a run's log (its wire channels, in log order; other
@@ -424,7 +439,7 @@ pub fn resume_point<'a>(
             hellos.sort_by_key(|h| h.first_car);
             let initial_wheels = hellos
                 .iter()
-                .flat_map(|h| h.initial_wheels.iter().map(wheel_from))
+                .flat_map(|h| h.initial_wheels.iter().map(wheel_from_wire))
                 .collect();
             out.restore = Some(Restore {
                 checkpoint,

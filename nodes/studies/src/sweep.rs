@@ -11,7 +11,7 @@ use std::collections::VecDeque;
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// What to sweep: the base scenario (a file or the embedded default, with
 /// overrides), the axes, and how to run.
@@ -156,21 +156,22 @@ pub fn execute(
         let (q, d, tx) = (queue.clone(), done_steps.clone(), tx.clone());
         handles.push(std::thread::spawn(move || {
             while let Some((p, s)) = q.lock().ok().and_then(|mut q| q.pop_front()) {
-                let t0 = Instant::now();
-                let clock = move || t0.elapsed().as_secs_f64();
-                let mut last = 0u64;
-                let r = railcosim_run::run_in_process(
-                    &s,
-                    false,
-                    &mut |step, _| {
+                let last = Arc::new(AtomicU64::new(0));
+                let (d2, last2) = (d.clone(), last.clone());
+                let plan = railcosim_launch::Plan {
+                    on_progress: Some(railcosim_launch::OnProgress(Arc::new(move |step, _| {
                         if step % 256 == 0 {
-                            d.fetch_add(step - last, Ordering::Relaxed);
-                            last = step;
+                            let before = last2.swap(step, Ordering::Relaxed);
+                            d2.fetch_add(step - before, Ordering::Relaxed);
                         }
-                    },
-                    &clock,
+                    }))),
+                    ..railcosim_launch::Plan::in_process(s.clone())
+                };
+                let r = railcosim_launch::supervise(&plan);
+                d.fetch_add(
+                    s.run_steps().saturating_sub(last.load(Ordering::Relaxed)),
+                    Ordering::Relaxed,
                 );
-                d.fetch_add(s.run_steps().saturating_sub(last), Ordering::Relaxed);
                 let r = r.map(|o| o.summary).map_err(|e| e.to_string());
                 if tx.send((p, r)).is_err() {
                     break;

@@ -14,7 +14,7 @@ use railcosim_msgs::to_monitor::{End, Step, Steps};
 use railcosim_msgs::{encode, keys, PROTOCOL_VERSION};
 use railcosim_protocol::master::{handshake, wait_logger};
 use railcosim_protocol::{
-    step_message, Admission, Outlet, Presence, Recorded, Sink, Transport, VehicleIdentity,
+    step_message, Admission, Outlet, Presence, Sink, Transport, VehicleIdentity,
 };
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -199,15 +199,14 @@ struct Args {
 
 /// The admitted vehicles as the coupling's participants: recorded into the
 /// journal when there is one; with a resume point, checked against the log
-/// and brought to its checkpoint (`from`) first.
+/// and brought to its checkpoint first.
 fn participants(
     vehicles: Vec<railcosim_protocol::RemoteVehicle>,
     point: Option<&railcosim_run::resume::ResumePoint>,
     journal: Option<&Rc<RefCell<JournalSink>>>,
-    from: u64,
 ) -> Result<Vec<Box<dyn VehicleParticipant>>, CliError> {
     let mut out: Vec<Box<dyn VehicleParticipant>> = Vec::new();
-    for mut v in vehicles {
+    for v in vehicles {
         let id = VehicleIdentity {
             protocol: v.hello().protocol,
             ..VehicleIdentity::new(
@@ -216,33 +215,21 @@ fn participants(
                 v.hello().scenario_digest.clone(),
             )
         };
-        if let Some(p) = point {
-            // The same participant as before, brought to the checkpoint.
-            let vid = v.id().to_string();
-            let Some((hello, script)) = p.vehicles.get(&vid) else {
-                return Err(failed(anyhow!(
-                    "resume: vehicle {vid} is not in the log (it has {}): a resumed run needs the same vehicles",
-                    p.vehicles.keys().cloned().collect::<Vec<_>>().join(", ")
-                )));
-            };
-            if *hello != encode(v.hello()) {
-                return Err(failed(anyhow!(
-                    "resume: vehicle {vid}'s hello ({}) is not the one in the log: a resumed run needs the same model",
-                    v.hello().model
-                )));
-            }
-            railcosim_run::fast_forward(&mut v, script).map_err(|e| failed(anyhow!("{e}")))?;
-        }
-        out.push(match journal {
-            // Recorded as the in-process run records: the same log.
-            Some(j) if point.is_some() => {
-                Box::new(Recorded::resumed(Box::new(v), &id.vid, j.clone(), from))
-            }
-            Some(j) => Box::new(
-                Recorded::new(Box::new(v), &id, j.clone()).map_err(|e| failed(anyhow!("{e}")))?,
-            ),
-            None => Box::new(v),
-        });
+        let hello = encode(v.hello());
+        let sink = journal
+            .cloned()
+            .map(|j| j as railcosim_protocol::SharedSink);
+        out.push(
+            railcosim_run::resume::enrol(
+                Box::new(v),
+                &id,
+                &hello,
+                point,
+                sink,
+                "a resumed run needs the same vehicles",
+            )
+            .map_err(|e| CliError::Run(e.failure(NODE)))?,
+        );
     }
     Ok(out)
 }
@@ -419,7 +406,7 @@ fn run(a: Args) -> Result<(), CliError> {
             let count = vehicles.len();
             let from = point.as_ref().map(|p| p.step()).unwrap_or(0);
             let journal = streams.borrow().journal.as_ref().map(|(j, _)| j.clone());
-            let participants = participants(vehicles, point.as_ref(), journal.as_ref(), from)?;
+            let participants = participants(vehicles, point.as_ref(), journal.as_ref())?;
             if hand_over {
                 hand_over = false;
                 let p = point.as_ref().expect("a resume");

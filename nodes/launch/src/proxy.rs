@@ -25,16 +25,16 @@ impl Drop for DelayProxy {
 }
 
 /// `tcp/HOST:PORT` → a socket address.
-pub fn socket_of(endpoint: &str) -> anyhow::Result<SocketAddr> {
+pub fn socket_of(endpoint: &str) -> Result<SocketAddr, String> {
     let hp = endpoint
         .strip_prefix("tcp/")
-        .ok_or_else(|| anyhow::anyhow!("`{endpoint}` is not a tcp/HOST:PORT endpoint"))?;
-    hp.parse().map_err(|e| anyhow::anyhow!("`{endpoint}`: {e}"))
+        .ok_or_else(|| format!("`{endpoint}` is not a tcp/HOST:PORT endpoint"))?;
+    hp.parse().map_err(|e| format!("`{endpoint}`: {e}"))
 }
 
 /// Listen on a free loopback port and forward every connection to `target`,
 /// `round_trip / 2` later each way.
-pub fn start(target: SocketAddr, round_trip: Duration) -> anyhow::Result<DelayProxy> {
+pub fn start(target: SocketAddr, round_trip: Duration) -> std::io::Result<DelayProxy> {
     let listener = TcpListener::bind("127.0.0.1:0")?;
     listener.set_nonblocking(true)?;
     let endpoint = format!("tcp/{}", listener.local_addr()?);

@@ -3,9 +3,9 @@
 //! (docs/protocol.md "Status lines"), blamed by what it said or how it
 //! ended, and stopped whole.
 
-use anyhow::{anyhow, Context};
+use crate::LaunchError;
 use railcosim_args::{Failure, FailureKind, Status};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Instant;
@@ -27,6 +27,7 @@ pub struct Heard {
 pub fn watch_master(
     stdout: ChildStdout,
     mut bar: railcosim_args::Progress,
+    on_progress: Option<crate::OnProgress>,
     heard: Arc<Mutex<Heard>>,
 ) -> mpsc::Receiver<String> {
     let (tx, rx) = mpsc::channel();
@@ -38,7 +39,12 @@ pub fn watch_master(
                     let _ = tx.send(endpoint);
                 }
             }
-            Status::Progress { step, .. } => bar.update_to(step),
+            Status::Progress { step, steps } => {
+                if let Some(p) = &on_progress {
+                    (p.0)(step, steps);
+                }
+                bar.update_to(step)
+            }
             Status::Resumed { .. } => {
                 if let Ok(mut h) = heard.lock() {
                     h.resumed_at = Some(Instant::now());
@@ -69,17 +75,24 @@ pub fn watch_node(name: String, stdout: ChildStdout, heard: Arc<Mutex<Heard>>) {
     });
 }
 
-pub fn node_binary(name: &str) -> anyhow::Result<PathBuf> {
-    let exe = std::env::current_exe().context("locating railcosim")?;
-    let p = exe
-        .parent()
-        .map(|d| d.join(name))
-        .ok_or_else(|| anyhow!("no directory for {}", exe.display()))?;
+/// Node binary `name` in `dir`, or beside this executable.
+pub fn node_binary(dir: Option<&Path>, name: &str) -> Result<PathBuf, LaunchError> {
+    let dir = match dir {
+        Some(d) => d.to_path_buf(),
+        None => {
+            let exe = std::env::current_exe()
+                .map_err(|e| LaunchError::Failed(format!("locating railcosim: {e}")))?;
+            exe.parent()
+                .map(Path::to_path_buf)
+                .ok_or_else(|| LaunchError::Failed(format!("no directory for {}", exe.display())))?
+        }
+    };
+    let p = dir.join(name);
     if !p.exists() {
-        return Err(anyhow!(
+        return Err(LaunchError::Failed(format!(
             "{} not found beside railcosim (build the workspace: cargo build --release)",
             p.display()
-        ));
+        )));
     }
     Ok(p)
 }
