@@ -23,6 +23,7 @@ macro_rules! out {
 }
 
 mod bench;
+mod fmu;
 mod logs;
 mod net;
 mod physics;
@@ -93,6 +94,8 @@ enum Command {
     Recover(logs::RecoverArgs),
     /// The log's time histories as the CSV files of `run --csv`, and comfort.csv.
     Export(logs::ExportArgs),
+    /// FMI: our vehicle models as co-simulation FMUs (docs/fmi.md).
+    Fmu(fmu::FmuArgs),
     /// A CA and one certificate per node role, for runs secured with --tls.
     Certs(net::CertsArgs),
     /// Zenoh's router, for routed multi-host runs (nodes with --mode client --connect).
@@ -120,6 +123,7 @@ fn main() -> ExitCode {
         Command::Replay(a) => logs::replay(a),
         Command::Recover(a) => logs::recover(a),
         Command::Export(a) => logs::export(a),
+        Command::Fmu(a) => fmu::fmu(a),
         Command::Certs(a) => net::certs(a),
         Command::Router(a) => net::router(a),
     };

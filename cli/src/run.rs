@@ -54,6 +54,12 @@ pub struct RunArgs {
     /// vehicles must own every car once.
     #[arg(long, value_name = "COMMAND", conflicts_with = "in_process")]
     pub vehicle_cmd: Vec<String>,
+    /// Run this FMI 2.0 co-simulation FMU as the vehicle (docs/fmi.md);
+    /// repeat for several, each owning the next cars (as many as it
+    /// declares). Loaded into this process (with --in-process) or run by a
+    /// vehicle node of its own.
+    #[arg(long, value_name = "FILE.fmu")]
+    pub vehicle_fmu: Vec<PathBuf>,
     /// Add this round trip (ms) to every vehicle's link, through a TCP delay
     /// proxy in this process: a remote vehicle on loopback (`bench --latency`).
     #[arg(long, value_name = "MS", conflicts_with = "in_process")]
@@ -204,6 +210,7 @@ impl RunArgs {
             quiet: self.quiet,
             on_progress: None,
             report_every: self.report_every,
+            fmus: self.vehicle_fmu.clone(),
             scenario,
         })
     }

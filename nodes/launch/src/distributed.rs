@@ -18,6 +18,7 @@ use railcosim_args::{Failure, FailureKind};
 use railcosim_bus::security::{write_file, RunSecret};
 use railcosim_bus::Role;
 use railcosim_run::Summary;
+use railcosim_scenario::CarRange;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -239,7 +240,25 @@ pub(crate) fn attempt(
         let connect = |role: Role, extra: &[String]| connect_to(role, &endpoint, extra);
         match &n.vehicles {
             Vehicles::Split(k) => {
-                for r in split_train(s.train.cars, *k)? {
+                // Built-in vehicles split k ways, or one node per FMU over
+                // its cars.
+                let ranges: Vec<(CarRange, Vec<String>)> = if plan.fmus.is_empty() {
+                    split_train(s.train.cars, *k)?
+                        .into_iter()
+                        .map(|r| (r, Vec::new()))
+                        .collect()
+                } else {
+                    railcosim_fmu::car_ranges(s, &plan.fmus)
+                        .map_err(crate::in_process::fmu_error)?
+                        .into_iter()
+                        .zip(&plan.fmus)
+                        .map(|((_, r), p)| {
+                            let abs = std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
+                            Ok((r, vec!["--fmu".to_string(), utf8(&abs)?]))
+                        })
+                        .collect::<Result<_, LaunchError>>()?
+                };
+                for (r, fmu) in ranges {
                     let (name, c) = node(
                         "vehicle-node",
                         connect_to(
@@ -252,6 +271,7 @@ pub(crate) fn attempt(
                                     "--cars".into(),
                                     r.to_string(),
                                 ],
+                                fmu,
                                 plan.limit_flags.clone(),
                                 vehicle_extra.clone(),
                             ]

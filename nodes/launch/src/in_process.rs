@@ -3,6 +3,7 @@
 
 use crate::{failed, LaunchError, Plan, Report};
 use railcosim_args::Progress;
+use railcosim_coupling::VehicleParticipant;
 use railcosim_log::RunLog;
 use railcosim_msgs::to_monitor::End;
 use railcosim_msgs::{encode, keys, PROTOCOL_VERSION};
@@ -51,20 +52,40 @@ pub(crate) fn run(plan: &Plan) -> Result<Report, LaunchError> {
         ))),
         None => None,
     };
-    let vehicle = railcosim_vehicle::build(s).map_err(|e| bad(format!("vehicle: {e}")))?;
-    // The in-process vehicle of the whole train, named as the vehicle node names it.
-    let id = VehicleIdentity::new(keys::vehicle_id(1, s.train.cars), 1, s.digest());
-    let hello = encode(&hello_of(&id, &*vehicle));
-    let sink = log.as_ref().map(|l| -> SharedSink { l.clone() });
-    let vehicle = railcosim_run::resume::enrol(
-        vehicle,
-        &id,
-        &hello,
-        point.as_ref().map(|p| &p.2),
-        sink,
-        "in this process the train is one vehicle: resume it without --in-process",
-    )
-    .map_err(|e| LaunchError::Run(e.failure(NODE)))?;
+    // The built-in vehicle of the whole train, named as the vehicle node
+    // names it; or the FMUs, each over its cars.
+    let built: Vec<(railcosim_scenario::CarRange, Box<dyn VehicleParticipant>)> =
+        if plan.fmus.is_empty() {
+            let v = railcosim_vehicle::build(s).map_err(|e| bad(format!("vehicle: {e}")))?;
+            vec![(railcosim_scenario::CarRange::all(s), v)]
+        } else {
+            railcosim_fmu::train_of(s, &plan.fmus)
+                .map_err(fmu_error)?
+                .into_iter()
+                .map(|(c, v)| (c, Box::new(v) as Box<dyn VehicleParticipant>))
+                .collect()
+        };
+    let mut vehicles = Vec::with_capacity(built.len());
+    for (cars, vehicle) in built {
+        let id = VehicleIdentity::new(
+            keys::vehicle_id(cars.first, cars.last),
+            cars.first as u32,
+            s.digest(),
+        );
+        let hello = encode(&hello_of(&id, &*vehicle));
+        let sink = log.as_ref().map(|l| -> SharedSink { l.clone() });
+        vehicles.push(
+            railcosim_run::resume::enrol(
+                vehicle,
+                &id,
+                &hello,
+                point.as_ref().map(|p| &p.2),
+                sink,
+                "resume it with the vehicles it was run with",
+            )
+            .map_err(|e| LaunchError::Run(e.failure(NODE)))?,
+        );
+    }
     let mut progress = Progress::new(total, plan.quiet);
     let clock = {
         let t0 = Instant::now();
@@ -75,7 +96,7 @@ pub(crate) fn run(plan: &Plan) -> Result<Report, LaunchError> {
     let log2 = log.clone();
     let result = railcosim_run::drive_with(
         s,
-        vec![vehicle],
+        vehicles,
         railcosim_run::Drive {
             keep_history: plan.csv.is_some(),
             on_checkpoint: &mut |c| {
@@ -148,4 +169,18 @@ pub(crate) fn run(plan: &Plan) -> Result<Report, LaunchError> {
         restarts: Vec::new(),
         interrupted: false,
     })
+}
+
+/// An FMU that is wrong, or does not fit the scenario, is bad input (exit
+/// 2); one that fails while it runs is the run's failure.
+pub(crate) fn fmu_error(e: railcosim_fmu::FmuError) -> LaunchError {
+    if e.is_bad_input() {
+        LaunchError::BadInput(e.to_string())
+    } else {
+        LaunchError::Run(railcosim_args::Failure::new(
+            railcosim_args::FailureKind::Model,
+            NODE,
+            e,
+        ))
+    }
 }

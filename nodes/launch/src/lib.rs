@@ -171,6 +171,9 @@ pub struct Plan {
     pub on_progress: Option<OnProgress>,
     /// "step N of M" on stderr every N committed steps (0: never).
     pub report_every: u64,
+    /// The vehicles as FMUs (docs/fmi.md), in train order, each owning as
+    /// many cars as it declares; empty: the scenario's built-in vehicle.
+    pub fmus: Vec<PathBuf>,
 }
 
 impl Plan {
@@ -188,6 +191,7 @@ impl Plan {
             quiet: true,
             on_progress: None,
             report_every: 0,
+            fmus: Vec::new(),
         }
     }
 
@@ -202,6 +206,14 @@ impl Plan {
     /// Everything that can be refused before anything starts.
     fn check(&self) -> Result<(), LaunchError> {
         let bad = |m: String| Err(LaunchError::BadInput(m));
+        if let (false, Participants::Nodes(n)) = (self.fmus.is_empty(), &self.participants) {
+            if !matches!(n.vehicles, Vehicles::Split(1)) {
+                return bad(
+                    "--vehicle-fmu runs one vehicle node per FMU: give no --vehicle-cmd or --vehicle-nodes with it"
+                        .into(),
+                );
+            }
+        }
         if !railcosim_msgs::keys::valid_run_id(&self.run_id) {
             return bad(format!(
                 "bad --run-id `{}`: use letters, digits, '-' and '_'",

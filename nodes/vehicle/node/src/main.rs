@@ -26,6 +26,10 @@ struct Args {
     /// (Here `--cars` is this range; the train's size is `--train-cars N`.)
     #[arg(long = "car-range", default_value = "all")]
     car_range: String,
+    /// Run this FMI 2.0 co-simulation FMU as the vehicle of these cars
+    /// (docs/fmi.md) instead of the built-in model.
+    #[arg(long, value_name = "FILE.fmu")]
+    fmu: Option<std::path::PathBuf>,
     /// This participant's id on the bus (one key chunk; default cars-A-B).
     #[arg(long)]
     vehicle_id: Option<String>,
@@ -66,8 +70,21 @@ fn run(a: Args) -> Result<(), CliError> {
     let s = sa.load()?;
     let cars = CarRange::parse(&a.car_range, s.train.cars)
         .map_err(|e| CliError::BadInput(anyhow!("--cars {e}")))?;
-    let mut vehicle = railcosim_vehicle::build_cars(&s, cars)
-        .map_err(|e| CliError::BadInput(anyhow!("vehicle: {e}")))?;
+    let mut vehicle: Box<dyn railcosim_coupling::VehicleParticipant> = match &a.fmu {
+        Some(p) => {
+            let fmu = |e: railcosim_fmu::FmuError| match e.is_bad_input() {
+                true => CliError::BadInput(e.into()),
+                false => failed(e),
+            };
+            Box::new(
+                railcosim_fmu::FmuFile::open(p)
+                    .and_then(|f| f.vehicle(&s, cars))
+                    .map_err(fmu)?,
+            )
+        }
+        None => railcosim_vehicle::build_cars(&s, cars)
+            .map_err(|e| CliError::BadInput(anyhow!("vehicle: {e}")))?,
+    };
     let mut id = VehicleIdentity::new(
         a.vehicle_id
             .clone()

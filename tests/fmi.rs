@@ -1,0 +1,290 @@
+//! Vehicles as FMUs (issue 31): our own models exported as FMI 2.0
+//! co-simulation FMUs by `railcosim fmu export`, loaded back through
+//! `--vehicle-fmu`, give the built-in vehicle's bits; a broken FMU is
+//! refused with the FMU, the variable or call and what was expected named.
+//!
+//! The bar for our linear models is bit identity: the FMU runs the same
+//! code on the same inputs, and the importer measures the response the
+//! built-in measures (an impulse of 1000 N on each wheelset from rest).
+
+mod common;
+use common::{cmd, python, text, tmp};
+use std::path::{Path, PathBuf};
+
+const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
+
+/// The first 900 steps with the front axle at the bridge entrance: the
+/// leading car on the deck, the contact forces changing.
+const SHORT: [&str; 4] = [
+    "--set",
+    "run.approach_m=0",
+    "--set",
+    "run.stop_after_steps=900",
+];
+
+fn export(dir: &Path, name: &str, scenario: &[&str]) -> PathBuf {
+    let out = dir.join(name);
+    let o = cmd(BIN)
+        .args(["fmu", "export", "--out"])
+        .arg(&out)
+        .args(scenario)
+        .args(SHORT)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "export: {}", text(&o.stderr));
+    out
+}
+
+/// A run's summary as JSON, without the fields that name the model or the
+/// wall clock; `fmu`: the vehicle.
+fn summary(dir: &Path, tag: &str, scenario: &[&str], fmu: Option<&Path>) -> serde_json::Value {
+    let json = dir.join(format!("{tag}.json"));
+    let mut c = cmd(BIN);
+    c.args([
+        "run",
+        "--in-process",
+        "--no-log",
+        "--quiet",
+        "--summary-json",
+    ])
+    .arg(&json)
+    .args(scenario)
+    .args(SHORT);
+    if let Some(f) = fmu {
+        c.arg("--vehicle-fmu").arg(f);
+    }
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{tag}: {}", text(&o.stderr));
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let m = v.as_object_mut().unwrap();
+    for k in ["vehicle", "wall_time_s", "real_time_factor"] {
+        assert!(m.remove(k).is_some(), "summary has {k}");
+    }
+    v
+}
+
+#[test]
+fn an_exported_vehicle_runs_as_an_fmu_with_the_built_in_bits() {
+    let dir = tmp("fmi-bits");
+    for (tag, scenario) in [
+        ("sks300-k1", vec!["--cars", "2"]),
+        ("sks300-k10", vec!["--cars", "2", "--coupling-window", "10"]),
+        ("sprung-k1", vec!["--cars", "2", "--vehicle", "sprung-mass"]),
+        (
+            "sks300-250-k4",
+            vec![
+                "--cars",
+                "3",
+                "--speed-kmh",
+                "250",
+                "--coupling-window",
+                "4",
+            ],
+        ),
+    ] {
+        let fmu = export(&dir, &format!("{tag}.fmu"), &scenario);
+        let built_in = summary(&dir, &format!("{tag}-built-in"), &scenario, None);
+        let through_fmu = summary(&dir, &format!("{tag}-fmu"), &scenario, Some(&fmu));
+        // A crossing that moved: the comparison is not of zeros.
+        assert!(built_in["max_acc_ms2"].as_f64().unwrap() > 1e-3, "{tag}");
+        assert_eq!(built_in, through_fmu, "{tag}: the FMU's run differs");
+    }
+}
+
+/// A Berg rubber car (suspension 3) iterates: the FMU's response is
+/// measured from the nonlinear car itself (inexact, a preconditioner), the
+/// built-in offers its equivalent linear car's. Both converge to the
+/// coupling tolerance (1e-7 on the forces), so the indicators agree to far
+/// better than issue 13's bar of 1e-6 relative, not to the bit.
+#[test]
+fn a_nonlinear_fmu_converges_to_the_built_in_answer() {
+    let dir = tmp("fmi-rubber");
+    let scenario = ["--cars", "2", "--suspension", "3"];
+    let fmu = export(&dir, "rubber.fmu", &scenario);
+    let a = summary(&dir, "built-in", &scenario, None);
+    let b = summary(&dir, "fmu", &scenario, Some(&fmu));
+    assert_eq!(a["coupling_unconverged_steps"], 0);
+    assert_eq!(b["coupling_unconverged_steps"], 0);
+    for car in 0..2 {
+        for point in ["centre", "front", "rear"] {
+            for key in ["sperling_wz", "max_acc_ms2"] {
+                let (x, y) = (
+                    a["cars"][car][point][key].as_f64().unwrap(),
+                    b["cars"][car][point][key].as_f64().unwrap(),
+                );
+                assert!(
+                    (x - y).abs() <= 1e-6 * x.abs(),
+                    "car {car} {point} {key}: {x} vs {y}"
+                );
+            }
+        }
+    }
+    for key in [
+        "sperling_wz",
+        "max_acc_ms2",
+        "bridge_midspan_max_deflection_m",
+        "bridge_midspan_max_acc_ms2",
+    ] {
+        let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
+        assert!((x - y).abs() <= 1e-6 * x.abs(), "{key}: {x} vs {y}");
+    }
+}
+
+/// `fmu` with its modelDescription.xml passed through `edit` (a Python
+/// expression over `md`), or with the entries of `drop` left out.
+fn broken(fmu: &Path, out: &Path, edit: &str, drop: &str) {
+    let script = format!(
+        r#"
+import zipfile, sys
+src, dst = sys.argv[1], sys.argv[2]
+with zipfile.ZipFile(src) as z, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as o:
+    for i in z.infolist():
+        data = z.read(i.filename)
+        if "{drop}" and i.filename.startswith("{drop}"):
+            continue
+        if i.filename == "modelDescription.xml":
+            md = data.decode()
+            md = {edit}
+            data = md.encode()
+        o.writestr(i, data)
+"#
+    );
+    let o = std::process::Command::new(python())
+        .arg("-c")
+        .arg(script)
+        .arg(fmu)
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "python: {}", text(&o.stderr));
+}
+
+/// Run `fmu` as the vehicle; its exit code and stderr.
+fn refused(fmu: &Path, scenario: &[&str]) -> (Option<i32>, String) {
+    let o = cmd(BIN)
+        .args([
+            "run",
+            "--in-process",
+            "--no-log",
+            "--quiet",
+            "--vehicle-fmu",
+        ])
+        .arg(fmu)
+        .args(scenario)
+        .args(SHORT)
+        .output()
+        .unwrap();
+    let err = text(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    (o.status.code(), err)
+}
+
+#[test]
+fn a_broken_fmu_is_refused_naming_what_is_wrong() {
+    let dir = tmp("fmi-bad");
+    let good = export(&dir, "good.fmu", &["--cars", "2"]);
+    let not_zip = dir.join("not-a-zip.fmu");
+    std::fs::write(&not_zip, "this is not an FMU").unwrap();
+    let (code, err) = refused(&not_zip, &["--cars", "2"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("not-a-zip.fmu") && err.contains("zip archive"),
+        "{err}"
+    );
+
+    let cases: [(&str, &str, &str); 7] = [
+        ("md.replace('wheel_w_m[2]', 'wheel_q_m[2]')", "", "no variable wheel_w_m[2]"),
+        (
+            "md.replace('name=\"wheel_v_ms[1]\" valueReference=\"24\" description=\"vertical velocity (m/s, down positive)\" causality=\"output\"', 'name=\"wheel_v_ms[1]\" valueReference=\"24\" description=\"x\" causality=\"input\"')",
+            "",
+            "wheel_v_ms[1] has causality Input; expected Output",
+        ),
+        ("md.replace('<CoSimulation', '<ModelExchange')", "", "model exchange only"),
+        ("md.replace('fmiVersion=\"2.0\"', 'fmiVersion=\"3.0\"')", "", "FMI 3.0"),
+        ("md", "binaries/", "no binary for this platform"),
+        ("md", "modelDescription.xml", "no modelDescription.xml"),
+        (
+            "md.replace('canGetAndSetFMUstate=\"true\"', 'canGetAndSetFMUstate=\"false\"')",
+            "",
+            "canGetAndSetFMUstate is false",
+        ),
+    ];
+    for (i, (edit, drop, want)) in cases.iter().enumerate() {
+        let bad = dir.join(format!("bad-{i}.fmu"));
+        broken(&good, &bad, edit, drop);
+        let (code, err) = refused(&bad, &["--cars", "2"]);
+        assert_eq!(code, Some(2), "case {i} ({want}): {err}");
+        assert!(err.contains(want), "case {i}: expected `{want}` in: {err}");
+        assert!(
+            err.contains(&format!("bad-{i}.fmu")),
+            "case {i} names the FMU: {err}"
+        );
+    }
+
+    // An FMU that does not fit the scenario: its cars, its geometry.
+    let (code, err) = refused(&good, &["--cars", "3"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("2 car(s) between them") && err.contains("has 3"),
+        "{err}"
+    );
+    let (code, err) = refused(&good, &["--cars", "2", "--set", "train.car_spacing_m=26"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("wheel_x_m[5]"), "{err}");
+}
+
+/// By default the FMU runs in a vehicle node of its own over Zenoh (foreign
+/// native code: if it dies, only its node does); the bits are those of the
+/// FMU loaded in process, and a resume from the node run's log (the FMU
+/// replayed from its recorded inputs) finishes with the same summary.
+#[test]
+fn an_fmu_in_its_own_vehicle_node_gives_the_same_bits_and_resumes() {
+    let dir = tmp("fmi-node");
+    let scenario = ["--cars", "2", "--coupling-window", "10"];
+    let fmu = export(&dir, "sks300.fmu", &scenario);
+    let in_process = summary(&dir, "in-process", &scenario, Some(&fmu));
+    let log = dir.join("node.mcap");
+    let json = dir.join("node.json");
+    let o = cmd(BIN)
+        .args(["run", "--quiet", "--vehicle-fmu"])
+        .arg(&fmu)
+        .arg("--out")
+        .arg(&log)
+        .arg("--summary-json")
+        .arg(&json)
+        .args(scenario)
+        .args(SHORT)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let read = |p: &Path| {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        let m = v.as_object_mut().unwrap();
+        assert_eq!(m["vehicle"], "fmu railcosim_vehicle");
+        for k in ["vehicle", "wall_time_s", "real_time_factor"] {
+            m.remove(k);
+        }
+        v
+    };
+    assert_eq!(read(&json), in_process, "the vehicle node's run differs");
+    let resumed = dir.join("resumed.json");
+    let o = cmd(BIN)
+        .args(["resume", "--quiet", "--vehicle-fmu"])
+        .arg(&fmu)
+        .arg(&log)
+        .arg("--out")
+        .arg(dir.join("resumed.mcap"))
+        .arg("--summary-json")
+        .arg(&resumed)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("resumed at step 500"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert_eq!(read(&resumed), in_process, "the resumed run differs");
+}
