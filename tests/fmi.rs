@@ -288,3 +288,75 @@ fn an_fmu_in_its_own_vehicle_node_gives_the_same_bits_and_resumes() {
     );
     assert_eq!(read(&resumed), in_process, "the resumed run differs");
 }
+
+/// fmpy (PyPI), a master that is not us, validates the exported FMUs and
+/// steps the SKS300 under prescribed contact forces (static load plus a
+/// 1000 N, 5 Hz sine); our own vehicle model under the same forces gives
+/// the same wheel and body histories. The bar is the 1e-12
+/// relative; the same code on the same inputs gives the same bits.
+#[test]
+fn fmpy_validates_our_fmus_and_steps_the_sks300_as_our_model_does() {
+    use railcosim_vehicle::{Sks300Train, VehicleModel};
+    let dir = tmp("fmi-fmpy");
+    for (name, scenario) in [
+        ("sks300.fmu", vec!["--cars", "2"]),
+        (
+            "sprung.fmu",
+            vec!["--cars", "1", "--vehicle", "sprung-mass"],
+        ),
+    ] {
+        let fmu = export(&dir, name, &scenario);
+        let o = std::process::Command::new(python())
+            .arg(common::repo().join("tests/python/fmpy_drive.py"))
+            .arg(&fmu)
+            .arg("400")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "fmpy: {}", text(&o.stderr));
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(
+            r["problems"],
+            serde_json::json!([]),
+            "{name}: fmpy's validation"
+        );
+        if name != "sks300.fmu" {
+            continue;
+        }
+        let mut overrides: Vec<String> = vec!["train.cars=2".into()];
+        overrides.extend(SHORT.iter().skip(1).step_by(2).map(|s| s.to_string()));
+        let s = railcosim_scenario::Scenario::load(None, &overrides).unwrap();
+        let train = Sks300Train::for_cars(&s, railcosim_scenario::CarRange::all(&s)).unwrap();
+        let f64s = |v: &serde_json::Value| -> Vec<f64> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        };
+        assert_eq!(f64s(&r["static"]), train.static_contact_forces());
+        let mut state = train.initial_state();
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()) || a == b;
+        let mut moved = 0.0f64;
+        for (n, step) in r["steps"].as_array().unwrap().iter().enumerate() {
+            state = train.advance(&state, &f64s(&step["forces"])).unwrap();
+            let wheels = train.wheels(&state);
+            let cars = train.car_accelerations(&state);
+            for (j, w) in wheels.iter().enumerate() {
+                let (fw, fv) = (f64s(&step["w"])[j], f64s(&step["v"])[j]);
+                assert!(close(w.w_m, fw) && close(w.v_ms, fv), "step {n} wheel {j}");
+                moved = moved.max(w.w_m.abs());
+            }
+            for (c, a) in cars.iter().enumerate() {
+                for (key, ours) in [
+                    ("centre", a.centre_ms2),
+                    ("front", a.front_ms2),
+                    ("rear", a.rear_ms2),
+                ] {
+                    assert!(close(ours, f64s(&step[key])[c]), "step {n} car {c} {key}");
+                }
+            }
+        }
+        // 1000 N moves a wheelset by micrometres: the comparison is not of zeros.
+        assert!(moved > 1e-7, "{moved}");
+    }
+}
