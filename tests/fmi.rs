@@ -92,18 +92,28 @@ fn an_exported_vehicle_runs_as_an_fmu_with_the_built_in_bits() {
     }
 }
 
-/// A Berg rubber car (suspension 3) iterates: the FMU's response is
-/// measured from the nonlinear car itself (inexact, a preconditioner), the
-/// built-in offers its equivalent linear car's. Both converge to the
-/// coupling tolerance (1e-7 on the forces), so the indicators agree to far
-/// better than issue 13's bar of 1e-6 relative, not to the bit.
+/// A Berg rubber car (suspension 3) whose FMU does not offer its linear
+/// equivalent (the parameter renamed away, as a foreign FMU would lack it):
+/// its response is measured from the nonlinear car itself, found inexact by
+/// the linearity probe and used as a preconditioner; the built-in offers its
+/// equivalent linear car's. Both converge to the coupling tolerance (1e-7 on
+/// the forces), so the indicators agree to issue 13's bar of 1e-6 relative
+/// (measured ~1e-8), not to the bit.
 #[test]
 fn a_nonlinear_fmu_converges_to_the_built_in_answer() {
     let dir = tmp("fmi-rubber");
     let scenario = ["--cars", "2", "--suspension", "3"];
-    let fmu = export(&dir, "rubber.fmu", &scenario);
+    let with_twin = export(&dir, "rubber.fmu", &scenario);
+    let fmu = dir.join("rubber-alone.fmu");
+    broken(
+        &with_twin,
+        &fmu,
+        "md.replace('railcosim.linear_equivalent', 'vendor.unknown_parameter')",
+        "",
+    );
     let a = summary(&dir, "built-in", &scenario, None);
     let b = summary(&dir, "fmu", &scenario, Some(&fmu));
+    assert_ne!(a, b, "the response differs, so do the iterations");
     assert_eq!(a["coupling_unconverged_steps"], 0);
     assert_eq!(b["coupling_unconverged_steps"], 0);
     for car in 0..2 {

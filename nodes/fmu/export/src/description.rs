@@ -15,6 +15,9 @@ use railcosim_scenario::Scenario;
 /// The model identifier: the binary is `binaries/linux64/railcosim_vehicle.so`.
 pub const MODEL_IDENTIFIER: &str = "railcosim_vehicle";
 
+/// The parameter that switches the model to its equivalent linear car.
+pub const LINEAR_EQUIVALENT: &str = "railcosim.linear_equivalent";
+
 /// The scenario inside the FMU (`resources/scenario.toml`).
 pub const SCENARIO_RESOURCE: &str = "scenario.toml";
 
@@ -29,6 +32,9 @@ pub enum Role {
     CarFrontAcc,
     CarRearAcc,
     StaticContactForce,
+    /// `railcosim.linear_equivalent`: 1 runs the model's equivalent linear
+    /// car (suspension type 1), whose response the importer measures.
+    LinearEquivalent,
     /// A scenario field (its index in [`Layout::parameters`]).
     Parameter(usize),
 }
@@ -63,6 +69,7 @@ impl Layout {
             (Role::CarFrontAcc, c),
             (Role::CarRearAcc, c),
             (Role::StaticContactForce, w),
+            (Role::LinearEquivalent, 1),
         ];
         b.extend((0..self.parameters.len()).map(|i| (Role::Parameter(i), 1)));
         b
@@ -236,6 +243,14 @@ pub fn model_description(s: &Scenario) -> String {
                 Some("calculated"),
                 None,
                 "contact force at static equilibrium (N)",
+            ),
+            Role::LinearEquivalent => (
+                LINEAR_EQUIVALENT.to_string(),
+                "parameter",
+                "fixed",
+                Some("exact"),
+                Some(0.0),
+                "1: the equivalent linear car (suspension type 1), for the importer's response measurement (docs/fmi.md)",
             ),
             Role::Parameter(p) => (
                 layout.parameters[p].0.clone(),

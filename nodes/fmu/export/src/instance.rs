@@ -148,6 +148,8 @@ pub struct Instance {
     dt_s: f64,
     /// The parameters' values (as set, else the scenario's).
     parameters: Vec<f64>,
+    /// `railcosim.linear_equivalent` as set.
+    linear_equivalent: f64,
     inputs: Vec<f64>,
     statics: Vec<f64>,
     step: u64,
@@ -173,6 +175,7 @@ impl Instance {
         Ok(Instance {
             text: text.into(),
             parameters: layout.parameters.iter().map(|p| p.1).collect(),
+            linear_equivalent: 0.0,
             inputs: statics.clone(),
             statics,
             dt_s: s.run.dt_s,
@@ -207,6 +210,7 @@ impl Instance {
             .iter()
             .zip(&self.parameters)
             .map(|((name, _), v)| format!("{name}={v:?}"))
+            .chain((self.linear_equivalent != 0.0).then(|| "train.suspension=1".to_string()))
             .collect();
         let s = Scenario::from_toml_str(&self.text, &overrides)
             .map_err(|e| InstanceError::Scenario(e.to_string()))?;
@@ -224,6 +228,7 @@ impl Instance {
     /// Back to the state after instantiation.
     pub fn reset(&mut self) {
         self.parameters = self.layout.parameters.iter().map(|p| p.1).collect();
+        self.linear_equivalent = 0.0;
         self.inputs = self.statics.clone();
         self.step = 0;
         self.phase = Phase::Instantiated;
@@ -266,6 +271,7 @@ impl Instance {
             Role::CarFrontAcc => car(|c| c.front_ms2),
             Role::CarRearAcc => car(|c| c.rear_ms2),
             Role::StaticContactForce => Ok(self.statics[i]),
+            Role::LinearEquivalent => Ok(self.linear_equivalent),
             Role::Parameter(p) => Ok(self.parameters[p]),
         }
     }
@@ -308,7 +314,7 @@ impl Instance {
                 self.inputs[i] = value;
                 Ok(())
             }
-            Role::Parameter(p) => {
+            Role::LinearEquivalent | Role::Parameter(_) => {
                 if !matches!(self.phase, Phase::Instantiated | Phase::Initialising) {
                     return Err(InstanceError::NotSettable {
                         vr,
@@ -316,13 +322,17 @@ impl Instance {
                         state: self.phase.name(),
                     });
                 }
+                let name = match role {
+                    Role::Parameter(p) => self.layout.parameters[p].0.clone(),
+                    _ => crate::description::LINEAR_EQUIVALENT.to_string(),
+                };
                 if !value.is_finite() {
-                    return Err(InstanceError::BadParameter {
-                        name: self.layout.parameters[p].0.clone(),
-                        value,
-                    });
+                    return Err(InstanceError::BadParameter { name, value });
                 }
-                self.parameters[p] = value;
+                match role {
+                    Role::Parameter(p) => self.parameters[p] = value,
+                    _ => self.linear_equivalent = value,
+                }
                 Ok(())
             }
             _ => Err(InstanceError::NotSettable {

@@ -22,8 +22,11 @@ use std::sync::{Arc, Mutex};
 /// against the loads.
 const IMPULSE_N: f64 = 1000.0;
 
-/// A linear FMU's responses at two amplitudes agree to this (relative to
-/// the largest entry): a few hundred roundings of the step's arithmetic.
+/// A linear FMU's probes at two amplitudes agree to this (relative to the
+/// largest displacement). Measured on our cars over the 200-step probe:
+/// 1.6e-12 for the linear SKS300, 6e-13 for the sprung masses; 3.4e-4 for
+/// the Berg rubber secondary and 7.7e-3 for the primary. 1e-9 sits 600×
+/// above the one and 3e5× below the other.
 const LINEAR_TOLERANCE: f64 = 1e-9;
 
 /// The FMU's log messages, the last few kept for the error that follows.
@@ -62,7 +65,7 @@ pub struct FmuVehicle {
     // Field order: the instance is freed before the unpacked files go.
     fmu: Arc<FMU2<CS>>,
     committed: fmi2FMUstate,
-    file: FmuFile,
+    file: Arc<FmuFile>,
     messages: Arc<Messages>,
     name: String,
     dt_s: f64,
@@ -93,7 +96,6 @@ impl FmuFile {
     /// scenario parameters, initialise it, check its wheels against the
     /// train's geometry and measure its affine response over `lags` steps.
     pub fn vehicle(self, s: &Scenario, cars: CarRange) -> Result<FmuVehicle, FmuError> {
-        let name = format!("fmu {}", self.model_name());
         let fmu_name = self.name();
         let i = self.interface.clone();
         let bad = |message: String| FmuError::Scenario {
@@ -127,16 +129,92 @@ impl FmuFile {
                 }
             }
         }
+        let file = Arc::new(self);
+        let mut v = FmuVehicle::instantiate(file.clone(), s, None)?;
+        v.check_geometry(s, cars)?;
+        let lags = 2 * s.coupling.window_steps;
+        let h = v.measure(lags, IMPULSE_N)?;
+        let exact = linear(&v.probe(IMPULSE_N)?, &v.probe(PROBE_RATIO * IMPULSE_N)?);
+        // An FMU that offers its equivalent linear model (docs/fmi.md)
+        // gives the response of that model, as our Berg rubber cars do.
+        let h = match file.interface.parameters.contains_key(LINEAR_EQUIVALENT) {
+            true => FmuVehicle::instantiate(file.clone(), s, Some((LINEAR_EQUIVALENT, 1.0)))?
+                .measure(lags, IMPULSE_N)?,
+            false => h,
+        };
+        v.restore_committed()?;
+        v.response = Some(response_of(&h, file.interface.wheels, lags, exact));
+        Ok(v)
+    }
+}
+
+/// The parameter by which an FMU offers its equivalent linear model for
+/// the response measurement (1: linear; docs/fmi.md).
+pub const LINEAR_EQUIVALENT: &str = "railcosim.linear_equivalent";
+
+/// The probe's second amplitude, in units of the first.
+const PROBE_RATIO: f64 = 20.0;
+
+/// Steps of the linearity probe: 80 ms at dt = 0.4 ms, long enough for a
+/// suspension's force to come back to the wheels it was kicked from.
+const PROBE_STEPS: u64 = 200;
+
+/// Two probes at amplitudes a and 20 a are proportional to round-off: a
+/// linear model ([`LINEAR_TOLERANCE`]).
+fn linear(small: &[f64], large: &[f64]) -> bool {
+    let scale = large.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    small
+        .iter()
+        .zip(large)
+        .all(|(a, b)| (PROBE_RATIO * a - b).abs() <= LINEAR_TOLERANCE * scale)
+}
+
+/// The affine response of full W × W Markov parameters `h`, in the blocks
+/// of wheelsets that respond to each other.
+fn response_of(h: &[f64], n: usize, lags: usize, exact: bool) -> AffineResponse {
+    AffineResponse {
+        exact,
+        lags,
+        blocks: blocks_of(h, n, lags)
+            .into_iter()
+            .map(|(first, w)| ResponseBlock {
+                first,
+                wheels: w,
+                compliance_m_per_n: (0..lags)
+                    .flat_map(|l| {
+                        (0..w).flat_map(move |r| {
+                            (0..w).map(move |c| h[l * n * n + (first + r) * n + first + c])
+                        })
+                    })
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+impl FmuVehicle {
+    /// A new instance of `file`, initialised for scenario `s` (with
+    /// `extra` set after the scenario's parameters), its state saved.
+    fn instantiate(
+        file: Arc<FmuFile>,
+        s: &Scenario,
+        extra: Option<(&str, f64)>,
+    ) -> Result<FmuVehicle, FmuError> {
+        let i = file.interface.clone();
         let messages = Arc::new(Messages::default());
-        let cs = self
+        let cs = file
             .description
             .coSimulation
             .as_ref()
             .expect("checked when opened");
         let fmu = FMU2::<CS>::new(
-            self.dir.path(),
+            file.dir.path(),
             &i.model_identifier,
-            "railcosim",
+            if extra.is_some() {
+                "railcosim-twin"
+            } else {
+                "railcosim"
+            },
             &i.guid,
             false,
             false,
@@ -145,7 +223,7 @@ impl FmuFile {
             !cs.canNotUseMemoryManagementFunctions,
         )
         .map_err(|e| FmuError::Call {
-            fmu: fmu_name.clone(),
+            fmu: file.name(),
             call: "loading and fmi2Instantiate".into(),
             status: "an error".into(),
             detail: format!(": {e}{}", messages.last()),
@@ -153,10 +231,10 @@ impl FmuFile {
         let mut v = FmuVehicle {
             fmu,
             committed: std::ptr::null_mut(),
-            file: self,
+            name: format!("fmu {}", file.model_name()),
+            file,
             messages,
-            name,
-            dt_s,
+            dt_s: s.run.dt_s,
             step: 0,
             statics: Vec::new(),
             committed_wheels: Vec::new(),
@@ -174,15 +252,10 @@ impl FmuFile {
             values: Vec::new(),
         };
         v.values = vec![0.0; v.outputs.len()];
-        v.initialise(s)?;
-        v.check_geometry(s, cars)?;
-        let lags = 2 * s.coupling.window_steps;
-        v.response = Some(v.measure_response(lags)?);
+        v.initialise(s, extra)?;
         Ok(v)
     }
-}
 
-impl FmuVehicle {
     fn check(&self, call: &str, status: fmi2Status) -> Result<(), FmuError> {
         match status {
             fmi2Status::Ok | fmi2Status::Warning => Ok(()),
@@ -195,7 +268,7 @@ impl FmuVehicle {
         }
     }
 
-    fn initialise(&mut self, s: &Scenario) -> Result<(), FmuError> {
+    fn initialise(&mut self, s: &Scenario, extra: Option<(&str, f64)>) -> Result<(), FmuError> {
         self.check(
             "fmi2SetupExperiment",
             self.fmu.setupExperiment(None, 0.0, None),
@@ -206,7 +279,10 @@ impl FmuVehicle {
         )?;
         // Parameters named like a scenario field take the scenario's value;
         // the FMU's other variables are left alone.
-        let fields = scenario_numbers(s);
+        let mut fields = scenario_numbers(s);
+        if let Some((name, x)) = extra {
+            fields.insert(name.to_string(), x);
+        }
         for (name, &vr) in &self.file.interface.parameters {
             if let Some(&x) = fields.get(name.as_str()) {
                 self.check(
@@ -342,57 +418,45 @@ impl FmuVehicle {
         Ok(out)
     }
 
-    /// The Markov parameters from the state after initialisation: the
-    /// responses to an impulse on each wheelset, as our own models measure
-    /// theirs; blocks where wheelsets respond to each other; exact when a
-    /// second impulse of twice the size gives the same response.
-    fn measure_response(&mut self, lags: usize) -> Result<AffineResponse, FmuError> {
+    /// The wheel displacements over [`PROBE_STEPS`] from the state after
+    /// initialisation under the static loads plus `amplitude` times a
+    /// pattern that differs by wheelset and step (every mode excited).
+    fn probe(&mut self, amplitude: f64) -> Result<Vec<f64>, FmuError> {
+        self.restore_committed()?;
+        let rest = self.statics.clone();
+        let mut out = Vec::new();
+        for n in 0..PROBE_STEPS {
+            let f: Vec<f64> = rest
+                .iter()
+                .enumerate()
+                .map(|(j, f)| f + amplitude * (0.37 * (n as f64 + 1.0) + 1.3 * j as f64).sin())
+                .collect();
+            out.extend(self.step(n, &f)?.0.iter().map(|w| w.w_m));
+        }
+        Ok(out)
+    }
+
+    /// The Markov parameters from the state after initialisation, full
+    /// W × W per lag (h[l][r][c]): the responses to an impulse of
+    /// `amplitude` on each wheelset in turn, as our own models measure
+    /// theirs.
+    fn measure(&mut self, lags: usize, amplitude: f64) -> Result<Vec<f64>, FmuError> {
         let n = self.file.interface.wheels;
         let rest = self.statics.clone();
-        let measure = |me: &mut Self, amplitude: f64| -> Result<Vec<f64>, FmuError> {
-            // h[l][r][c], full W × W per lag.
-            let mut h = vec![0.0; lags * n * n];
-            for c in 0..n {
-                me.restore_committed()?;
-                let mut kick = rest.clone();
-                kick[c] += amplitude;
-                let du = kick[c] - rest[c];
-                for l in 0..lags {
-                    let (w, _) = me.step(l as u64, if l == 0 { &kick } else { &rest })?;
-                    for r in 0..n {
-                        h[l * n * n + r * n + c] = w[r].w_m / du;
-                    }
+        let mut h = vec![0.0; lags * n * n];
+        for c in 0..n {
+            self.restore_committed()?;
+            let mut kick = rest.clone();
+            kick[c] += amplitude;
+            let du = kick[c] - rest[c];
+            for l in 0..lags {
+                let (w, _) = self.step(l as u64, if l == 0 { &kick } else { &rest })?;
+                for r in 0..n {
+                    h[l * n * n + r * n + c] = w[r].w_m / du;
                 }
             }
-            Ok(h)
-        };
-        let h = measure(self, IMPULSE_N)?;
-        let h2 = measure(self, 2.0 * IMPULSE_N)?;
-        self.restore_committed()?;
-        let scale = h.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-        let exact = h
-            .iter()
-            .zip(&h2)
-            .all(|(a, b)| (a - b).abs() <= LINEAR_TOLERANCE * scale);
-        Ok(AffineResponse {
-            exact,
-            lags,
-            blocks: blocks_of(&h, n, lags)
-                .into_iter()
-                .map(|(first, w)| ResponseBlock {
-                    first,
-                    wheels: w,
-                    compliance_m_per_n: (0..lags)
-                        .flat_map(|l| {
-                            let h = &h;
-                            (0..w).flat_map(move |r| {
-                                (0..w).map(move |c| h[l * n * n + (first + r) * n + first + c])
-                            })
-                        })
-                        .collect(),
-                })
-                .collect(),
-        })
+        }
+        Ok(h)
     }
 
     fn fail(&self, e: FmuError) -> ParticipantError {
