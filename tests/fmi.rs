@@ -370,3 +370,110 @@ fn fmpy_validates_our_fmus_and_steps_the_sks300_as_our_model_does() {
         assert!(moved > 1e-7, "{moved}");
     }
 }
+
+/// A sprung-mass car written in Python from docs/model.md and packaged by
+/// pythonfmu (PyPI), the FMU kind users meet most: its binary needs
+/// libpython, which railcosim loads first. It runs through --vehicle-fmu
+/// and agrees with the built-in sprung-mass to 1e-9 relative on every
+/// summary field (the same Newmark in another language: round-off apart;
+/// measured 2e-12).
+fn python_fmu(dir: &Path) -> PathBuf {
+    let o = std::process::Command::new(python())
+        .args(["-m", "pythonfmu", "build", "-f"])
+        .arg(common::repo().join("tests/python/sprung_mass_fmu.py"))
+        .args(["--no-variable-step", "--handle-state", "-d"])
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "pythonfmu: {}", text(&o.stderr));
+    dir.join("SprungMassCar.fmu")
+}
+
+/// Every number of two summaries within `rel` of each other; the worst.
+fn within(a: &serde_json::Value, b: &serde_json::Value, rel: f64, at: &str) -> f64 {
+    use serde_json::Value::*;
+    match (a, b) {
+        (Object(x), Object(y)) => {
+            assert_eq!(x.len(), y.len(), "{at}");
+            x.iter()
+                .map(|(k, v)| within(v, &y[k], rel, &format!("{at}.{k}")))
+                .fold(0.0, f64::max)
+        }
+        (Array(x), Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{at}");
+            x.iter()
+                .zip(y)
+                .map(|(u, v)| within(u, v, rel, at))
+                .fold(0.0, f64::max)
+        }
+        (Number(x), Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            let r = if x == y {
+                0.0
+            } else {
+                (x - y).abs() / x.abs().max(y.abs())
+            };
+            assert!(r <= rel, "{at}: {x} vs {y} ({r:e} relative)");
+            r
+        }
+        _ => {
+            assert_eq!(a, b, "{at}");
+            0.0
+        }
+    }
+}
+
+#[test]
+fn a_pythonfmu_vehicle_agrees_with_the_built_in_sprung_mass() {
+    let dir = tmp("fmi-python");
+    let fmu = python_fmu(&dir);
+    let scenario = ["--cars", "1", "--vehicle", "sprung-mass"];
+    let built_in = summary(&dir, "built-in", &scenario, None);
+    let python = summary(&dir, "python", &scenario, Some(&fmu));
+    assert!(built_in["max_acc_ms2"].as_f64().unwrap() > 0.1);
+    let worst = within(&built_in, &python, 1e-9, "summary");
+    eprintln!("python FMU vs built-in: worst {worst:e} relative");
+}
+
+/// An FMU that calls abort() in doStep, in its own vehicle node: only the
+/// node dies; the master names it and the run ends non-zero (within the
+/// liveliness timeout, not the step timeout), and the log keeps the steps
+/// committed before it.
+#[test]
+fn a_crashing_fmu_ends_the_run_named_and_keeps_the_log() {
+    let dir = tmp("fmi-crash");
+    let fmu = python_fmu(&dir);
+    let log = dir.join("crash.mcap");
+    let o = cmd(BIN)
+        .args(["run", "--quiet", "--vehicle-fmu"])
+        .arg(&fmu)
+        .arg("--out")
+        .arg(&log)
+        .args(["--cars", "1", "--vehicle", "sprung-mass"])
+        .args(SHORT)
+        .env("FAIL_AT_STEP", "300")
+        .output()
+        .unwrap();
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let last = err.lines().last().unwrap_or_default();
+    assert!(
+        last.contains("the distributed run failed")
+            && last.contains("fmu SprungMassCar, cars 1-1: lost"),
+        "the last line names the lost FMU vehicle: {err}"
+    );
+    // The steps committed before the crash are in the log, readable.
+    let o = cmd(BIN)
+        .arg("inspect")
+        .arg(&log)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let steps = v["last_step"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("last_step in {v}"));
+    assert!((250..300).contains(&steps), "{steps} steps logged");
+}

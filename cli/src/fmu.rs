@@ -31,10 +31,13 @@ pub fn fmu(a: FmuArgs) -> Result<(), CliError> {
         FmuCommand::Export { scenario, out } => {
             let s = scenario.load()?;
             let exe = std::env::current_exe().map_err(|e| CliError::Failed(e.into()))?;
-            let binary = exe
-                .parent()
+            // Beside the executable, or where cargo leaves it when it builds
+            // the FMU crate as this binary's dependency (deps/).
+            let dir = exe.parent().unwrap_or(std::path::Path::new("."));
+            let binary = [dir.to_path_buf(), dir.join("deps")]
+                .into_iter()
                 .map(|d| d.join(railcosim_fmu_export::CDYLIB_FILE))
-                .filter(|p| p.is_file())
+                .find(|p| p.is_file())
                 .ok_or_else(|| {
                     CliError::Failed(anyhow::anyhow!(
                         "the FMU's binary {} is not beside {} (build the workspace: cargo build --release --workspace)",

@@ -8,6 +8,7 @@
 //! for a scenario and measures its affine response.
 
 mod interface;
+mod python;
 mod vehicle;
 
 pub use interface::{Interface, Roles};

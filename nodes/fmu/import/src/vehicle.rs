@@ -201,6 +201,13 @@ impl FmuVehicle {
         extra: Option<(&str, f64)>,
     ) -> Result<FmuVehicle, FmuError> {
         let i = file.interface.clone();
+        if crate::python::is_python_fmu(file.dir.path()) {
+            let lib = crate::python::ensure_loaded().map_err(|m| FmuError::File {
+                fmu: file.name(),
+                message: format!("a pythonfmu FMU needs libpython in the process: {m}"),
+            })?;
+            tracing::info!(fmu = %file.name(), libpython = %lib.display(), "a pythonfmu FMU: libpython loaded first (RTLD_GLOBAL)");
+        }
         let messages = Arc::new(Messages::default());
         let cs = file
             .description
