@@ -6,7 +6,8 @@
 #   distributed.sh master  HOST:PORT  [scenario flags]     # the track-bridge node
 #   distributed.sh vehicle HOST:PORT  [scenario flags]     # a vehicle node
 #       (CARS=1-5 distributed.sh vehicle ... : this node owns cars 1-5; start one per
-#        range, e.g. CARS=6-10 on another host; together they must cover the train once)
+#        range, e.g. CARS=6-10 on another host; together they must cover the train once;
+#        FMU=FILE.fmu [FMU_MAP=MAP.toml]: the vehicle is that FMU, docs/fmi.md)
 #   distributed.sh monitor HOST:PORT  [flags, e.g. --out comfort.json]   # DT=4e-4: the time step
 #   distributed.sh logger  HOST:PORT  [flags, e.g. --out run.mcap]
 #
@@ -47,7 +48,9 @@ case "$role" in
   vehicle)
     # Here --cars names the cars this node owns; the train's size is --train-cars.
     v=(); for a in "$@"; do [ "$a" = --cars ] && a=--train-cars; v+=("$a"); done
-    exec $B/vehicle-node --run-id "$RUN" "${bus[@]}" ${sec[@]+"${sec[@]}"} --cars "${CARS:-all}" ${v[@]+"${v[@]}"} ;;
+    fmu=(); [ -n "${FMU:-}" ] && fmu=(--fmu "$FMU"); [ -n "${FMU_MAP:-}" ] && fmu+=(--fmu-map "$FMU_MAP")
+    exec $B/vehicle-node --run-id "$RUN" "${bus[@]}" ${sec[@]+"${sec[@]}"} --cars "${CARS:-all}" \
+      ${fmu[@]+"${fmu[@]}"} ${v[@]+"${v[@]}"} ;;
   monitor)
     exec $B/comfort-monitor --run-id "$RUN" "${bus[@]}" ${sec[@]+"${sec[@]}"} --dt "${DT:-4e-4}" --verbose "$@" ;;
   logger)

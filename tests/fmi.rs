@@ -477,3 +477,147 @@ fn a_crashing_fmu_ends_the_run_named_and_keeps_the_log() {
         .unwrap_or_else(|| panic!("last_step in {v}"));
     assert!((250..300).contains(&steps), "{steps} steps logged");
 }
+
+/// A mapping file lets an FMU from another tool play the roles without a
+/// rebuild: the Python car with its variables renamed (tyre_load[i],
+/// axle_z[i]) and answering up positive (its convention.up_positive = 1, set
+/// by the mapping's [set] or by --set fmu.NAME=VALUE) runs through
+/// --fmu-map, whose scales of -1 turn its answers back: the same bits as
+/// the FMU that speaks docs/fmi.md (a sign flip is exact).
+#[test]
+fn a_mapping_file_adapts_a_foreign_fmu_to_the_same_bits() {
+    let dir = tmp("fmi-map");
+    let fmu = python_fmu(&dir);
+    let foreign = dir.join("foreign.fmu");
+    broken(
+        &fmu,
+        &foreign,
+        "md.replace('\"contact_force_n[', '\"tyre_load[').replace('wheel_w_m[', 'axle_z[')",
+        "",
+    );
+    let scenario = ["--cars", "1", "--vehicle", "sprung-mass"];
+    let plain = summary(&dir, "plain", &scenario, Some(&fmu));
+    // Refused without the mapping, naming the missing role.
+    let (code, err) = refused(&foreign, &scenario);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("no input contact_force_n[1]") && err.contains("--fmu-map"),
+        "{err}"
+    );
+    let roles = r#"
+[roles]
+contact_force = "tyre_load[{i}]"
+wheel_w = "axle_z[{i}]"
+[scale]
+wheel_w = -1.0
+wheel_v = -1.0
+car_centre_acc = -1.0
+car_front_acc = -1.0
+car_rear_acc = -1.0
+"#;
+    let with_set = dir.join("with-set.toml");
+    std::fs::write(
+        &with_set,
+        format!("{roles}[set]\n\"convention.up_positive\" = 1.0\n"),
+    )
+    .unwrap();
+    let bare = dir.join("bare.toml");
+    std::fs::write(&bare, roles).unwrap();
+    for (tag, map, extra) in [
+        ("mapped-set", &with_set, vec![]),
+        (
+            "mapped-flag",
+            &bare,
+            vec!["--set", "fmu.convention.up_positive=1"],
+        ),
+    ] {
+        let json = dir.join(format!("{tag}.json"));
+        let o = cmd(BIN)
+            .args([
+                "run",
+                "--in-process",
+                "--no-log",
+                "--quiet",
+                "--vehicle-fmu",
+            ])
+            .arg(&foreign)
+            .arg("--fmu-map")
+            .arg(map)
+            .arg("--summary-json")
+            .arg(&json)
+            .args(scenario)
+            .args(extra)
+            .args(SHORT)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{tag}: {}", text(&o.stderr));
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        for k in ["vehicle", "wall_time_s", "real_time_factor"] {
+            v.as_object_mut().unwrap().remove(k);
+        }
+        assert_eq!(v, plain, "{tag}: the mapped FMU's run differs");
+    }
+    // Without the scales the same FMU answers upside down: another run
+    // (the mapping's scales are what made the bits equal).
+    let upside_down = dir.join("upside-down.toml");
+    std::fs::write(
+        &upside_down,
+        "[roles]\ncontact_force = \"tyre_load[{i}]\"\nwheel_w = \"axle_z[{i}]\"\n[set]\n\"convention.up_positive\" = 1.0\n",
+    )
+    .unwrap();
+    let json = dir.join("upside-down.json");
+    let o = cmd(BIN)
+        .args([
+            "run",
+            "--in-process",
+            "--no-log",
+            "--quiet",
+            "--vehicle-fmu",
+        ])
+        .arg(&foreign)
+        .arg("--fmu-map")
+        .arg(&upside_down)
+        .arg("--summary-json")
+        .arg(&json)
+        .args(scenario)
+        .args(SHORT)
+        .output()
+        .unwrap();
+    assert!(!text(&o.stderr).contains("panicked"));
+    if o.status.success() {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_ne!(v["max_acc_ms2"], plain["max_acc_ms2"]);
+    }
+    // A bad mapping: a role that does not exist, a variable that does not.
+    for (text_of_map, want) in [
+        ("[roles]\nwheel_z = \"a[{i}]\"\n", "wheel_z is not a role"),
+        (
+            "[set]\n\"no.such\" = 1.0\n",
+            "the FMU has no variable no.such",
+        ),
+        ("[scale]\nwheel_w = 0.0\n", "must be finite and not 0"),
+    ] {
+        let m = dir.join("bad.toml");
+        std::fs::write(&m, text_of_map).unwrap();
+        let o = cmd(BIN)
+            .args([
+                "run",
+                "--in-process",
+                "--no-log",
+                "--quiet",
+                "--vehicle-fmu",
+            ])
+            .arg(&fmu)
+            .arg("--fmu-map")
+            .arg(&m)
+            .args(scenario)
+            .args(SHORT)
+            .output()
+            .unwrap();
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{want}: {err}");
+        assert!(err.contains(want), "expected `{want}` in: {err}");
+    }
+}

@@ -10,6 +10,9 @@ use railcosim_launch::{LaunchError, Live, Nodes, Participants, Plan, Vehicles};
 use std::path::PathBuf;
 use std::time::Duration;
 
+/// `--set fmu.NAME=VALUE` sets an FMU's variable, not a scenario field.
+const FMU_SET: &str = "fmu.";
+
 #[derive(Args, Clone)]
 pub struct RunArgs {
     #[command(flatten)]
@@ -60,6 +63,10 @@ pub struct RunArgs {
     /// vehicle node of its own.
     #[arg(long, value_name = "FILE.fmu")]
     pub vehicle_fmu: Vec<PathBuf>,
+    /// The mapping file of the --vehicle-fmu FMUs (docs/fmi.md "Mapping
+    /// files"): once for all of them, or once per --vehicle-fmu, in order.
+    #[arg(long, value_name = "MAP.toml")]
+    pub fmu_map: Vec<PathBuf>,
     /// Add this round trip (ms) to every vehicle's link, through a TCP delay
     /// proxy in this process: a remote vehicle on loopback (`bench --latency`).
     #[arg(long, value_name = "MS", conflicts_with = "in_process")]
@@ -124,12 +131,58 @@ impl ResumeArgs {
 }
 
 impl RunArgs {
+    /// The FMUs with their mapping files and `--set fmu.NAME=VALUE` values.
+    fn fmus(&self) -> Result<Vec<railcosim_fmu::FmuSpec>, CliError> {
+        let bad = |m: String| CliError::BadInput(anyhow::anyhow!(m));
+        let maps: Vec<Option<PathBuf>> = match (self.fmu_map.len(), self.vehicle_fmu.len()) {
+            (0, n) => vec![None; n],
+            (1, n) => vec![Some(self.fmu_map[0].clone()); n],
+            (m, n) if m == n => self.fmu_map.iter().cloned().map(Some).collect(),
+            (m, n) => {
+                return Err(bad(format!(
+                    "{m} --fmu-map for {n} --vehicle-fmu: give one for all, or one per FMU"
+                )))
+            }
+        };
+        if self.vehicle_fmu.is_empty() && !self.fmu_map.is_empty() {
+            return Err(bad("--fmu-map without --vehicle-fmu".into()));
+        }
+        let set = self
+            .scenario
+            .set
+            .iter()
+            .filter_map(|s| s.strip_prefix(FMU_SET))
+            .map(|s| railcosim_fmu::parse_setting(s).map_err(|e| bad(format!("--set fmu.{e}"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        if self.vehicle_fmu.is_empty() && !set.is_empty() {
+            return Err(bad("--set fmu.NAME=VALUE without --vehicle-fmu".into()));
+        }
+        Ok(self
+            .vehicle_fmu
+            .iter()
+            .zip(maps)
+            .map(|(path, map_file)| railcosim_fmu::FmuSpec {
+                path: path.clone(),
+                map_file,
+                set: set.clone(),
+            })
+            .collect())
+    }
+
+    /// The flags without `--set fmu.…` (the FMUs', not the scenario's).
+    fn scenario_args(&self) -> ScenarioArgs {
+        let mut s = self.scenario.clone();
+        s.set.retain(|x| !x.starts_with(FMU_SET));
+        s
+    }
+
     /// The run's scenario: the flags', or a resumed log's.
     pub fn load_scenario(&self) -> Result<railcosim_scenario::Scenario, CliError> {
+        let sa = self.scenario_args();
         let Some(log) = &self.resume else {
-            return self.scenario.load();
+            return sa.load();
         };
-        if self.scenario.scenario.is_some() || !self.scenario.overrides().is_empty() {
+        if sa.scenario.is_some() || !sa.overrides().is_empty() {
             return Err(CliError::BadInput(anyhow::anyhow!(
                 "resume runs the log's scenario: give no --scenario, --set or scenario flag"
             )));
@@ -200,7 +253,7 @@ impl RunArgs {
             })
         };
         Ok(Plan {
-            given: self.scenario.given(),
+            given: self.scenario_args().given(),
             limit_flags: self.scenario.limit_flags(),
             log: self.log_path(&run_id).map(PathBuf::from),
             run_id,
@@ -210,7 +263,7 @@ impl RunArgs {
             quiet: self.quiet,
             on_progress: None,
             report_every: self.report_every,
-            fmus: self.vehicle_fmu.clone(),
+            fmus: self.fmus()?,
             scenario,
         })
     }

@@ -38,6 +38,9 @@ PARAMETERS = {
     "train.car.half_wheelbase_m": 1.25,
     "integration.newmark_beta": 0.25,
     "integration.newmark_gamma": 0.5,
+    # 1: answer up positive (w, v and the accelerations negated), as a model
+    # from another tool might; a mapping file's scales turn it back.
+    "convention.up_positive": 0.0,
 }
 
 
@@ -64,8 +67,8 @@ class SprungMassCar(Fmi2Slave):
                 getter=lambda j=j: self.force[j], setter=lambda v, j=j: self._force(j, v)))
         for base, fn in [
             ("wheel_x_m", lambda j: self.x(j)),
-            ("wheel_w_m", lambda j: self.axles[j][0][1]),
-            ("wheel_v_ms", lambda j: self.axles[j][1][1]),
+            ("wheel_w_m", lambda j: self.sign() * self.axles[j][0][1]),
+            ("wheel_v_ms", lambda j: self.sign() * self.axles[j][1][1]),
             ("static_contact_force_n", lambda j: self.static[j]),
         ]:
             for j in range(W):
@@ -73,12 +76,15 @@ class SprungMassCar(Fmi2Slave):
                     f"{base}[{j + 1}]", causality=Fmi2Causality.output,
                     getter=lambda j=j, fn=fn: fn(j)))
         for base, fn in [
-            ("car_centre_acc_ms2", lambda: sum(a[2][0] for a in self.axles) / 4.0),
-            ("car_front_acc_ms2", lambda: (self.axles[0][2][0] + self.axles[1][2][0]) / 2.0),
-            ("car_rear_acc_ms2", lambda: (self.axles[2][2][0] + self.axles[3][2][0]) / 2.0),
+            ("car_centre_acc_ms2", lambda: self.sign() * (sum(a[2][0] for a in self.axles) / 4.0)),
+            ("car_front_acc_ms2", lambda: self.sign() * ((self.axles[0][2][0] + self.axles[1][2][0]) / 2.0)),
+            ("car_rear_acc_ms2", lambda: self.sign() * ((self.axles[2][2][0] + self.axles[3][2][0]) / 2.0)),
         ]:
             self.register_variable(Real(
                 f"{base}[1]", causality=Fmi2Causality.output, getter=fn))
+
+    def sign(self):
+        return -1.0 if self.p["convention.up_positive"] else 1.0
 
     def _set(self, name, value):
         self.p[name] = value

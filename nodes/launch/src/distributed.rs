@@ -252,11 +252,8 @@ pub(crate) fn attempt(
                         .map_err(crate::in_process::fmu_error)?
                         .into_iter()
                         .zip(&plan.fmus)
-                        .map(|((_, r), p)| {
-                            let abs = std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
-                            Ok((r, vec!["--fmu".to_string(), utf8(&abs)?]))
-                        })
-                        .collect::<Result<_, LaunchError>>()?
+                        .map(|((_, r), f)| (r, f.node_args()))
+                        .collect()
                 };
                 for (r, fmu) in ranges {
                     let (name, c) = node(

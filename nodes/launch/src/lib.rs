@@ -173,7 +173,7 @@ pub struct Plan {
     pub report_every: u64,
     /// The vehicles as FMUs (docs/fmi.md), in train order, each owning as
     /// many cars as it declares; empty: the scenario's built-in vehicle.
-    pub fmus: Vec<PathBuf>,
+    pub fmus: Vec<railcosim_fmu::FmuSpec>,
 }
 
 impl Plan {

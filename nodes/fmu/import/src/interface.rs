@@ -3,37 +3,14 @@
 //! variables present for j = 1…W (wheelsets) or c = 1…C (cars), Real, with
 //! the causality the role needs.
 
+use crate::mapping::Mapping;
 use fmi_rs::model_description::fmi2::{Causality, ModelDescription, Variability, VariableType};
 use std::collections::BTreeMap;
 
-/// The variable names of each role (the defaults of docs/fmi.md; a mapping
-/// file may rename them).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Roles {
-    pub contact_force: String,
-    pub wheel_x: String,
-    pub wheel_w: String,
-    pub wheel_v: String,
-    pub car_centre_acc: String,
-    pub car_front_acc: String,
-    pub car_rear_acc: String,
-    pub static_contact_force: String,
-}
-
-impl Default for Roles {
-    fn default() -> Self {
-        Roles {
-            contact_force: "contact_force_n".into(),
-            wheel_x: "wheel_x_m".into(),
-            wheel_w: "wheel_w_m".into(),
-            wheel_v: "wheel_v_ms".into(),
-            car_centre_acc: "car_centre_acc_ms2".into(),
-            car_front_acc: "car_front_acc_ms2".into(),
-            car_rear_acc: "car_rear_acc_ms2".into(),
-            static_contact_force: "static_contact_force_n".into(),
-        }
-    }
-}
+/// Roles by their index in [`crate::mapping::ROLES`].
+const CONTACT_FORCE: usize = 0;
+const CAR_CENTRE: usize = 4;
+const STATIC_FORCE: usize = 7;
 
 /// The value references of every role, front to rear.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,6 +28,14 @@ pub struct Interface {
     /// Real parameters (fixed or tunable), by name: those named like a
     /// scenario field are set from the scenario.
     pub parameters: BTreeMap<String, u32>,
+    /// Per role (the order of [`crate::mapping::ROLES`]): ours = scale ×
+    /// the FMU's value.
+    pub scales: [f64; 8],
+    /// Set before initialisation: (value reference, value) of the
+    /// mapping's `[set]`, and (value reference, scenario field) of its
+    /// `[parameters]`.
+    pub set: Vec<(u32, f64)>,
+    pub from_scenario: Vec<(u32, String)>,
     pub model_identifier: String,
     pub guid: String,
     pub can_get_and_set_state: bool,
@@ -64,10 +49,10 @@ pub const MAX_WHEELS: usize = 400;
 
 impl Interface {
     pub fn of(md: &ModelDescription) -> Result<Interface, String> {
-        Self::with_roles(md, &Roles::default())
+        Self::with_mapping(md, &Mapping::default())
     }
 
-    pub fn with_roles(md: &ModelDescription, roles: &Roles) -> Result<Interface, String> {
+    pub fn with_mapping(md: &ModelDescription, map: &Mapping) -> Result<Interface, String> {
         let cs = md
             .coSimulation
             .as_ref()
@@ -88,59 +73,85 @@ impl Interface {
                 )
             })
             .collect();
-        let count = |base: &str| {
+        let count = |r: usize| {
             (1..=MAX_WHEELS + 1)
-                .take_while(|j| by_name.contains_key(format!("{base}[{j}]").as_str()))
+                .take_while(|&j| by_name.contains_key(map.name(r, j).as_str()))
                 .count()
         };
-        let wheels = count(&roles.contact_force);
+        let wheels = count(CONTACT_FORCE);
         if wheels == 0 {
             return Err(format!(
-                "no input {}[1]: the FMU's contact forces (docs/fmi.md); name them with a mapping file if the FMU calls them otherwise",
-                roles.contact_force
+                "no input {}: the FMU's contact forces (docs/fmi.md); name them with a mapping file (--fmu-map) if the FMU calls them otherwise",
+                map.name(CONTACT_FORCE, 1)
             ));
         }
         if wheels > MAX_WHEELS {
             return Err(format!(
-                "more than {MAX_WHEELS} wheelsets ({}[…]): not a train railcosim runs",
-                roles.contact_force
+                "more than {MAX_WHEELS} wheelsets ({}…): not a train railcosim runs",
+                map.name(CONTACT_FORCE, 1)
             ));
         }
-        let cars = count(&roles.car_centre_acc);
-        let take =
-            |base: &str, n: usize, ok: &[Causality], what: &str| -> Result<Vec<u32>, String> {
-                (1..=n)
-                    .map(|j| {
-                        let name = format!("{base}[{j}]");
-                        let Some(&(vr, causality, real, _)) = by_name.get(name.as_str()) else {
-                            return Err(format!(
-                            "no variable {name}: expected {n} of {base}[…] ({what}), one per {}",
-                            if n == cars { "car" } else { "wheelset" }
+        let cars = count(CAR_CENTRE);
+        let take = |r: usize, n: usize, ok: &[Causality], what: &str| -> Result<Vec<u32>, String> {
+            (1..=n)
+                .map(|j| {
+                    let name = map.name(r, j);
+                    let Some(&(vr, causality, real, _)) = by_name.get(name.as_str()) else {
+                        return Err(format!(
+                            "no variable {name}: expected {n} of {} ({what}), one per {}",
+                            map.names[r],
+                            if (CAR_CENTRE..STATIC_FORCE).contains(&r) {
+                                "car"
+                            } else {
+                                "wheelset"
+                            }
                         ));
-                        };
-                        if !real {
-                            return Err(format!("{name} is not a Real variable"));
-                        }
-                        if !ok.contains(&causality) {
-                            return Err(format!(
-                                "{name} has causality {causality:?}; expected {} ({what})",
-                                ok.iter()
-                                    .map(|c| format!("{c:?}"))
-                                    .collect::<Vec<_>>()
-                                    .join(" or ")
-                            ));
-                        }
-                        Ok(vr)
-                    })
-                    .collect()
-            };
+                    };
+                    if !real {
+                        return Err(format!("{name} is not a Real variable"));
+                    }
+                    if !ok.contains(&causality) {
+                        return Err(format!(
+                            "{name} has causality {causality:?}; expected {} ({what})",
+                            ok.iter()
+                                .map(|c| format!("{c:?}"))
+                                .collect::<Vec<_>>()
+                                .join(" or ")
+                        ));
+                    }
+                    Ok(vr)
+                })
+                .collect()
+        };
         use Causality::{CalculatedParameter, Input, Output};
         if cars == 0 {
             return Err(format!(
-                "no output {}[1]: the car-body accelerations (docs/fmi.md)",
-                roles.car_centre_acc
+                "no output {}: the car-body accelerations (docs/fmi.md)",
+                map.name(CAR_CENTRE, 1)
             ));
         }
+        let real_var = |name: &str, what: &str| -> Result<u32, String> {
+            match by_name.get(name) {
+                Some(&(vr, _, true, _)) => Ok(vr),
+                Some(_) => Err(format!("{name} ({what}) is not a Real variable")),
+                None => Err(format!("{what}: the FMU has no variable {name}")),
+            }
+        };
+        let set = map
+            .set
+            .iter()
+            .map(|(k, &v)| {
+                Ok((
+                    real_var(k, "set by --set fmu.NAME or the mapping's [set]")?,
+                    v,
+                ))
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        let from_scenario = map
+            .parameters
+            .iter()
+            .map(|(k, field)| Ok((real_var(k, "the mapping's [parameters]")?, field.clone())))
+            .collect::<Result<Vec<_>, String>>()?;
         let parameters = md
             .modelVariables
             .iter()
@@ -154,25 +165,23 @@ impl Interface {
         Ok(Interface {
             wheels,
             cars,
-            contact_force: take(&roles.contact_force, wheels, &[Input], "the contact forces")?,
-            wheel_x: take(
-                &roles.wheel_x,
-                wheels,
-                &[Output],
-                "positions along the track",
-            )?,
-            wheel_w: take(&roles.wheel_w, wheels, &[Output], "wheel displacements")?,
-            wheel_v: take(&roles.wheel_v, wheels, &[Output], "wheel velocities")?,
-            car_centre_acc: take(&roles.car_centre_acc, cars, &[Output], "body accelerations")?,
-            car_front_acc: take(&roles.car_front_acc, cars, &[Output], "body accelerations")?,
-            car_rear_acc: take(&roles.car_rear_acc, cars, &[Output], "body accelerations")?,
+            contact_force: take(CONTACT_FORCE, wheels, &[Input], "the contact forces")?,
+            wheel_x: take(1, wheels, &[Output], "positions along the track")?,
+            wheel_w: take(2, wheels, &[Output], "wheel displacements")?,
+            wheel_v: take(3, wheels, &[Output], "wheel velocities")?,
+            car_centre_acc: take(CAR_CENTRE, cars, &[Output], "body accelerations")?,
+            car_front_acc: take(5, cars, &[Output], "body accelerations")?,
+            car_rear_acc: take(6, cars, &[Output], "body accelerations")?,
             static_contact_force: take(
-                &roles.static_contact_force,
+                STATIC_FORCE,
                 wheels,
                 &[Output, CalculatedParameter],
                 "the static loads",
             )?,
             parameters,
+            scales: map.scales,
+            set,
+            from_scenario,
             model_identifier: cs.modelIdentifier.clone(),
             guid: md.guid.clone(),
             can_get_and_set_state: cs.canGetAndSetFMUstate,

@@ -8,10 +8,12 @@
 //! for a scenario and measures its affine response.
 
 mod interface;
+pub mod mapping;
 mod python;
 mod vehicle;
 
-pub use interface::{Interface, Roles};
+pub use interface::Interface;
+pub use mapping::Mapping;
 pub use vehicle::FmuVehicle;
 
 use std::path::{Path, PathBuf};
@@ -62,6 +64,11 @@ impl FmuFile {
     /// Unpack `path` into a private directory and check it against
     /// docs/fmi.md.
     pub fn open(path: &Path) -> Result<FmuFile, FmuError> {
+        Self::open_with(path, &Mapping::default())
+    }
+
+    /// As [`FmuFile::open`], its variables read through `mapping`.
+    pub fn open_with(path: &Path, mapping: &Mapping) -> Result<FmuFile, FmuError> {
         let fmu = path.display().to_string();
         let bad = |message: String| FmuError::File {
             fmu: fmu.clone(),
@@ -126,7 +133,7 @@ impl FmuFile {
                 cs.modelIdentifier
             )));
         }
-        let interface = Interface::of(&description).map_err(bad)?;
+        let interface = Interface::with_mapping(&description, mapping).map_err(bad)?;
         Ok(FmuFile {
             path: path.to_path_buf(),
             dir,
@@ -160,23 +167,109 @@ fn fmi_version(text: &str) -> Option<String> {
 #[cfg(test)]
 mod tests;
 
+/// An FMU as the run was asked for it: the file, its mapping file and the
+/// values of `--set fmu.NAME=VALUE`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FmuSpec {
+    pub path: PathBuf,
+    pub map_file: Option<PathBuf>,
+    pub set: Vec<(String, f64)>,
+}
+
+impl FmuSpec {
+    pub fn new(path: impl Into<PathBuf>) -> FmuSpec {
+        FmuSpec {
+            path: path.into(),
+            ..FmuSpec::default()
+        }
+    }
+
+    /// The mapping: the file's (read within [`mapping::MAX_MAPPING_BYTES`]),
+    /// with the `--set fmu.` values over it.
+    pub fn mapping(&self) -> Result<Mapping, FmuError> {
+        let bad = |message: String| FmuError::File {
+            fmu: self.path.display().to_string(),
+            message,
+        };
+        let mut m = match &self.map_file {
+            Some(p) => {
+                let source = p.display().to_string();
+                let len = std::fs::metadata(p)
+                    .map_err(|e| bad(format!("mapping file {source}: {e}")))?
+                    .len();
+                if len > mapping::MAX_MAPPING_BYTES as u64 {
+                    return Err(bad(format!(
+                        "mapping file {source}: {len} bytes, more than the {} allowed",
+                        mapping::MAX_MAPPING_BYTES
+                    )));
+                }
+                let text = std::fs::read_to_string(p)
+                    .map_err(|e| bad(format!("mapping file {source}: {e}")))?;
+                Mapping::parse(&text, &source).map_err(bad)?
+            }
+            None => Mapping::default(),
+        };
+        for (k, v) in &self.set {
+            m.set_value(k, *v, "--set fmu.").map_err(bad)?;
+        }
+        Ok(m)
+    }
+
+    /// The vehicle node's flags for it (paths made absolute).
+    pub fn node_args(&self) -> Vec<String> {
+        let abs = |p: &Path| {
+            std::fs::canonicalize(p)
+                .unwrap_or_else(|_| p.to_path_buf())
+                .display()
+                .to_string()
+        };
+        let mut a = vec!["--fmu".to_string(), abs(&self.path)];
+        if let Some(m) = &self.map_file {
+            a.extend(["--fmu-map".to_string(), abs(m)]);
+        }
+        for (k, v) in &self.set {
+            a.extend(["--fmu-set".to_string(), format!("{k}={v:?}")]);
+        }
+        a
+    }
+
+    pub fn open(&self) -> Result<FmuFile, FmuError> {
+        FmuFile::open_with(&self.path, &self.mapping()?)
+    }
+}
+
+/// `NAME=VALUE` of `--set fmu.NAME=VALUE` / `--fmu-set NAME=VALUE`.
+pub fn parse_setting(text: &str) -> Result<(String, f64), String> {
+    let (k, v) = text
+        .split_once('=')
+        .ok_or_else(|| format!("{text}: expected NAME=VALUE"))?;
+    let x: f64 = v
+        .trim()
+        .parse()
+        .map_err(|_| format!("{text}: {v} is not a number (FMU variables set here are Real)"))?;
+    if !x.is_finite() {
+        return Err(format!("{text}: not a finite number"));
+    }
+    Ok((k.trim().to_string(), x))
+}
+
 /// The cars of each FMU of `paths`, in order: each owns the next
 /// contiguous range of the train's cars (as many as it declares); together
 /// they must own every car once. Each is opened and checked.
 pub fn car_ranges(
     s: &railcosim_scenario::Scenario,
-    paths: &[PathBuf],
+    paths: &[FmuSpec],
 ) -> Result<Vec<(FmuFile, railcosim_scenario::CarRange)>, FmuError> {
     let files = paths
         .iter()
-        .map(|p| FmuFile::open(p))
+        .map(FmuSpec::open)
         .collect::<Result<Vec<_>, _>>()?;
     let owned: usize = files.iter().map(|f| f.interface.cars).sum();
     if owned != s.train.cars {
         return Err(FmuError::Scenario {
             fmu: paths
                 .iter()
-                .map(|p| p.display().to_string())
+                .map(|p| p.path.display().to_string())
                 .collect::<Vec<_>>()
                 .join(", "),
             message: format!(
@@ -202,7 +295,7 @@ pub fn car_ranges(
 /// The vehicles of `paths` over their cars ([`car_ranges`]), instantiated.
 pub fn train_of(
     s: &railcosim_scenario::Scenario,
-    paths: &[PathBuf],
+    paths: &[FmuSpec],
 ) -> Result<Vec<(railcosim_scenario::CarRange, FmuVehicle)>, FmuError> {
     car_ranges(s, paths)?
         .into_iter()

@@ -298,6 +298,28 @@ impl FmuVehicle {
                 )?;
             }
         }
+        // Then the mapping's: its [parameters] from the scenario, its [set]
+        // (and --set fmu.NAME=VALUE) as given.
+        for (vr, field) in &self.file.interface.from_scenario {
+            let Some(&x) = fields.get(field.as_str()) else {
+                return Err(FmuError::Scenario {
+                    fmu: self.file.name(),
+                    message: format!(
+                        "the mapping's [parameters] names {field}, which is not a number of the scenario"
+                    ),
+                });
+            };
+            self.check(
+                &format!("fmi2SetReal of value reference {vr} (from {field})"),
+                self.fmu.setReal(&[*vr], &[x]),
+            )?;
+        }
+        for (vr, x) in &self.file.interface.set {
+            self.check(
+                &format!("fmi2SetReal of value reference {vr} (--set fmu.…)"),
+                self.fmu.setReal(&[*vr], &[*x]),
+            )?;
+        }
         self.check(
             "fmi2ExitInitializationMode",
             self.fmu.exitInitializationMode(),
@@ -314,6 +336,8 @@ impl FmuVehicle {
                 message: format!("static_contact_force_n[{}] is {}", j + 1, statics[j]),
             });
         }
+        let scale = i.scales[7];
+        statics.iter_mut().for_each(|f| *f *= scale);
         self.statics = statics.clone();
         self.committed_wheels = self.read_step(&statics)?.0;
         let status = self.fmu.getFMUstate(&mut self.committed);
@@ -349,6 +373,8 @@ impl FmuVehicle {
         let status = self.fmu.getReal(&self.outputs, &mut self.values);
         self.check("fmi2GetReal of the outputs", status)?;
         let (n, c) = (self.file.interface.wheels, self.file.interface.cars);
+        // The mapping's scales (1: the FMU speaks docs/fmi.md; exact).
+        let sc = self.file.interface.scales;
         let v = &self.values;
         if let Some(k) = v.iter().position(|x| !x.is_finite()) {
             return Err(FmuError::Call {
@@ -360,9 +386,9 @@ impl FmuVehicle {
         }
         let wheels = (0..n)
             .map(|j| WheelState {
-                x_m: v[j],
-                w_m: v[n + j],
-                v_ms: v[2 * n + j],
+                x_m: sc[1] * v[j],
+                w_m: sc[2] * v[n + j],
+                v_ms: sc[3] * v[2 * n + j],
                 prescribed_force_n: None,
                 assumed_force_n: forces[j],
                 compliance_m_per_n: 0.0,
@@ -371,9 +397,9 @@ impl FmuVehicle {
         let b = 3 * n;
         let cars = (0..c)
             .map(|k| CarAcceleration {
-                centre_ms2: v[b + k],
-                front_ms2: v[b + c + k],
-                rear_ms2: v[b + 2 * c + k],
+                centre_ms2: sc[4] * v[b + k],
+                front_ms2: sc[5] * v[b + c + k],
+                rear_ms2: sc[6] * v[b + 2 * c + k],
             })
             .collect();
         Ok((wheels, cars))
@@ -394,7 +420,12 @@ impl FmuVehicle {
                 detail: format!(": {} forces for {} wheelsets", forces.len(), i.wheels),
             });
         }
-        let status = self.fmu.setReal(&i.contact_force, forces);
+        let status = if i.scales[0] == 1.0 {
+            self.fmu.setReal(&i.contact_force, forces)
+        } else {
+            let f: Vec<f64> = forces.iter().map(|f| f / i.scales[0]).collect();
+            self.fmu.setReal(&i.contact_force, &f)
+        };
         self.check("fmi2SetReal of contact_force_n", status)?;
         let t = n as f64 * self.dt_s;
         self.check(

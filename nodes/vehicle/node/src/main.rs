@@ -30,6 +30,12 @@ struct Args {
     /// (docs/fmi.md) instead of the built-in model.
     #[arg(long, value_name = "FILE.fmu")]
     fmu: Option<std::path::PathBuf>,
+    /// The FMU's mapping file (docs/fmi.md "Mapping files").
+    #[arg(long, value_name = "MAP.toml", requires = "fmu")]
+    fmu_map: Option<std::path::PathBuf>,
+    /// Set this variable of the FMU before initialisation.
+    #[arg(long, value_name = "NAME=VALUE", requires = "fmu")]
+    fmu_set: Vec<String>,
     /// This participant's id on the bus (one key chunk; default cars-A-B).
     #[arg(long)]
     vehicle_id: Option<String>,
@@ -76,11 +82,17 @@ fn run(a: Args) -> Result<(), CliError> {
                 true => CliError::BadInput(e.into()),
                 false => failed(e),
             };
-            Box::new(
-                railcosim_fmu::FmuFile::open(p)
-                    .and_then(|f| f.vehicle(&s, cars))
-                    .map_err(fmu)?,
-            )
+            let spec = railcosim_fmu::FmuSpec {
+                path: p.clone(),
+                map_file: a.fmu_map.clone(),
+                set: a
+                    .fmu_set
+                    .iter()
+                    .map(|x| railcosim_fmu::parse_setting(x))
+                    .collect::<Result<_, _>>()
+                    .map_err(|e| CliError::BadInput(anyhow!("--fmu-set {e}")))?,
+            };
+            Box::new(spec.open().and_then(|f| f.vehicle(&s, cars)).map_err(fmu)?)
         }
         None => railcosim_vehicle::build_cars(&s, cars)
             .map_err(|e| CliError::BadInput(anyhow!("vehicle: {e}")))?,
