@@ -621,3 +621,38 @@ car_rear_acc = -1.0
         assert!(err.contains(want), "expected `{want}` in: {err}");
     }
 }
+
+/// `railcosim bench --fmu` runs (its numbers are the machine's: not
+/// checked here) and writes its row, read back strictly.
+#[test]
+fn bench_fmu_writes_its_row() {
+    let dir = tmp("fmi-bench");
+    let json = dir.join("bench.json");
+    let o = cmd(BIN)
+        .args([
+            "bench",
+            "--fmu",
+            "--cars",
+            "1",
+            "--set",
+            "run.stop_after_steps=40",
+            "--json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let row = v["fmu"].as_object().unwrap();
+    assert_eq!(row["steps"], 40);
+    for k in [
+        "built_in_step_us",
+        "fmu_step_us",
+        "built_in_node_step_us",
+        "fmu_node_step_us",
+    ] {
+        assert!(row[k].as_f64().unwrap() > 0.0, "{k}");
+    }
+    assert_eq!(row.len(), 7, "{row:?}");
+}

@@ -30,27 +30,7 @@ pub fn fmu(a: FmuArgs) -> Result<(), CliError> {
     match a.command {
         FmuCommand::Export { scenario, out } => {
             let s = scenario.load()?;
-            let exe = std::env::current_exe().map_err(|e| CliError::Failed(e.into()))?;
-            // Beside the executable, or where cargo leaves it when it builds
-            // the FMU crate as this binary's dependency (deps/).
-            let dir = exe.parent().unwrap_or(std::path::Path::new("."));
-            let binary = [dir.to_path_buf(), dir.join("deps")]
-                .into_iter()
-                .map(|d| d.join(railcosim_fmu_export::CDYLIB_FILE))
-                .find(|p| p.is_file())
-                .ok_or_else(|| {
-                    CliError::Failed(anyhow::anyhow!(
-                        "the FMU's binary {} is not beside {} (build the workspace: cargo build --release --workspace)",
-                        railcosim_fmu_export::CDYLIB_FILE,
-                        exe.display()
-                    ))
-                })?;
-            railcosim_fmu_export::write_fmu(&s, &binary, &out).map_err(|e| match e {
-                railcosim_fmu_export::ExportError::Vehicle(m) => {
-                    CliError::BadInput(anyhow::anyhow!("--vehicle: {m}"))
-                }
-                e => CliError::Failed(e.into()),
-            })?;
+            export(&s, &out)?;
             outln!(
                 "railcosim fmu export: {} ({} car(s) of {:?}, suspension {}, {} wheelsets)",
                 out.display(),
@@ -62,4 +42,29 @@ pub fn fmu(a: FmuArgs) -> Result<(), CliError> {
             Ok(())
         }
     }
+}
+
+/// Write the FMU of `s`'s vehicle to `out`.
+pub fn export(s: &railcosim_scenario::Scenario, out: &std::path::Path) -> Result<(), CliError> {
+    let exe = std::env::current_exe().map_err(|e| CliError::Failed(e.into()))?;
+    // Beside the executable, or where cargo leaves it when it builds the
+    // FMU crate as this binary's dependency (deps/).
+    let dir = exe.parent().unwrap_or(std::path::Path::new("."));
+    let binary = [dir.to_path_buf(), dir.join("deps")]
+        .into_iter()
+        .map(|d| d.join(railcosim_fmu_export::CDYLIB_FILE))
+        .find(|p| p.is_file())
+        .ok_or_else(|| {
+            CliError::Failed(anyhow::anyhow!(
+                "the FMU's binary {} is not beside {} (build the workspace: cargo build --release --workspace)",
+                railcosim_fmu_export::CDYLIB_FILE,
+                exe.display()
+            ))
+        })?;
+    railcosim_fmu_export::write_fmu(s, &binary, out).map_err(|e| match e {
+        railcosim_fmu_export::ExportError::Vehicle(m) => {
+            CliError::BadInput(anyhow::anyhow!("--vehicle: {m}"))
+        }
+        e => CliError::Failed(e.into()),
+    })
 }

@@ -3,6 +3,7 @@
 //! rail length, and where the time goes. All cases run side by side in one
 //! invocation, so their ratios are comparable on a noisy machine.
 
+mod fmu;
 mod latency;
 use latency::latency_bench;
 pub use latency::{echo, raw_round_trip, EchoArgs};
@@ -53,6 +54,10 @@ pub struct BenchArgs {
     /// in-process run at the same windows.
     #[arg(long, value_name = "MS,MS", value_delimiter = ',')]
     pub latency: Vec<f64>,
+    /// Time the base case's vehicle as an FMU instead (`railcosim fmu
+    /// export` of it) against the built-in one, in process and as a node.
+    #[arg(long)]
+    pub fmu: bool,
     /// With --latency: the coupling windows (steps) to time.
     #[arg(
         long,
@@ -235,6 +240,9 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     }
     if !a.latency.is_empty() {
         return latency_bench(&a);
+    }
+    if a.fmu {
+        return fmu::fmu_bench(&a);
     }
     let base = a.scenario.load()?;
     let with = |extra: &[String]| -> Result<Scenario, CliError> {

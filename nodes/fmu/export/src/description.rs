@@ -46,15 +46,24 @@ pub struct Layout {
     pub cars: usize,
     /// Scenario fields exposed as parameters, with their values.
     pub parameters: Vec<(String, f64)>,
+    /// (role, index) of every value reference: a lookup per get/set.
+    by_vr: Vec<(Role, usize)>,
 }
 
 impl Layout {
     pub fn of(s: &Scenario) -> Layout {
-        Layout {
+        let mut l = Layout {
             wheels: 4 * s.train.cars,
             cars: s.train.cars,
             parameters: scenario_parameters(s),
-        }
+            by_vr: Vec::new(),
+        };
+        l.by_vr = l
+            .blocks()
+            .into_iter()
+            .flat_map(|(role, n)| (0..n).map(move |i| (role, i)))
+            .collect();
+        l
     }
 
     /// The blocks in value-reference order: (role, count).
@@ -77,7 +86,7 @@ impl Layout {
 
     /// Number of variables.
     pub fn len(&self) -> usize {
-        self.blocks().iter().map(|b| b.1).sum()
+        self.by_vr.len()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -86,15 +95,7 @@ impl Layout {
 
     /// The role and index (0-based: wheelset, car or 0) of value reference `vr`.
     pub fn role(&self, vr: u32) -> Option<(Role, usize)> {
-        let mut base = 0usize;
-        let vr = vr as usize;
-        for (role, n) in self.blocks() {
-            if vr < base + n {
-                return Some((role, vr - base));
-            }
-            base += n;
-        }
-        None
+        self.by_vr.get(vr as usize).copied()
     }
 
     /// The value reference of the `i`-th (0-based) variable of `role`.
