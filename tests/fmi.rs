@@ -146,7 +146,7 @@ fn a_nonlinear_fmu_converges_to_the_built_in_answer() {
 fn broken(fmu: &Path, out: &Path, edit: &str, drop: &str) {
     let script = format!(
         r#"
-import zipfile, sys
+import zipfile, sys, re
 src, dst = sys.argv[1], sys.argv[2]
 with zipfile.ZipFile(src) as z, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as o:
     for i in z.infolist():
@@ -203,7 +203,14 @@ fn a_broken_fmu_is_refused_naming_what_is_wrong() {
         "{err}"
     );
 
-    let cases: [(&str, &str, &str); 7] = [
+    let cases: [(&str, &str, &str); 10] = [
+        ("md[:300]", "", "modelDescription.xml is not well-formed XML"),
+        ("'<other/>'", "", "the root element is <other>"),
+        (
+            "re.sub(r'(name=\"wheel_x_m\\[1\\]\".*?)<Real/>', r'\\1<Integer/>', md, count=1, flags=re.S)",
+            "",
+            "wheel_x_m[1] is not a Real variable",
+        ),
         ("md.replace('wheel_w_m[2]', 'wheel_q_m[2]')", "", "no variable wheel_w_m[2]"),
         (
             "md.replace('name=\"wheel_v_ms[1]\" valueReference=\"24\" description=\"vertical velocity (m/s, down positive)\" causality=\"output\"', 'name=\"wheel_v_ms[1]\" valueReference=\"24\" description=\"x\" causality=\"input\"')",
@@ -242,6 +249,26 @@ fn a_broken_fmu_is_refused_naming_what_is_wrong() {
     let (code, err) = refused(&good, &["--cars", "2", "--set", "train.car_spacing_m=26"]);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("wheel_x_m[5]"), "{err}");
+    // A step size it cannot take, stated: refused before the run.
+    let (code, err) = refused(&good, &["--cars", "2", "--dt", "2e-4"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("it steps at 0.0004 s only"), "{err}");
+    // Not stated (no DefaultExperiment): the FMU's doStep answers fmi2Error,
+    // a failure of the run (exit 1) naming the call and quoting the FMU.
+    let silent = dir.join("no-default-experiment.fmu");
+    broken(
+        &good,
+        &silent,
+        "re.sub(r'<DefaultExperiment[^>]*/>', '', md)",
+        "",
+    );
+    let (code, err) = refused(&silent, &["--cars", "2", "--dt", "2e-4"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("fmi2DoStep(t = 0 s) returned fmi2Error")
+            && err.contains("this FMU steps at the scenario's dt = 0.0004 s only"),
+        "{err}"
+    );
 }
 
 /// By default the FMU runs in a vehicle node of its own over Zenoh (foreign
@@ -250,10 +277,21 @@ fn a_broken_fmu_is_refused_naming_what_is_wrong() {
 /// replayed from its recorded inputs) finishes with the same summary.
 #[test]
 fn an_fmu_in_its_own_vehicle_node_gives_the_same_bits_and_resumes() {
-    let dir = tmp("fmi-node");
-    let scenario = ["--cars", "2", "--coupling-window", "10"];
-    let fmu = export(&dir, "sks300.fmu", &scenario);
-    let in_process = summary(&dir, "in-process", &scenario, Some(&fmu));
+    for (tag, scenario) in [
+        ("linear-k10", ["--cars", "2", "--coupling-window", "10"]),
+        ("rubber-k1", ["--cars", "2", "--suspension", "3"]),
+    ] {
+        node_run_and_resume(tag, &scenario);
+    }
+}
+
+fn node_run_and_resume(tag: &str, scenario: &[&str]) {
+    let dir = tmp(&format!("fmi-node-{tag}"));
+    let fmu = export(&dir, "sks300.fmu", scenario);
+    // The built-in in process: the node's FMU gives its bits too.
+    let built_in = summary(&dir, "built-in", scenario, None);
+    let in_process = summary(&dir, "in-process", scenario, Some(&fmu));
+    assert_eq!(built_in, in_process, "{tag}: the FMU in process differs");
     let log = dir.join("node.mcap");
     let json = dir.join("node.json");
     let o = cmd(BIN)

@@ -98,7 +98,7 @@ impl FmuFile {
         }
         let text = std::fs::read_to_string(&md_path)
             .map_err(|e| bad(format!("modelDescription.xml: {e}")))?;
-        let version = fmi_version(&text);
+        let version = fmi_version(&text).map_err(bad)?;
         match version.as_deref() {
             Some("2.0") => {}
             Some(v) if v.starts_with("3.") => {
@@ -155,13 +155,18 @@ impl FmuFile {
     }
 }
 
-/// The fmiVersion attribute of the root element (None: not there, or not XML).
-fn fmi_version(text: &str) -> Option<String> {
-    let doc = roxmltree::Document::parse(text).ok()?;
+/// The fmiVersion attribute of the root element (None: not there).
+fn fmi_version(text: &str) -> Result<Option<String>, String> {
+    let doc = roxmltree::Document::parse(text)
+        .map_err(|e| format!("modelDescription.xml is not well-formed XML: {e}"))?;
     let root = doc.root_element();
-    (root.tag_name().name() == "fmiModelDescription")
-        .then(|| root.attribute("fmiVersion").map(str::to_string))
-        .flatten()
+    if root.tag_name().name() != "fmiModelDescription" {
+        return Err(format!(
+            "modelDescription.xml: the root element is <{}>, not <fmiModelDescription>",
+            root.tag_name().name()
+        ));
+    }
+    Ok(root.attribute("fmiVersion").map(str::to_string))
 }
 
 #[cfg(test)]
