@@ -694,3 +694,40 @@ fn bench_fmu_writes_its_row() {
     }
     assert_eq!(row.len(), 7, "{row:?}");
 }
+
+/// An FMU that hangs in doStep, in its own vehicle node: the master gives
+/// up after its step timeout (--step-timeout-s, 5 s by default), names the
+/// silent FMU vehicle, exits 1, and the hung node does not outlive the run.
+#[test]
+fn a_hanging_fmu_ends_the_run_named_and_leaves_no_process() {
+    let dir = tmp("fmi-hang");
+    let fmu = python_fmu(&dir);
+    let run_id = format!("fmi-hang-{}", std::process::id());
+    let o = cmd(BIN)
+        .args([
+            "run",
+            "--quiet",
+            "--no-log",
+            "--run-id",
+            &run_id,
+            "--vehicle-fmu",
+        ])
+        .arg(&fmu)
+        .args(["--cars", "1", "--vehicle", "sprung-mass"])
+        .args(SHORT)
+        .env("HANG_AT_STEP", "300")
+        .output()
+        .unwrap();
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let last = err.lines().last().unwrap_or_default();
+    assert!(
+        last.contains("fmu SprungMassCar, cars 1-1: no answer"),
+        "the last line names the silent FMU vehicle: {err}"
+    );
+    let left = common::pids_with(&run_id);
+    assert!(
+        common::wait_exited(&left, std::time::Duration::from_secs(10)),
+        "processes of the run outlive it: {left:?}"
+    );
+}

@@ -11,11 +11,12 @@ force F pushes the wheelset up, so its load is -(F - F_static). Newmark
 (beta, gamma) with the step size of doStep. The car's accelerations: the
 mean of its four sprung masses (centre), of the front two, of the rear two.
 
-Set FAIL_AT_STEP in the environment to make doStep abort the process there
-(a crashing FMU for the tests).
+Set FAIL_AT_STEP (HANG_AT_STEP) in the environment to make doStep abort the
+process (sleep for an hour) there: a crashing (hanging) FMU for the tests.
 """
 import copy
 import os
+import time
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
@@ -118,6 +119,8 @@ class SprungMassCar(Fmi2Slave):
     def do_step(self, current_time, step_size):
         if os.environ.get("FAIL_AT_STEP") == str(self.step + 1):
             os.abort()
+        if os.environ.get("HANG_AT_STEP") == str(self.step + 1):
+            time.sleep(3600)
         self.h = step_size
         beta, gamma = self.p["integration.newmark_beta"], self.p["integration.newmark_gamma"]
         h = step_size
