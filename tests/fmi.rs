@@ -731,3 +731,75 @@ fn a_hanging_fmu_ends_the_run_named_and_leaves_no_process() {
         "processes of the run outlive it: {left:?}"
     );
 }
+
+/// An FMU without state get/set (pythonfmu without --handle-state) is
+/// refused, the message saying it can only be coupled explicitly; with
+/// --fmu-explicit --in-process it is stepped once per window and the
+/// summary reports the residual that leaves. Explicit coupling is not the
+/// implicit answer: the indicators move (here by under 5 %), and the
+/// residual says how far the forces were off.
+#[test]
+fn an_fmu_without_state_is_coupled_explicitly_when_asked() {
+    let dir = tmp("fmi-explicit");
+    let o = std::process::Command::new(python())
+        .args(["-m", "pythonfmu", "build", "-f"])
+        .arg(common::repo().join("tests/python/sprung_mass_fmu.py"))
+        .args(["--no-variable-step", "-d"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "pythonfmu: {}", text(&o.stderr));
+    let fmu = dir.join("SprungMassCar.fmu");
+    let scenario = ["--cars", "1", "--vehicle", "sprung-mass"];
+    let (code, err) = refused(&fmu, &scenario);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("canGetAndSetFMUstate is false") && err.contains("--fmu-explicit"),
+        "{err}"
+    );
+    // Explicit coupling is measured in this process only.
+    let o = cmd(BIN)
+        .args([
+            "run",
+            "--no-log",
+            "--quiet",
+            "--fmu-explicit",
+            "--vehicle-fmu",
+        ])
+        .arg(&fmu)
+        .args(scenario)
+        .args(SHORT)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("give --in-process"));
+    let json = dir.join("explicit.json");
+    let o = cmd(BIN)
+        .args([
+            "run",
+            "--in-process",
+            "--no-log",
+            "--quiet",
+            "--fmu-explicit",
+            "--vehicle-fmu",
+        ])
+        .arg(&fmu)
+        .arg("--summary-json")
+        .arg(&json)
+        .args(scenario)
+        .args(SHORT)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(text(&o.stdout).contains("explicit coupling of the vehicle"));
+    let e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let residual = e["vehicle_explicit_residual_max"].as_f64().unwrap();
+    assert!(residual > 0.0 && residual.is_finite(), "{residual}");
+    let built_in = summary(&dir, "built-in", &scenario, None);
+    assert!(built_in.get("vehicle_explicit_residual_max").is_none());
+    for key in ["sperling_wz", "bridge_midspan_max_deflection_m"] {
+        let (x, y) = (built_in[key].as_f64().unwrap(), e[key].as_f64().unwrap());
+        assert!((x - y).abs() <= 0.05 * x.abs(), "{key}: {x} vs {y}");
+    }
+}

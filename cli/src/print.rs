@@ -117,6 +117,12 @@ pub fn format_summary(s: &Scenario, r: &Summary) -> String {
         r.coupling_window_steps,
         r.round_trips_per_step
     );
+    if let Some(e) = r.vehicle_explicit_residual_max {
+        let _ = writeln!(
+            o,
+            "  explicit coupling of the vehicle (--fmu-explicit): forces stepped with vs converged differ by up to {e:.2e} of the static load"
+        );
+    }
     let _ = writeln!(
         o,
         "  {} steps of {} s = {:.3} s simulated in {:.2} s wall (real-time factor {:.2})",

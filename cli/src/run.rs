@@ -67,6 +67,12 @@ pub struct RunArgs {
     /// files"): once for all of them, or once per --vehicle-fmu, in order.
     #[arg(long, value_name = "MAP.toml")]
     pub fmu_map: Vec<PathBuf>,
+    /// Couple the FMUs explicitly: each stepped once per coupling window
+    /// under the forces of the window's first advance (for FMUs without
+    /// state get/set; with --in-process). The summary reports the coupling
+    /// residual this leaves.
+    #[arg(long, requires = "vehicle_fmu")]
+    pub fmu_explicit: bool,
     /// Add this round trip (ms) to every vehicle's link, through a TCP delay
     /// proxy in this process: a remote vehicle on loopback (`bench --latency`).
     #[arg(long, value_name = "MS", conflicts_with = "in_process")]
@@ -165,6 +171,7 @@ impl RunArgs {
                 path: path.clone(),
                 map_file,
                 set: set.clone(),
+                explicit: self.fmu_explicit,
             })
             .collect())
     }

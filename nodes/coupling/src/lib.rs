@@ -265,6 +265,13 @@ pub trait VehicleParticipant {
         -> Result<(), ParticipantError>;
     /// Car-body accelerations of every step the last commit committed.
     fn finish_commit(&mut self) -> Result<Vec<Vec<CarAcceleration>>, ParticipantError>;
+    /// A vehicle coupled explicitly (stepped once per window, under the
+    /// forces of the first advance): the largest relative difference so far
+    /// between those forces and the ones the window converged to. None: the
+    /// vehicle is coupled implicitly, as every model of ours is.
+    fn explicit_residual(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// The part of [`VehicleParticipant`] that a wrapper (a recorder, a timer)
@@ -291,6 +298,9 @@ macro_rules! delegate_vehicle_description {
         }
         fn response(&self) -> Option<$crate::AffineResponse> {
             self.$inner.response()
+        }
+        fn explicit_residual(&self) -> Option<f64> {
+            self.$inner.explicit_residual()
         }
     };
 }

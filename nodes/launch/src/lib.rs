@@ -207,6 +207,12 @@ impl Plan {
     fn check(&self) -> Result<(), LaunchError> {
         let bad = |m: String| Err(LaunchError::BadInput(m));
         if let (false, Participants::Nodes(n)) = (self.fmus.is_empty(), &self.participants) {
+            if self.fmus.iter().any(|f| f.explicit) {
+                return bad(
+                    "--fmu-explicit couples the FMU in this process: give --in-process (its coupling residual is measured where it steps)"
+                        .into(),
+                );
+            }
             if !matches!(n.vehicles, Vehicles::Split(1)) {
                 return bad(
                     "--vehicle-fmu runs one vehicle node per FMU: give no --vehicle-cmd or --vehicle-nodes with it"

@@ -141,6 +141,12 @@ pub struct Summary {
     pub coupling_residual_max: f64,
     /// Steps where the coupling stopped at max_iterations above tolerance.
     pub coupling_unconverged_steps: u64,
+    /// With a vehicle coupled explicitly (an FMU without state get/set,
+    /// `--fmu-explicit`): the largest difference between the forces it was
+    /// stepped with and those the window converged to, relative to the
+    /// larger of the forces and the static wheel load.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vehicle_explicit_residual_max: Option<f64>,
     pub steps: u64,
     pub dt_s: f64,
     pub sim_time_s: f64,
@@ -419,6 +425,7 @@ impl Accumulator {
             coupling_window_steps: s.coupling.window_steps,
             coupling_residual_max: self.residual_max,
             coupling_unconverged_steps: self.unconverged,
+            vehicle_explicit_residual_max: None,
             steps: self.steps,
             dt_s: self.dt_s,
             sim_time_s,
@@ -611,7 +618,12 @@ pub fn drive_with(
     )?;
     let acc = acc.into_inner();
     let wall = (d.clock)() - t0;
-    let summary = acc.summary(s, &vname, master.track.contact_loss_events, wall);
+    let mut summary = acc.summary(s, &vname, master.track.contact_loss_events, wall);
+    summary.vehicle_explicit_residual_max = master
+        .vehicles
+        .iter()
+        .filter_map(|v| v.explicit_residual())
+        .reduce(f64::max);
     Ok(Outcome {
         summary,
         history: acc.history,

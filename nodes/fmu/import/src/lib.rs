@@ -179,6 +179,9 @@ pub struct FmuSpec {
     pub path: PathBuf,
     pub map_file: Option<PathBuf>,
     pub set: Vec<(String, f64)>,
+    /// Couple it explicitly (`--fmu-explicit`): for an FMU without state
+    /// get/set.
+    pub explicit: bool,
 }
 
 impl FmuSpec {
@@ -304,6 +307,7 @@ pub fn train_of(
 ) -> Result<Vec<(railcosim_scenario::CarRange, FmuVehicle)>, FmuError> {
     car_ranges(s, paths)?
         .into_iter()
-        .map(|(f, cars)| Ok((cars, f.vehicle(s, cars)?)))
+        .zip(paths)
+        .map(|((f, cars), spec)| Ok((cars, f.vehicle_with(s, cars, spec.explicit)?)))
         .collect()
 }

@@ -83,12 +83,51 @@ pub struct FmuVehicle {
     /// Scratch: outputs of one step, in the order of `outputs`.
     outputs: Vec<u32>,
     values: Vec<f64>,
+    /// Some: coupled explicitly.
+    explicit: Option<Explicit>,
 }
 
 impl Drop for FmuVehicle {
     fn drop(&mut self) {
-        let _ = self.fmu.freeFMUstate(&mut self.committed);
+        if !self.committed.is_null() {
+            let _ = self.fmu.freeFMUstate(&mut self.committed);
+        }
     }
+}
+
+/// A window stepped: the forces used, the wheels and cars answered, per step.
+type Window = (
+    Vec<Vec<f64>>,
+    Vec<Vec<WheelState>>,
+    Vec<Vec<CarAcceleration>>,
+);
+
+/// Explicit coupling (`--fmu-explicit`): an FMU without state get/set is
+/// stepped once per window, under the forces of the window's first
+/// advance; later advances of the window get the same answer, and the
+/// difference to the forces they carry is the coupling's residual.
+#[derive(Default)]
+struct Explicit {
+    /// The window stepped: the forces used, the wheels and cars answered.
+    window: Option<Window>,
+    /// The residual of the window's last advance or commit.
+    last: f64,
+    max: Option<f64>,
+}
+
+/// max |a − b| / max(|a|, `floor`) over a window of force vectors (the
+/// floor, the static wheel load, keeps a wheel that lifts off from
+/// dividing by nothing).
+fn mismatch(a: &[Vec<f64>], b: &[Vec<f64>], floor: f64) -> f64 {
+    let scale = a
+        .iter()
+        .flatten()
+        .fold(floor.max(f64::MIN_POSITIVE), |m, x| m.max(x.abs()));
+    a.iter()
+        .flatten()
+        .zip(b.iter().flatten())
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale
 }
 
 impl FmuFile {
@@ -96,6 +135,17 @@ impl FmuFile {
     /// scenario parameters, initialise it, check its wheels against the
     /// train's geometry and measure its affine response over `lags` steps.
     pub fn vehicle(self, s: &Scenario, cars: CarRange) -> Result<FmuVehicle, FmuError> {
+        self.vehicle_with(s, cars, false)
+    }
+
+    /// As [`FmuFile::vehicle`]; `explicit`: couple it explicitly (stepped
+    /// once per window, no state get/set, no response).
+    pub fn vehicle_with(
+        self,
+        s: &Scenario,
+        cars: CarRange,
+        explicit: bool,
+    ) -> Result<FmuVehicle, FmuError> {
         let fmu_name = self.name();
         let i = self.interface.clone();
         let bad = |message: String| FmuError::Scenario {
@@ -113,10 +163,10 @@ impl FmuFile {
                 cars.count()
             )));
         }
-        if !i.can_get_and_set_state {
+        if !i.can_get_and_set_state && !explicit {
             return Err(FmuError::File {
                 fmu: fmu_name,
-                message: "canGetAndSetFMUstate is false: the implicit coupling advances every iteration from the committed state, which needs fmi2GetFMUstate/fmi2SetFMUstate (docs/fmi.md)".into(),
+                message: "canGetAndSetFMUstate is false: the implicit coupling advances every iteration from the committed state, which needs fmi2GetFMUstate/fmi2SetFMUstate; such an FMU can only be coupled explicitly (--fmu-explicit --in-process: stepped once per window, its coupling residual reported; docs/fmi.md)".into(),
             });
         }
         let dt_s = s.run.dt_s;
@@ -132,6 +182,10 @@ impl FmuFile {
         let file = Arc::new(self);
         let mut v = FmuVehicle::instantiate(file.clone(), s, None)?;
         v.check_geometry(s, cars)?;
+        if explicit {
+            v.explicit = Some(Explicit::default());
+            return Ok(v);
+        }
         let lags = 2 * s.coupling.window_steps;
         let h = v.measure(lags, IMPULSE_N)?;
         let exact = linear(&v.probe(IMPULSE_N)?, &v.probe(PROBE_RATIO * IMPULSE_N)?);
@@ -257,6 +311,7 @@ impl FmuVehicle {
                 .copied()
                 .collect(),
             values: Vec::new(),
+            explicit: None,
         };
         v.values = vec![0.0; v.outputs.len()];
         v.initialise(s, extra)?;
@@ -340,8 +395,10 @@ impl FmuVehicle {
         statics.iter_mut().for_each(|f| *f *= scale);
         self.statics = statics.clone();
         self.committed_wheels = self.read_step(&statics)?.0;
-        let status = self.fmu.getFMUstate(&mut self.committed);
-        self.check("fmi2GetFMUstate", status)?;
+        if self.file.interface.can_get_and_set_state {
+            let status = self.fmu.getFMUstate(&mut self.committed);
+            self.check("fmi2GetFMUstate", status)?;
+        }
         Ok(())
     }
 
@@ -497,6 +554,64 @@ impl FmuVehicle {
         Ok(h)
     }
 
+    /// The window's answer: stepped at its first advance, the same after.
+    fn explicit_advance(
+        &mut self,
+        f: &[Vec<f64>],
+    ) -> Result<Vec<Vec<WheelState>>, ParticipantError> {
+        let stepped = self.explicit.as_ref().and_then(|e| e.window.as_ref());
+        if let Some((used, wheels, _)) = stepped {
+            if used.len() == f.len() {
+                let floor = self.statics.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                let r = mismatch(f, used, floor);
+                let wheels = wheels.clone();
+                if let Some(e) = self.explicit.as_mut() {
+                    e.last = r;
+                }
+                return Ok(wheels);
+            }
+            return Err(ParticipantError::out_of_order(
+                &self.name,
+                "an advance of another window before the commit of the stepped one",
+            ));
+        }
+        let (mut wheels, mut cars) = (Vec::with_capacity(f.len()), Vec::with_capacity(f.len()));
+        for (k, fk) in f.iter().enumerate() {
+            let (w, c) = self
+                .step(self.step + k as u64, fk)
+                .map_err(|e| self.fail(e))?;
+            wheels.push(w);
+            cars.push(c);
+        }
+        if let Some(e) = self.explicit.as_mut() {
+            e.window = Some((f.to_vec(), wheels.clone(), cars));
+            e.last = 0.0;
+        }
+        Ok(wheels)
+    }
+
+    fn explicit_commit(&mut self, f: Option<&[Vec<f64>]>) -> Result<(), ParticipantError> {
+        if let Some(f) = f {
+            self.explicit_advance(f)?;
+        }
+        let Some(e) = self.explicit.as_mut() else {
+            return Ok(());
+        };
+        let Some((used, mut wheels, cars)) = e.window.take() else {
+            return Err(ParticipantError::out_of_order(
+                &self.name,
+                "commit without a preceding advance",
+            ));
+        };
+        e.max = Some(e.max.unwrap_or(0.0).max(e.last));
+        self.step += used.len() as u64;
+        if let Some(last) = wheels.pop() {
+            self.committed_wheels = last;
+        }
+        self.committed_cars = Some(cars);
+        Ok(())
+    }
+
     fn fail(&self, e: FmuError) -> ParticipantError {
         ParticipantError::model(&self.name, e.to_string())
     }
@@ -574,14 +689,23 @@ impl VehicleParticipant for FmuVehicle {
         &mut self,
         contact_forces_n: &[Vec<f64>],
     ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError> {
+        if self.explicit.is_some() {
+            return self.explicit_advance(contact_forces_n).map(Some);
+        }
         self.run(contact_forces_n)
             .map(Some)
             .map_err(|e| self.fail(e))
+    }
+    fn explicit_residual(&self) -> Option<f64> {
+        self.explicit.as_ref().map(|e| e.max.unwrap_or(0.0))
     }
     fn begin_commit(
         &mut self,
         final_forces_n: Option<&[Vec<f64>]>,
     ) -> Result<(), ParticipantError> {
+        if self.explicit.is_some() {
+            return self.explicit_commit(final_forces_n);
+        }
         // With forces: the window advanced again under them, from the
         // committed state; without: the last advance's window, where the
         // FMU stands.

@@ -91,6 +91,7 @@ fn run(a: Args) -> Result<(), CliError> {
                     .map(|x| railcosim_fmu::parse_setting(x))
                     .collect::<Result<_, _>>()
                     .map_err(|e| CliError::BadInput(anyhow!("--fmu-set {e}")))?,
+                explicit: false,
             };
             Box::new(spec.open().and_then(|f| f.vehicle(&s, cars)).map_err(fmu)?)
         }
