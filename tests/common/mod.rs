@@ -1,6 +1,7 @@
 //! Helpers shared by the process-level tests.
 #![allow(dead_code)]
 
+pub mod fmi;
 pub mod netns;
 
 use std::path::PathBuf;

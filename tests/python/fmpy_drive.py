@@ -34,9 +34,18 @@ slave.enterInitializationMode()
 slave.exitInitializationMode()
 static = slave.getReal(refs("static_contact_force_n", wheels))
 out = {"problems": [str(p) for p in problems], "static": static, "steps": []}
-for n in range(steps):
+half = steps // 2
+saved = None
+def forces_at(n):
     t = (n + 1) * h
-    forces = [f + 1000.0 * math.sin(2 * math.pi * 5.0 * t) for f in static]
+    return [f + 1000.0 * math.sin(2 * math.pi * 5.0 * t) for f in static]
+for n in range(steps):
+    if n == half and md.coSimulation.canSerializeFMUstate:
+        # The state at the half, serialized to bytes and the handle freed.
+        state = slave.getFMUstate()
+        saved = slave.serializeFMUstate(state)
+        slave.freeFMUstate(state)
+    forces = forces_at(n)
     slave.setReal(refs("contact_force_n", wheels), forces)
     slave.doStep(currentCommunicationPoint=n * h, communicationStepSize=h)
     out["steps"].append({
@@ -47,6 +56,17 @@ for n in range(steps):
         "front": slave.getReal(refs("car_front_acc_ms2", cars)),
         "rear": slave.getReal(refs("car_rear_acc_ms2", cars)),
     })
+# From the serialized half-way state, the second half again: the same
+# outputs at the end, bit for bit (repr of the floats compared).
+if saved is not None:
+    last = slave.getReal(refs("wheel_w_m", wheels) + refs("car_centre_acc_ms2", cars))
+    slave.setFMUstate(slave.deSerializeFMUstate(saved))
+    for n in range(half, steps):
+        slave.setReal(refs("contact_force_n", wheels), forces_at(n))
+        slave.doStep(currentCommunicationPoint=n * h, communicationStepSize=h)
+    again = slave.getReal(refs("wheel_w_m", wheels) + refs("car_centre_acc_ms2", cars))
+    out["serialized_state_replays"] = [repr(x) for x in last] == [repr(x) for x in again]
+    out["serialized_bytes"] = len(saved)
 slave.terminate()
 slave.freeInstance()
 print(json.dumps(out))

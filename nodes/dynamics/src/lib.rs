@@ -93,7 +93,7 @@ impl NewmarkCoeffs {
 }
 
 /// Displacement, velocity, acceleration of a system.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Kinematics {
     pub u: DVector<f64>,
     pub v: DVector<f64>,

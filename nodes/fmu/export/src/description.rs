@@ -169,7 +169,7 @@ pub fn model_description(s: &Scenario) -> String {
             ("modelIdentifier", MODEL_IDENTIFIER),
             ("canHandleVariableCommunicationStepSize", "false"),
             ("canGetAndSetFMUstate", "true"),
-            ("canSerializeFMUstate", "false"),
+            ("canSerializeFMUstate", "true"),
             ("canNotUseMemoryManagementFunctions", "true"),
             ("canInterpolateInputs", "false"),
         ]),

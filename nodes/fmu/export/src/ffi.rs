@@ -346,44 +346,63 @@ pub unsafe extern "C" fn fmi2FreeFMUstate(
     fmi2Status::Ok
 }
 
-/// canSerializeFMUstate is false: a resumed run replays the vehicle from
-/// its recorded inputs instead.
-unsafe fn not_serializable(c: fmi2Component) -> fmi2Status {
-    with(c, |_| {
-        Err(InstanceError::State {
-            call: "serializing the FMU state",
-            state: "(canSerializeFMUstate is false)",
-        })
-    })
-}
-
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
     c: fmi2Component,
-    _state: fmi2FMUstate,
-    _size: *mut usize,
+    state: fmi2FMUstate,
+    size: *mut usize,
 ) -> fmi2Status {
-    not_serializable(c)
+    with(c, |i| {
+        let s = (state as *const Saved)
+            .as_ref()
+            .ok_or(InstanceError::ForeignState)?;
+        let n = i.serialize(s)?.len();
+        match size.as_mut() {
+            Some(out) => *out = n,
+            None => return Err(InstanceError::ForeignState),
+        }
+        Ok(())
+    })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SerializeFMUstate(
     c: fmi2Component,
-    _state: fmi2FMUstate,
-    _bytes: *mut fmi2Byte,
-    _size: usize,
+    state: fmi2FMUstate,
+    bytes: *mut fmi2Byte,
+    size: usize,
 ) -> fmi2Status {
-    not_serializable(c)
+    with(c, |i| {
+        let s = (state as *const Saved)
+            .as_ref()
+            .ok_or(InstanceError::ForeignState)?;
+        let b = i.serialize(s)?;
+        if bytes.is_null() || size < b.len() {
+            return Err(InstanceError::ForeignState);
+        }
+        std::ptr::copy_nonoverlapping(b.as_ptr(), bytes, b.len());
+        Ok(())
+    })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
     c: fmi2Component,
-    _bytes: *const fmi2Byte,
-    _size: usize,
-    _state: *mut fmi2FMUstate,
+    bytes: *const fmi2Byte,
+    size: usize,
+    state: *mut fmi2FMUstate,
 ) -> fmi2Status {
-    not_serializable(c)
+    if state.is_null() {
+        return fmi2Status::Error;
+    }
+    with(c, |i| {
+        let saved = i.deserialize(slice(bytes, size))?;
+        match ((*state) as *mut Saved).as_mut() {
+            Some(old) => *old = saved,
+            None => *state = Box::into_raw(Box::new(saved)) as fmi2FMUstate,
+        }
+        Ok(())
+    })
 }
 
 #[no_mangle]

@@ -49,6 +49,9 @@ trait Stepper {
     fn cars(&self) -> Vec<CarAcceleration>;
     fn save(&self) -> Box<dyn Any>;
     fn restore(&mut self, s: &dyn Any) -> bool;
+    /// A saved state as bytes (bincode of the model's state), and back.
+    fn encode(&self, s: &dyn Any) -> Option<Vec<u8>>;
+    fn decode(&self, bytes: &[u8]) -> Option<Box<dyn Any>>;
 }
 
 struct Live<M: VehicleModel> {
@@ -58,8 +61,17 @@ struct Live<M: VehicleModel> {
 
 impl<M: VehicleModel> Stepper for Live<M>
 where
-    M::State: 'static,
+    M::State: 'static + serde::Serialize + serde::de::DeserializeOwned,
 {
+    fn encode(&self, s: &dyn Any) -> Option<Vec<u8>> {
+        let s = s.downcast_ref::<M::State>()?;
+        bincode::serde::encode_to_vec(s, bincode::config::standard()).ok()
+    }
+    fn decode(&self, bytes: &[u8]) -> Option<Box<dyn Any>> {
+        let limit = bincode::config::standard().with_limit::<{ MAX_STATE_BYTES }>();
+        let (s, used): (M::State, usize) = bincode::serde::decode_from_slice(bytes, limit).ok()?;
+        (used == bytes.len()).then(|| Box::new(s) as Box<dyn Any>)
+    }
     fn static_forces(&self) -> Vec<f64> {
         self.model.static_contact_forces()
     }
@@ -87,9 +99,13 @@ where
     }
 }
 
+/// The most bytes of a serialized FMU state this FMU reads (a 100-car
+/// train's is ~100 kB).
+pub const MAX_STATE_BYTES: usize = 64 << 20;
+
 fn live<M: VehicleModel + 'static>(model: M) -> Box<dyn Stepper>
 where
-    M::State: 'static,
+    M::State: 'static + serde::Serialize + serde::de::DeserializeOwned,
 {
     let state = model.initial_state();
     Box::new(Live { model, state })
@@ -376,6 +392,36 @@ impl Instance {
             }),
             _ => Err(self.wrong("fmi2GetFMUstate")),
         }
+    }
+
+    /// A saved state as bytes: the step, the inputs, the model's state.
+    pub fn serialize(&self, s: &Saved) -> Result<Vec<u8>, InstanceError> {
+        let Phase::Stepping(m) = &self.phase else {
+            return Err(self.wrong("fmi2SerializeFMUstate"));
+        };
+        let model = m.encode(&*s.model).ok_or(InstanceError::ForeignState)?;
+        let head = (s.step, s.inputs.clone(), model);
+        bincode::serde::encode_to_vec(&head, bincode::config::standard())
+            .map_err(|_| InstanceError::ForeignState)
+    }
+
+    /// A state from the bytes of [`Instance::serialize`] (of this FMU).
+    pub fn deserialize(&self, bytes: &[u8]) -> Result<Saved, InstanceError> {
+        let Phase::Stepping(m) = &self.phase else {
+            return Err(self.wrong("fmi2DeSerializeFMUstate"));
+        };
+        let limit = bincode::config::standard().with_limit::<{ MAX_STATE_BYTES }>();
+        let ((step, inputs, model), used): ((u64, Vec<f64>, Vec<u8>), usize) =
+            bincode::serde::decode_from_slice(bytes, limit)
+                .map_err(|_| InstanceError::ForeignState)?;
+        if used != bytes.len() || inputs.len() != self.inputs.len() {
+            return Err(InstanceError::ForeignState);
+        }
+        Ok(Saved {
+            model: m.decode(&model).ok_or(InstanceError::ForeignState)?,
+            step,
+            inputs,
+        })
     }
 
     pub fn restore(&mut self, s: &Saved) -> Result<(), InstanceError> {

@@ -130,3 +130,34 @@ fn the_speed_parameter_sets_the_wheels_kinematics() {
     let want = 200.0 / 3.6 * 100.0 * s.run.dt_s;
     assert!(((x - x0) - want).abs() < 1e-9, "{} vs {want}", x - x0);
 }
+
+#[test]
+fn a_serialized_state_restores_to_the_same_bits_and_garbage_is_refused() {
+    let s = two_cars();
+    let mut i = instance(&s);
+    i.enter_initialisation().unwrap();
+    i.exit_initialisation().unwrap();
+    let l = Layout::of(&s);
+    let dt = s.run.dt_s;
+    i.set_real(l.vr(Role::ContactForce, 2), 150e3).unwrap();
+    for n in 0..10u64 {
+        i.do_step(n as f64 * dt, dt).unwrap();
+    }
+    let bytes = i.serialize(&i.save().unwrap()).unwrap();
+    let w = l.vr(Role::WheelW, 2);
+    let go = |i: &mut Instance| {
+        for n in 10..30u64 {
+            i.do_step(n as f64 * dt, dt).unwrap();
+        }
+        i.get_real(w).unwrap().to_bits()
+    };
+    let first = go(&mut i);
+    let back = i.deserialize(&bytes).unwrap();
+    i.restore(&back).unwrap();
+    assert_eq!(go(&mut i), first);
+    assert!(i.deserialize(&bytes[..bytes.len() - 1]).is_err());
+    assert!(i.deserialize(b"not a state").is_err());
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert!(i.deserialize(&longer).is_err());
+}

@@ -19,6 +19,9 @@
 
 use std::collections::BTreeMap;
 
+/// The placeholder of the index in a role's name template.
+pub const INDEX: &str = "{i}";
+
 /// The most bytes of a mapping file.
 pub const MAX_MAPPING_BYTES: usize = 1 << 20;
 
@@ -107,7 +110,7 @@ impl Mapping {
         };
         for (k, v) in f.roles {
             let r = role(&k).ok_or_else(|| unknown("roles", &k))?;
-            if !v.contains("{i}") {
+            if !v.contains(INDEX) {
                 return Err(format!(
                     "{source}: [roles] {k} = \"{v}\" has no {{i}} (the 1-based wheelset or car)"
                 ));
@@ -141,6 +144,6 @@ impl Mapping {
 
     /// The name of the `i`-th (1-based) variable of role `r`.
     pub fn name(&self, r: usize, i: usize) -> String {
-        self.names[r].replace("{i}", &i.to_string())
+        self.names[r].replace(INDEX, &i.to_string())
     }
 }

@@ -24,7 +24,7 @@ pub struct BergParams {
 }
 
 /// History of one element at a committed step.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct BergMemory {
     /// Displacement at the committed step (m).
     pub x: f64,

@@ -83,7 +83,7 @@ pub struct SprungMasses {
     axle: LinearNewmark,
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SprungState {
     pub step: u64,
     /// The contact forces this state was advanced with (N).

@@ -194,14 +194,14 @@ impl NonlinearSystem for Car {
 }
 
 /// State of one car.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CarState {
     pub kin: Kinematics,
     pub berg: Vec<BergMemory>,
 }
 
 /// State of the train at one step.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrainState {
     pub step: u64,
     pub cars: Vec<CarState>,

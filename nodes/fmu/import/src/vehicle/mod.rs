@@ -11,23 +11,18 @@ use fmi_rs::fmi2::log::Logger;
 use fmi_rs::fmi2::types::{fmi2FMUstate, fmi2Status, fmi2True};
 use fmi_rs::fmi2::{CS, FMU2};
 use railcosim_coupling::{
-    AffineResponse, CarAcceleration, ParticipantError, ResponseBlock, VehicleParticipant,
-    WheelState,
+    AffineResponse, CarAcceleration, ParticipantError, VehicleParticipant, WheelState,
 };
 use railcosim_scenario::{CarRange, Scenario};
 use std::sync::{Arc, Mutex};
 
-/// The force increment of the measured impulse responses (N), as our own
-/// models measure theirs (railcosim-vehicle): far above rounding, small
-/// against the loads.
-const IMPULSE_N: f64 = 1000.0;
-
-/// A linear FMU's probes at two amplitudes agree to this (relative to the
-/// largest displacement). Measured on our cars over the 200-step probe:
-/// 1.6e-12 for the linear SKS300, 6e-13 for the sprung masses; 3.4e-4 for
-/// the Berg rubber secondary and 7.7e-3 for the primary. 1e-9 sits 600×
-/// above the one and 3e5× below the other.
-const LINEAR_TOLERANCE: f64 = 1e-9;
+mod explicit;
+mod response;
+use explicit::Explicit;
+#[cfg(test)]
+pub(crate) use response::blocks_of;
+pub use response::LINEAR_EQUIVALENT;
+use response::{linear, response_of, IMPULSE_N, PROBE_RATIO, PROBE_STEPS};
 
 /// The FMU's log messages, the last few kept for the error that follows.
 #[derive(Default)]
@@ -93,41 +88,6 @@ impl Drop for FmuVehicle {
             let _ = self.fmu.freeFMUstate(&mut self.committed);
         }
     }
-}
-
-/// A window stepped: the forces used, the wheels and cars answered, per step.
-type Window = (
-    Vec<Vec<f64>>,
-    Vec<Vec<WheelState>>,
-    Vec<Vec<CarAcceleration>>,
-);
-
-/// Explicit coupling (`--fmu-explicit`): an FMU without state get/set is
-/// stepped once per window, under the forces of the window's first
-/// advance; later advances of the window get the same answer, and the
-/// difference to the forces they carry is the coupling's residual.
-#[derive(Default)]
-struct Explicit {
-    /// The window stepped: the forces used, the wheels and cars answered.
-    window: Option<Window>,
-    /// The residual of the window's last advance or commit.
-    last: f64,
-    max: Option<f64>,
-}
-
-/// max |a − b| / max(|a|, `floor`) over a window of force vectors (the
-/// floor, the static wheel load, keeps a wheel that lifts off from
-/// dividing by nothing).
-fn mismatch(a: &[Vec<f64>], b: &[Vec<f64>], floor: f64) -> f64 {
-    let scale = a
-        .iter()
-        .flatten()
-        .fold(floor.max(f64::MIN_POSITIVE), |m, x| m.max(x.abs()));
-    a.iter()
-        .flatten()
-        .zip(b.iter().flatten())
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale
 }
 
 impl FmuFile {
@@ -199,50 +159,6 @@ impl FmuFile {
         v.restore_committed()?;
         v.response = Some(response_of(&h, file.interface.wheels, lags, exact));
         Ok(v)
-    }
-}
-
-/// The parameter by which an FMU offers its equivalent linear model for
-/// the response measurement (1: linear; docs/fmi.md).
-pub const LINEAR_EQUIVALENT: &str = "railcosim.linear_equivalent";
-
-/// The probe's second amplitude, in units of the first.
-const PROBE_RATIO: f64 = 20.0;
-
-/// Steps of the linearity probe: 80 ms at dt = 0.4 ms, long enough for a
-/// suspension's force to come back to the wheels it was kicked from.
-const PROBE_STEPS: u64 = 200;
-
-/// Two probes at amplitudes a and 20 a are proportional to round-off: a
-/// linear model ([`LINEAR_TOLERANCE`]).
-fn linear(small: &[f64], large: &[f64]) -> bool {
-    let scale = large.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    small
-        .iter()
-        .zip(large)
-        .all(|(a, b)| (PROBE_RATIO * a - b).abs() <= LINEAR_TOLERANCE * scale)
-}
-
-/// The affine response of full W × W Markov parameters `h`, in the blocks
-/// of wheelsets that respond to each other.
-fn response_of(h: &[f64], n: usize, lags: usize, exact: bool) -> AffineResponse {
-    AffineResponse {
-        exact,
-        lags,
-        blocks: blocks_of(h, n, lags)
-            .into_iter()
-            .map(|(first, w)| ResponseBlock {
-                first,
-                wheels: w,
-                compliance_m_per_n: (0..lags)
-                    .flat_map(|l| {
-                        (0..w).flat_map(move |r| {
-                            (0..w).map(move |c| h[l * n * n + (first + r) * n + first + c])
-                        })
-                    })
-                    .collect(),
-            })
-            .collect(),
     }
 }
 
@@ -554,86 +470,9 @@ impl FmuVehicle {
         Ok(h)
     }
 
-    /// The window's answer: stepped at its first advance, the same after.
-    fn explicit_advance(
-        &mut self,
-        f: &[Vec<f64>],
-    ) -> Result<Vec<Vec<WheelState>>, ParticipantError> {
-        let stepped = self.explicit.as_ref().and_then(|e| e.window.as_ref());
-        if let Some((used, wheels, _)) = stepped {
-            if used.len() == f.len() {
-                let floor = self.statics.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-                let r = mismatch(f, used, floor);
-                let wheels = wheels.clone();
-                if let Some(e) = self.explicit.as_mut() {
-                    e.last = r;
-                }
-                return Ok(wheels);
-            }
-            return Err(ParticipantError::out_of_order(
-                &self.name,
-                "an advance of another window before the commit of the stepped one",
-            ));
-        }
-        let (mut wheels, mut cars) = (Vec::with_capacity(f.len()), Vec::with_capacity(f.len()));
-        for (k, fk) in f.iter().enumerate() {
-            let (w, c) = self
-                .step(self.step + k as u64, fk)
-                .map_err(|e| self.fail(e))?;
-            wheels.push(w);
-            cars.push(c);
-        }
-        if let Some(e) = self.explicit.as_mut() {
-            e.window = Some((f.to_vec(), wheels.clone(), cars));
-            e.last = 0.0;
-        }
-        Ok(wheels)
-    }
-
-    fn explicit_commit(&mut self, f: Option<&[Vec<f64>]>) -> Result<(), ParticipantError> {
-        if let Some(f) = f {
-            self.explicit_advance(f)?;
-        }
-        let Some(e) = self.explicit.as_mut() else {
-            return Ok(());
-        };
-        let Some((used, mut wheels, cars)) = e.window.take() else {
-            return Err(ParticipantError::out_of_order(
-                &self.name,
-                "commit without a preceding advance",
-            ));
-        };
-        e.max = Some(e.max.unwrap_or(0.0).max(e.last));
-        self.step += used.len() as u64;
-        if let Some(last) = wheels.pop() {
-            self.committed_wheels = last;
-        }
-        self.committed_cars = Some(cars);
-        Ok(())
-    }
-
     fn fail(&self, e: FmuError) -> ParticipantError {
         ParticipantError::model(&self.name, e.to_string())
     }
-}
-
-/// Contiguous groups of wheelsets that respond to each other (a boundary
-/// between j − 1 and j is crossed by no non-zero entry), without the groups
-/// that do not respond at all.
-pub(crate) fn blocks_of(h: &[f64], n: usize, lags: usize) -> Vec<(usize, usize)> {
-    let nonzero = |r: usize, c: usize| (0..lags).any(|l| h[l * n * n + r * n + c] != 0.0);
-    let mut out = Vec::new();
-    let mut first = 0;
-    for j in 1..=n {
-        let split = j == n || !(first..j).any(|a| (j..n).any(|b| nonzero(a, b) || nonzero(b, a)));
-        if split {
-            if (first..j).any(|a| (first..j).any(|b| nonzero(a, b))) {
-                out.push((first, j - first));
-            }
-            first = j;
-        }
-    }
-    out
 }
 
 /// Every number of the scenario by its field name (`run.speed_kmh`, …).
