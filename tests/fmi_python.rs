@@ -117,31 +117,14 @@ car_rear_acc = -1.0
         ),
     ] {
         let json = dir.join(format!("{tag}.json"));
-        let o = cmd(BIN)
-            .args([
-                "run",
-                "--in-process",
-                "--no-log",
-                "--quiet",
-                "--vehicle-fmu",
-            ])
-            .arg(&foreign)
-            .arg("--fmu-map")
-            .arg(map)
-            .arg("--summary-json")
-            .arg(&json)
-            .args(scenario)
-            .args(extra)
-            .args(SHORT)
-            .output()
-            .unwrap();
+        let rest: Vec<&str> = scenario.iter().chain(&extra).copied().collect();
+        let o = run_fmu(&foreign, map_args(map, Some(&json), &rest));
         assert!(o.status.success(), "{tag}: {}", text(&o.stderr));
-        let mut v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-        for k in ["vehicle", "wall_time_s", "real_time_factor"] {
-            v.as_object_mut().unwrap().remove(k);
-        }
-        assert_eq!(v, plain, "{tag}: the mapped FMU's run differs");
+        assert_eq!(
+            read_summary(&json),
+            plain,
+            "{tag}: the mapped FMU's run differs"
+        );
     }
     // Without the scales the same FMU answers upside down: another run
     // (the mapping's scales are what made the bits equal).
@@ -152,23 +135,7 @@ car_rear_acc = -1.0
     )
     .unwrap();
     let json = dir.join("upside-down.json");
-    let o = cmd(BIN)
-        .args([
-            "run",
-            "--in-process",
-            "--no-log",
-            "--quiet",
-            "--vehicle-fmu",
-        ])
-        .arg(&foreign)
-        .arg("--fmu-map")
-        .arg(&upside_down)
-        .arg("--summary-json")
-        .arg(&json)
-        .args(scenario)
-        .args(SHORT)
-        .output()
-        .unwrap();
+    let o = run_fmu(&foreign, map_args(&upside_down, Some(&json), &scenario));
     assert!(!text(&o.stderr).contains("panicked"));
     if o.status.success() {
         let v: serde_json::Value =
@@ -186,21 +153,7 @@ car_rear_acc = -1.0
     ] {
         let m = dir.join("bad.toml");
         std::fs::write(&m, text_of_map).unwrap();
-        let o = cmd(BIN)
-            .args([
-                "run",
-                "--in-process",
-                "--no-log",
-                "--quiet",
-                "--vehicle-fmu",
-            ])
-            .arg(&fmu)
-            .arg("--fmu-map")
-            .arg(&m)
-            .args(scenario)
-            .args(SHORT)
-            .output()
-            .unwrap();
+        let o = run_fmu(&fmu, map_args(&m, None, &scenario));
         let err = text(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{want}: {err}");
         assert!(err.contains(want), "expected `{want}` in: {err}");

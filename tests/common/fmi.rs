@@ -2,6 +2,7 @@
 //! an FMU, run with one, break one, build the Python one.
 
 use super::{cmd, python, text};
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
 pub const BIN: &str = env!("CARGO_BIN_EXE_railcosim");
@@ -48,13 +49,7 @@ pub fn summary(dir: &Path, tag: &str, scenario: &[&str], fmu: Option<&Path>) -> 
     }
     let o = c.output().unwrap();
     assert!(o.status.success(), "{tag}: {}", text(&o.stderr));
-    let mut v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let m = v.as_object_mut().unwrap();
-    for k in ["vehicle", "wall_time_s", "real_time_factor"] {
-        assert!(m.remove(k).is_some(), "summary has {k}");
-    }
-    v
+    read_summary(&json)
 }
 
 /// `fmu` with its modelDescription.xml passed through `edit` (a Python
@@ -86,9 +81,13 @@ with zipfile.ZipFile(src) as z, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) 
     assert!(o.status.success(), "python: {}", text(&o.stderr));
 }
 
-/// Run `fmu` as the vehicle; its exit code and stderr.
-pub fn refused(fmu: &Path, scenario: &[&str]) -> (Option<i32>, String) {
-    let o = cmd(BIN)
+/// `railcosim run --in-process --no-log --quiet --vehicle-fmu FMU`, then
+/// `args` and [`SHORT`].
+pub fn run_fmu<S: AsRef<OsStr>>(
+    fmu: &Path,
+    args: impl IntoIterator<Item = S>,
+) -> std::process::Output {
+    cmd(BIN)
         .args([
             "run",
             "--in-process",
@@ -97,10 +96,37 @@ pub fn refused(fmu: &Path, scenario: &[&str]) -> (Option<i32>, String) {
             "--vehicle-fmu",
         ])
         .arg(fmu)
-        .args(scenario)
+        .args(args)
         .args(SHORT)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+/// `--fmu-map MAP`, `--summary-json JSON` (when given), then `rest`.
+pub fn map_args<'a>(map: &'a Path, json: Option<&'a Path>, rest: &'a [&'a str]) -> Vec<&'a OsStr> {
+    let mut v: Vec<&OsStr> = vec!["--fmu-map".as_ref(), map.as_ref()];
+    if let Some(j) = json {
+        v.extend([OsStr::new("--summary-json"), j.as_ref()]);
+    }
+    v.extend(rest.iter().map(OsStr::new));
+    v
+}
+
+/// A summary JSON file without the fields that name the model or the wall
+/// clock.
+pub fn read_summary(p: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+    let m = v.as_object_mut().unwrap();
+    for k in ["vehicle", "wall_time_s", "real_time_factor"] {
+        assert!(m.remove(k).is_some(), "{} has {k}", p.display());
+    }
+    v
+}
+
+/// Run `fmu` as the vehicle; its exit code and stderr.
+pub fn refused(fmu: &Path, scenario: &[&str]) -> (Option<i32>, String) {
+    let o = run_fmu(fmu, scenario);
     let err = text(&o.stderr);
     assert!(!err.contains("panicked"), "{err}");
     (o.status.code(), err)
