@@ -58,8 +58,9 @@ fi
 
 # One release profile for tests and runs: the workspace builds once.
 # Arguments narrow the run (e.g. `-p railcosim-msgs`, `--test windows`);
-# none runs the whole workspace.
+# none runs the whole workspace, every test binary even after one fails
+# (the failures are listed at the end; the exit code is still non-zero).
 if [ $# -eq 0 ]; then
-    exec cargo test --release --workspace
+    exec cargo test --release --workspace --no-fail-fast
 fi
 exec cargo test --release "$@"
