@@ -206,14 +206,8 @@ fn node_run_and_resume(tag: &str, scenario: &[&str]) {
         .unwrap();
     assert!(o.status.success(), "{}", text(&o.stderr));
     let read = |p: &Path| {
-        let mut v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-        let m = v.as_object_mut().unwrap();
-        assert_eq!(m["vehicle"], "fmu railcosim_vehicle");
-        for k in ["vehicle", "wall_time_s", "real_time_factor"] {
-            m.remove(k);
-        }
-        v
+        assert_eq!(read_json(p)["vehicle"], "fmu railcosim_vehicle");
+        read_summary(p)
     };
     assert_eq!(read(&json), in_process, "the vehicle node's run differs");
     let resumed = dir.join("resumed.json");
@@ -328,8 +322,7 @@ fn bench_fmu_writes_its_row() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", text(&o.stderr));
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let v = read_json(&json);
     let row = v["fmu"].as_object().unwrap();
     assert_eq!(row["steps"], 40);
     for k in [

@@ -138,8 +138,7 @@ car_rear_acc = -1.0
     let o = run_fmu(&foreign, map_args(&upside_down, Some(&json), &scenario));
     assert!(!text(&o.stderr).contains("panicked"));
     if o.status.success() {
-        let v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let v = read_json(&json);
         assert_ne!(v["max_acc_ms2"], plain["max_acc_ms2"]);
     }
     // A bad mapping: a role that does not exist, a variable that does not.
@@ -257,8 +256,7 @@ fn an_fmu_without_state_is_coupled_explicitly_when_asked() {
         .unwrap();
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(text(&o.stdout).contains("explicit coupling of the vehicle"));
-    let e: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let e = read_json(&json);
     let residual = e["vehicle_explicit_residual_max"].as_f64().unwrap();
     assert!(residual > 0.0 && residual.is_finite(), "{residual}");
     let built_in = summary(&dir, "built-in", &scenario, None);

@@ -112,11 +112,15 @@ pub fn map_args<'a>(map: &'a Path, json: Option<&'a Path>, rest: &'a [&'a str]) 
     v
 }
 
+/// A JSON file, read strictly.
+pub fn read_json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
 /// A summary JSON file without the fields that name the model or the wall
 /// clock.
 pub fn read_summary(p: &Path) -> serde_json::Value {
-    let mut v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+    let mut v = read_json(p);
     let m = v.as_object_mut().unwrap();
     for k in ["vehicle", "wall_time_s", "real_time_factor"] {
         assert!(m.remove(k).is_some(), "{} has {k}", p.display());

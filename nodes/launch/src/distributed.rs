@@ -249,7 +249,7 @@ pub(crate) fn attempt(
                         .collect()
                 } else {
                     railcosim_fmu::car_ranges(s, &plan.fmus)
-                        .map_err(crate::in_process::fmu_error)?
+                        .map_err(LaunchError::from)?
                         .into_iter()
                         .zip(&plan.fmus)
                         .map(|((_, r), f)| (r, f.node_args()))

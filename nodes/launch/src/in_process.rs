@@ -60,7 +60,7 @@ pub(crate) fn run(plan: &Plan) -> Result<Report, LaunchError> {
             vec![(railcosim_scenario::CarRange::all(s), v)]
         } else {
             railcosim_fmu::train_of(s, &plan.fmus)
-                .map_err(fmu_error)?
+                .map_err(LaunchError::from)?
                 .into_iter()
                 .map(|(c, v)| (c, Box::new(v) as Box<dyn VehicleParticipant>))
                 .collect()
@@ -169,18 +169,4 @@ pub(crate) fn run(plan: &Plan) -> Result<Report, LaunchError> {
         restarts: Vec::new(),
         interrupted: false,
     })
-}
-
-/// An FMU that is wrong, or does not fit the scenario, is bad input (exit
-/// 2); one that fails while it runs is the run's failure.
-pub(crate) fn fmu_error(e: railcosim_fmu::FmuError) -> LaunchError {
-    if e.is_bad_input() {
-        LaunchError::BadInput(e.to_string())
-    } else {
-        LaunchError::Run(railcosim_args::Failure::new(
-            railcosim_args::FailureKind::Model,
-            NODE,
-            e,
-        ))
-    }
 }

@@ -61,6 +61,17 @@ impl From<LaunchError> for CliError {
     }
 }
 
+/// An FMU that is wrong, or does not fit the scenario, is bad input (exit
+/// 2); one that fails while it is loaded is the session's failure.
+impl From<railcosim_fmu::FmuError> for LaunchError {
+    fn from(e: railcosim_fmu::FmuError) -> Self {
+        match e.is_bad_input() {
+            true => LaunchError::BadInput(e.to_string()),
+            false => LaunchError::Run(Failure::new(FailureKind::Model, "railcosim", e)),
+        }
+    }
+}
+
 fn anyhow_of(m: String) -> anyhow::Error {
     anyhow::Error::msg(m)
 }

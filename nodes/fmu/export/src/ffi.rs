@@ -169,15 +169,10 @@ pub unsafe extern "C" fn fmi2SetupExperiment(
     _stop_time_defined: fmi2Boolean,
     _stop_time: fmi2Real,
 ) -> fmi2Status {
-    with(c, |i| {
-        if start_time != 0.0 {
-            return Err(InstanceError::Time {
-                t_s: start_time,
-                at_s: 0.0,
-            });
-        }
-        let _ = i;
-        Ok(())
+    // Every run of ours starts at t = 0 (the step counts from there).
+    with(c, |_| match start_time {
+        0.0 => Ok(()),
+        t_s => Err(InstanceError::Time { t_s, at_s: 0.0 }),
     })
 }
 

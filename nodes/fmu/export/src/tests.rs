@@ -12,6 +12,14 @@ fn instance(s: &Scenario) -> Instance {
     Instance::new(&s.to_toml_string(), &guid(s)).unwrap()
 }
 
+/// An instance through initialisation, ready to step.
+fn initialised(s: &Scenario) -> Instance {
+    let mut i = instance(s);
+    i.enter_initialisation().unwrap();
+    i.exit_initialisation().unwrap();
+    i
+}
+
 #[test]
 fn the_model_description_declares_the_interface_of_docs_fmi_md() {
     let s = two_cars();
@@ -83,9 +91,7 @@ fn the_instance_keeps_the_fmi_order_of_calls() {
 #[test]
 fn a_restored_state_steps_to_the_same_bits() {
     let s = two_cars();
-    let mut i = instance(&s);
-    i.enter_initialisation().unwrap();
-    i.exit_initialisation().unwrap();
+    let mut i = initialised(&s);
     let l = Layout::of(&s);
     let dt = s.run.dt_s;
     let kick = l.vr(Role::ContactForce, 1);
@@ -134,9 +140,7 @@ fn the_speed_parameter_sets_the_wheels_kinematics() {
 #[test]
 fn a_serialized_state_restores_to_the_same_bits_and_garbage_is_refused() {
     let s = two_cars();
-    let mut i = instance(&s);
-    i.enter_initialisation().unwrap();
-    i.exit_initialisation().unwrap();
+    let mut i = initialised(&s);
     let l = Layout::of(&s);
     let dt = s.run.dt_s;
     i.set_real(l.vr(Role::ContactForce, 2), 150e3).unwrap();

@@ -3,14 +3,12 @@
 //! variables present for j = 1…W (wheelsets) or c = 1…C (cars), Real, with
 //! the causality the role needs.
 
-use crate::mapping::Mapping;
+use crate::mapping::{
+    Mapping, CAR_CENTRE, CAR_FRONT, CAR_REAR, CONTACT_FORCE, STATIC_FORCE, WHEEL_V, WHEEL_W,
+    WHEEL_X,
+};
 use fmi_rs::model_description::fmi2::{Causality, ModelDescription, Variability, VariableType};
 use std::collections::BTreeMap;
-
-/// Roles by their index in [`crate::mapping::ROLES`].
-const CONTACT_FORCE: usize = 0;
-const CAR_CENTRE: usize = 4;
-const STATIC_FORCE: usize = 7;
 
 /// The value references of every role, front to rear.
 #[derive(Debug, Clone, PartialEq)]
@@ -166,12 +164,12 @@ impl Interface {
             wheels,
             cars,
             contact_force: take(CONTACT_FORCE, wheels, &[Input], "the contact forces")?,
-            wheel_x: take(1, wheels, &[Output], "positions along the track")?,
-            wheel_w: take(2, wheels, &[Output], "wheel displacements")?,
-            wheel_v: take(3, wheels, &[Output], "wheel velocities")?,
+            wheel_x: take(WHEEL_X, wheels, &[Output], "positions along the track")?,
+            wheel_w: take(WHEEL_W, wheels, &[Output], "wheel displacements")?,
+            wheel_v: take(WHEEL_V, wheels, &[Output], "wheel velocities")?,
             car_centre_acc: take(CAR_CENTRE, cars, &[Output], "body accelerations")?,
-            car_front_acc: take(5, cars, &[Output], "body accelerations")?,
-            car_rear_acc: take(6, cars, &[Output], "body accelerations")?,
+            car_front_acc: take(CAR_FRONT, cars, &[Output], "body accelerations")?,
+            car_rear_acc: take(CAR_REAR, cars, &[Output], "body accelerations")?,
             static_contact_force: take(
                 STATIC_FORCE,
                 wheels,

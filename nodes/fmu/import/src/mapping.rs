@@ -25,6 +25,17 @@ pub const INDEX: &str = "{i}";
 /// The most bytes of a mapping file.
 pub const MAX_MAPPING_BYTES: usize = 1 << 20;
 
+/// The roles by their index in [`ROLES`] (and in [`Mapping::names`],
+/// [`Mapping::scales`]).
+pub const CONTACT_FORCE: usize = 0;
+pub const WHEEL_X: usize = 1;
+pub const WHEEL_W: usize = 2;
+pub const WHEEL_V: usize = 3;
+pub const CAR_CENTRE: usize = 4;
+pub const CAR_FRONT: usize = 5;
+pub const CAR_REAR: usize = 6;
+pub const STATIC_FORCE: usize = 7;
+
 /// The roles, as names in a mapping file.
 pub const ROLES: [&str; 8] = [
     "contact_force",

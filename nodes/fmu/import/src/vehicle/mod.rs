@@ -6,6 +6,9 @@
 //! the same answer. The inputs set before `doStep(t, h)` are the contact
 //! forces at t + h; the outputs read after it are the states at t + h.
 
+use crate::mapping::{
+    CAR_CENTRE, CAR_FRONT, CAR_REAR, CONTACT_FORCE, STATIC_FORCE, WHEEL_V, WHEEL_W, WHEEL_X,
+};
 use crate::{FmuError, FmuFile};
 use fmi_rs::fmi2::log::Logger;
 use fmi_rs::fmi2::types::{fmi2FMUstate, fmi2Status, fmi2True};
@@ -147,14 +150,14 @@ impl FmuFile {
             return Ok(v);
         }
         let lags = 2 * s.coupling.window_steps;
-        let h = v.measure(lags, IMPULSE_N)?;
         let exact = linear(&v.probe(IMPULSE_N)?, &v.probe(PROBE_RATIO * IMPULSE_N)?);
         // An FMU that offers its equivalent linear model (docs/fmi.md)
-        // gives the response of that model, as our Berg rubber cars do.
+        // gives the response of that model, as our Berg rubber cars do;
+        // else its own.
         let h = match file.interface.parameters.contains_key(LINEAR_EQUIVALENT) {
             true => FmuVehicle::instantiate(file.clone(), s, Some((LINEAR_EQUIVALENT, 1.0)))?
                 .measure(lags, IMPULSE_N)?,
-            false => h,
+            false => v.measure(lags, IMPULSE_N)?,
         };
         v.restore_committed()?;
         v.response = Some(response_of(&h, file.interface.wheels, lags, exact));
@@ -307,7 +310,7 @@ impl FmuVehicle {
                 message: format!("static_contact_force_n[{}] is {}", j + 1, statics[j]),
             });
         }
-        let scale = i.scales[7];
+        let scale = i.scales[STATIC_FORCE];
         statics.iter_mut().for_each(|f| *f *= scale);
         self.statics = statics.clone();
         self.committed_wheels = self.read_step(&statics)?.0;
@@ -359,9 +362,9 @@ impl FmuVehicle {
         }
         let wheels = (0..n)
             .map(|j| WheelState {
-                x_m: sc[1] * v[j],
-                w_m: sc[2] * v[n + j],
-                v_ms: sc[3] * v[2 * n + j],
+                x_m: sc[WHEEL_X] * v[j],
+                w_m: sc[WHEEL_W] * v[n + j],
+                v_ms: sc[WHEEL_V] * v[2 * n + j],
                 prescribed_force_n: None,
                 assumed_force_n: forces[j],
                 compliance_m_per_n: 0.0,
@@ -370,9 +373,9 @@ impl FmuVehicle {
         let b = 3 * n;
         let cars = (0..c)
             .map(|k| CarAcceleration {
-                centre_ms2: sc[4] * v[b + k],
-                front_ms2: sc[5] * v[b + c + k],
-                rear_ms2: sc[6] * v[b + 2 * c + k],
+                centre_ms2: sc[CAR_CENTRE] * v[b + k],
+                front_ms2: sc[CAR_FRONT] * v[b + c + k],
+                rear_ms2: sc[CAR_REAR] * v[b + 2 * c + k],
             })
             .collect();
         Ok((wheels, cars))
@@ -393,10 +396,10 @@ impl FmuVehicle {
                 detail: format!(": {} forces for {} wheelsets", forces.len(), i.wheels),
             });
         }
-        let status = if i.scales[0] == 1.0 {
+        let status = if i.scales[CONTACT_FORCE] == 1.0 {
             self.fmu.setReal(&i.contact_force, forces)
         } else {
-            let f: Vec<f64> = forces.iter().map(|f| f / i.scales[0]).collect();
+            let f: Vec<f64> = forces.iter().map(|f| f / i.scales[CONTACT_FORCE]).collect();
             self.fmu.setReal(&i.contact_force, &f)
         };
         self.check("fmi2SetReal of contact_force_n", status)?;
