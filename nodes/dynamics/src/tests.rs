@@ -527,3 +527,59 @@ fn a_solve_on_the_active_rows_ignores_and_keeps_the_rest() {
     assert_eq!(stale[..40], kept[..40]);
     assert_eq!(stale[260..], kept[260..]);
 }
+
+#[test]
+fn a_moved_window_refactored_row_by_row_gives_a_fresh_factors_bits() {
+    // A window moving along a track-like band with a border (the bridge):
+    // small moves forward (the train's), a shrinking end, a move back and
+    // one past the border's first row (Y formed again).
+    let (n, bw) = (600, 4);
+    let a = track_like_band(n, 200..260, 7);
+    let x: Vec<f64> = (0..n).map(|i| (0.3 * i as f64).cos()).collect();
+    let xb = [0.2, 0.7];
+    let fresh = |rows: std::ops::Range<usize>| {
+        let mut f = a.clone();
+        f.copy_active_from(&a, rows);
+        f.factor().unwrap()
+    };
+    let bits = |f: &BorderedCholesky, rows: std::ops::Range<usize>| {
+        let (mut top, mut bottom) = (x.clone(), xb.to_vec());
+        f.solve_in_place(&mut top, &mut bottom);
+        let l: Vec<u64> = rows
+            .clone()
+            .flat_map(|i| (i.saturating_sub(bw).max(rows.start)..=i).map(move |j| (i, j)))
+            .map(|(i, j)| f.band_get(i, j).to_bits())
+            .collect();
+        let v: Vec<u64> = top.iter().chain(&bottom).map(|x| x.to_bits()).collect();
+        (l, v)
+    };
+    let mut f = fresh(0..300);
+    let mut kept_rows = 0;
+    for rows in [
+        3..305,
+        4..306,
+        10..320,
+        60..400,
+        61..380,
+        30..390,
+        150..500,
+        151..520,
+        230..600,
+    ] {
+        let (g, kept) = f.refactor_moved(&a, rows.clone()).unwrap();
+        assert!(
+            kept.start >= rows.start && kept.end <= rows.end,
+            "{kept:?} in {rows:?}"
+        );
+        kept_rows += kept.len();
+        assert_eq!(
+            bits(&g, rows.clone()),
+            bits(&fresh(rows.clone()), rows.clone()),
+            "{rows:?}"
+        );
+        assert_eq!(g.active(), rows);
+        f = g;
+    }
+    // Most rows were kept, not factored again (the point of it).
+    assert!(kept_rows > 1500, "{kept_rows} rows kept");
+}

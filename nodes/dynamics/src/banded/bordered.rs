@@ -107,6 +107,14 @@ impl BorderedSpd {
     #[inline(always)]
     pub(crate) fn factor_body(&mut self) -> Result<(), DynamicsError> {
         self.band.factor_in_place()?;
+        self.factor_border_body()
+    }
+
+    with_fma!(fn factor_border / factor_border_fma => factor_border_body(&mut self) -> Result<(), DynamicsError>);
+
+    /// Y = L⁻¹E and the Schur complement's factor, once L is.
+    #[inline(always)]
+    pub(crate) fn factor_border_body(&mut self) -> Result<(), DynamicsError> {
         let (n, m) = (self.n(), self.m());
         let bound = self.fill_bound();
         let r1 = self.border_end.min(bound.end);
@@ -301,6 +309,32 @@ impl BorderedSpd {
 pub struct BorderedCholesky(BorderedSpd);
 
 impl BorderedCholesky {
+    /// The factor of `src` on the banded rows `rows`, from this factor of
+    /// `src` on its own active rows (a window moved along the rail): L by
+    /// [`BandedSpd`]'s row-by-row refactorisation, Y and S formed again
+    /// only when a row they rest on changed (Y's rows and the `bw` after
+    /// its cut). The same bits as `src` copied onto `rows` and factored.
+    /// Returns the factor and the banded rows whose factor is as it was.
+    pub fn refactor_moved(
+        self,
+        src: &BorderedSpd,
+        rows: std::ops::Range<usize>,
+    ) -> Result<(BorderedCholesky, std::ops::Range<usize>), DynamicsError> {
+        let mut a = self.0;
+        let (old_fill, had_schur) = (a.fill.clone(), a.schur.is_some());
+        let kept = a.band.refactor_moved(&src.band, rows)?;
+        let y_kept = had_schur
+            && a.m() > 0
+            && a.fill_bound().start == old_fill.start
+            && kept.start <= old_fill.start
+            && old_fill.end + a.band.bw.max(1) <= kept.end;
+        if !y_kept {
+            a.schur = None;
+            a.factor_border()?;
+        }
+        Ok((BorderedCholesky(a), kept))
+    }
+
     with_fma!(
         /// L⁻¹ b for b = Σ w e_i over `entries` (rows in the band's active
         /// rows), into `out` (its storage reused).

@@ -244,15 +244,97 @@ impl BandedSpd {
         self.inv_pivot.resize(self.n, 0.0);
         self.fwd.resize(self.n * self.bw, 0.0);
         self.bwd.resize(self.n * self.bw, 0.0);
-        let (lo, hi) = (self.lo, self.hi);
+        self.factor_range(self.lo..self.hi)
+    }
+
+    /// Rows `rows` of the factorisation (the rows before them done), by the
+    /// kernels a whole factorisation uses for them.
+    #[inline(always)]
+    fn factor_range(&mut self, rows: std::ops::Range<usize>) -> Result<(), DynamicsError> {
         if self.fixed() {
-            let split = (lo + TRACK_BW).min(hi);
-            self.factor_rows(lo..split)?;
-            self.factor_fixed::<TRACK_BW>(split..hi)?;
+            let split = (self.lo + TRACK_BW).clamp(rows.start, rows.end.max(rows.start));
+            self.factor_rows(rows.start..split)?;
+            self.factor_fixed::<TRACK_BW>(split..rows.end)
         } else {
-            self.factor_rows(lo..hi)?;
+            self.factor_rows(rows)
         }
-        Ok(())
+    }
+
+    with_fma!(
+        /// The factor of `src` on the rows `rows`, in this storage, which
+        /// holds the factor of `src` on its own active rows (a window moved
+        /// along the rail). Rows are factored from the new first row until
+        /// `bw` in a row come out bit for bit as they were: every later row
+        /// reads only those rows and `src`'s, so it is as it was too, up to
+        /// the old last row; from there on the rows are factored. The same
+        /// bits as `src` copied onto `rows` and factored, by construction.
+        /// A window that moved back is factored whole. Returns the rows kept
+        /// as they were (empty when none were).
+        pub(crate) fn refactor_moved / refactor_moved_fma => refactor_moved_body(&mut self, src: &BandedSpd, rows: std::ops::Range<usize>) -> Result<std::ops::Range<usize>, DynamicsError>);
+
+    #[inline(always)]
+    pub(crate) fn refactor_moved_body(
+        &mut self,
+        src: &BandedSpd,
+        rows: std::ops::Range<usize>,
+    ) -> Result<std::ops::Range<usize>, DynamicsError> {
+        assert_eq!(
+            (self.n, self.bw),
+            (src.n, src.bw),
+            "refactor of another shape"
+        );
+        let (bw, w) = (self.bw, self.bw + 1);
+        let (old_lo, old_hi) = (self.lo, self.hi);
+        let factored = self.inv_diag.len() == self.n;
+        self.set_active(rows.start, rows.end);
+        let copy = |me: &mut BandedSpd, r: std::ops::Range<usize>| {
+            me.data[r.start * w..r.end * w].copy_from_slice(&src.data[r.start * w..r.end * w]);
+        };
+        if !factored || rows.start < old_lo || rows.start >= old_hi {
+            copy(self, rows.clone());
+            self.factor_body()?;
+            return Ok(rows.end..rows.end);
+        }
+        let limit = old_hi.min(rows.end);
+        let (mut i, mut same) = (rows.start, 0);
+        let mut was = vec![0.0f64; w + 2 + 2 * bw];
+        while i < limit && same < bw.max(1) {
+            self.row_state(i, &mut was);
+            copy(self, i..i + 1);
+            self.factor_range(i..i + 1)?;
+            same = if self.row_is(i, &was) { same + 1 } else { 0 };
+            i += 1;
+        }
+        let kept = if same >= bw.max(1) {
+            i..limit
+        } else {
+            limit..limit
+        };
+        copy(self, limit..rows.end);
+        self.factor_range(limit..rows.end)?;
+        Ok(kept)
+    }
+
+    /// Row i's factor: L's row, 1/L(i,i), 1/d_i and the substitutions'
+    /// rows (all a later row or a solve reads of it), into `out`.
+    fn row_state(&self, i: usize, out: &mut [f64]) {
+        let (bw, w) = (self.bw, self.bw + 1);
+        out[..w].copy_from_slice(&self.data[i * w..(i + 1) * w]);
+        out[w] = self.inv_diag[i];
+        out[w + 1] = self.inv_pivot[i];
+        out[w + 2..w + 2 + bw].copy_from_slice(&self.fwd[i * bw..(i + 1) * bw]);
+        out[w + 2 + bw..].copy_from_slice(&self.bwd[i * bw..(i + 1) * bw]);
+    }
+
+    /// Row i's factor is `was`, bit for bit.
+    fn row_is(&self, i: usize, was: &[f64]) -> bool {
+        let (bw, w) = (self.bw, self.bw + 1);
+        let now = self.data[i * w..(i + 1) * w]
+            .iter()
+            .chain([&self.inv_diag[i], &self.inv_pivot[i]])
+            .chain(&self.fwd[i * bw..(i + 1) * bw])
+            .chain(&self.bwd[i * bw..(i + 1) * bw]);
+        now.zip(was).all(|(a, b)| a.to_bits() == b.to_bits())
     }
 
     /// The same for half-bandwidth B known at compile time, on rows at

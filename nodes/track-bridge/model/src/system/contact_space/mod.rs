@@ -51,12 +51,6 @@ pub(super) struct ContactStep {
 /// G at the iterate (an LU of I + K G).
 const JACOBI_STEPS: usize = 4;
 
-/// Rows past a window's first row where the rail's factor no longer
-/// depends on it (to below 1e-20 relative: it dies out as fast as a
-/// point load's column, ~90 rows), so a column there survives a move of
-/// the window's start.
-const SETTLE_ROWS: usize = 200;
-
 /// Newton on the contact forces stops at this fraction of the global
 /// iterations' tolerance: an iteration costs a few w × w products, so it
 /// converges well past their answer (and agrees with it within their own
@@ -249,22 +243,24 @@ impl TrackBridge {
         let rows = self.window(wheels);
         let old = self.rail.as_ref().map(|a| a.active());
         if old.as_ref() != Some(&rows) {
-            let mut a = match self.rail.take() {
-                Some(f) => f.into_storage(),
-                None => self.j_lin.clone(),
-            };
-            a.copy_active_from(&self.j_lin, rows.clone());
-            // A new factor. Its rows before the old window's end are the old
-            // ones, but for the change at its first row, which dies out
-            // within SETTLE_ROWS (to the same bits: a test checks the kept
-            // columns against fresh ones): the columns past that keep.
-            let keep = old.map_or(0..0, |o| {
-                o.start.max(rows.start) + SETTLE_ROWS..o.end.min(rows.end)
-            });
+            // A new factor: the old one's rows are kept where the move left
+            // them the same bits (BorderedCholesky::refactor_moved), and so
+            // are the columns that lie within them.
+            let (rail, kept) = match self.rail.take() {
+                Some(f) => f.refactor_moved(&self.j_lin, rows.clone()),
+                None => {
+                    let mut a = self.j_lin.clone();
+                    a.copy_active_from(&self.j_lin, rows.clone());
+                    a.factor().map(|f| (f, 0..0))
+                }
+            }
+            .map_err(TrackError::Solver)?;
+            // A column that reaches the kept rows' end may have been cut
+            // by the old window's end: it goes too.
             self.columns
                 .borrow_mut()
-                .retain(|_, c| keep.contains(&c.start) && c.rows().end <= keep.end);
-            self.rail = Some(a.factor().map_err(TrackError::Solver)?);
+                .retain(|_, c| kept.contains(&c.start) && c.rows().end < kept.end);
+            self.rail = Some(rail);
         }
         let rail = self.rail.as_ref().expect("just factored");
         let (mut q, mut b_modes) = self.committed_rhs(&rows);
