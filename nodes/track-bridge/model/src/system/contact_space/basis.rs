@@ -2,9 +2,9 @@
 //! and its coupled groups, and the forward columns a location combines.
 
 use super::super::Location;
+use super::Columns;
 use nalgebra::DMatrix;
 use railcosim_dynamics::{BorderedCholesky, ForwardColumn};
-use std::collections::BTreeMap;
 /// The wheels seen through a step's factor.
 #[derive(Default)]
 pub(in crate::system) struct ContactBasis {
@@ -42,18 +42,14 @@ impl ContactBasis {
     ) -> ContactBasis {
         // The train moves on: DOFs behind the rearmost wheel are not met again.
         if let Some(rear) = locs.iter().flat_map(|l| l.top.iter().map(|e| e.0)).min() {
-            columns.retain(|&d, _| d >= rear);
+            columns.drop_before(rear);
         }
         let mut spare = std::mem::take(&mut old.y).into_iter();
         let y: Vec<ForwardColumn> = locs
             .iter()
             .map(|l| {
                 for &(d, _) in &l.top {
-                    columns.entry(d).or_insert_with(|| {
-                        let mut y = ForwardColumn::default();
-                        a.forward_sparse(&[(d, 1.0)], &mut y);
-                        y
-                    });
+                    columns.ensure(d, |y| a.forward_sparse(&[(d, 1.0)], y));
                 }
                 combine(l, columns, spare.next().unwrap_or_default())
             })
@@ -243,13 +239,10 @@ fn coupled_blocks(g_cols: &[Vec<(usize, f64)>], mut out: Vec<Vec<usize>>) -> Vec
     out
 }
 
-/// L_A⁻¹ e_d by DOF d, for the rail's current factor.
-pub(in crate::system) type Columns = BTreeMap<usize, ForwardColumn>;
-
 /// Σ wₖ L_A⁻¹ e_dₖ over the weights of `l` (all in `columns`), in `out`'s
 /// storage.
 fn combine(l: &Location, columns: &Columns, out: ForwardColumn) -> ForwardColumn {
-    let col = |d: usize| &columns[&d];
+    let col = |d: usize| columns.get(d);
     let start = l.top.iter().map(|&(d, _)| col(d).start).min().unwrap_or(0);
     let end = l
         .top

@@ -18,8 +18,10 @@
 //! that is slow.
 
 mod basis;
+mod columns;
 
-pub(super) use basis::{Columns, ContactBasis};
+pub(super) use basis::ContactBasis;
+pub(super) use columns::Columns;
 
 use super::stepper::{Answer, Solved};
 use super::{Location, TrackBridge, NEWTON_REFRESH};

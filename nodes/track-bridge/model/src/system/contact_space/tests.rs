@@ -64,8 +64,8 @@ fn contacts_against_global_iterations(track: &str) {
             // (what a resumed run, which starts with none, relies on).
             let rail = tb.rail.as_ref().unwrap();
             let cols = tb.columns.borrow();
-            assert!(cols.len() >= 8, "{} columns", cols.len());
-            for (&d, c) in cols.iter() {
+            assert!(cols.iter().count() >= 8, "{} columns", cols.iter().count());
+            for (d, c) in cols.iter() {
                 let mut fresh = railcosim_dynamics::ForwardColumn::default();
                 rail.forward_sparse(&[(d, 1.0)], &mut fresh);
                 assert_eq!(c.start, fresh.start);
