@@ -11,8 +11,9 @@
 use nalgebra::{DMatrix, DVector};
 
 mod banded;
+pub mod simd;
 pub use banded::{
-    BandedCholesky, BandedSpd, BorderedCholesky, BorderedSpd, ForwardColumn, SparseRows,
+    BandRows, BandedCholesky, BandedSpd, BorderedCholesky, BorderedSpd, ForwardColumn, SparseRows,
 };
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -583,3 +583,26 @@ fn a_moved_window_refactored_row_by_row_gives_a_fresh_factors_bits() {
     // Most rows were kept, not factored again (the point of it).
     assert!(kept_rows > 1500, "{kept_rows} rows kept");
 }
+
+#[test]
+fn the_band_by_diagonals_gives_the_bands_product_bits_on_the_rows_asked() {
+    let n = 300;
+    let a = track_like_band(n, 100..140, 5).band;
+    let rows = BandRows::of(&a).expect("half-bandwidth 4");
+    let x: Vec<f64> = (0..n)
+        .map(|i| (0.21 * i as f64).sin() + 1e-3 * i as f64)
+        .collect();
+    let y0: Vec<f64> = (0..n).map(|i| (0.05 * i as f64).cos()).collect();
+    for r in [0..n, 0..7, 3..9, 10..250, 296..n, 120..121, 0..0] {
+        let (mut want, mut got) = (y0.clone(), y0.clone());
+        a.mul_add_rows(&x, &mut want, r.clone());
+        rows.mul_add_rows(&x, &mut got, r.clone());
+        for j in r.clone() {
+            assert_eq!(got[j].to_bits(), want[j].to_bits(), "row {j} of {r:?}");
+        }
+        for j in (0..n).filter(|j| !r.contains(j)) {
+            assert_eq!(got[j].to_bits(), y0[j].to_bits(), "row {j} outside {r:?}");
+        }
+    }
+    assert!(BandRows::of(&BandedSpd::zeros(10, 3)).is_none());
+}

@@ -223,10 +223,9 @@ impl BorderedSpd {
             let fill = self.fill.clone();
             let ys = self.y.as_slice();
             for (c, zc) in modes.iter().enumerate() {
+                // t − a·z is t + (−z)·a to the bit.
                 let col = &ys[c * n + fill.start..c * n + fill.end];
-                for (t, a) in top[fill.clone()].iter_mut().zip(col) {
-                    *t -= a * zc;
-                }
+                crate::simd::axpy(-zc, col, &mut top[fill.clone()]);
             }
         }
         self.band.backward_in_place(top);

@@ -595,5 +595,7 @@ impl BandedCholesky {
 
 mod bordered;
 mod point_load;
+mod product;
 pub use bordered::{BorderedCholesky, BorderedSpd};
 pub use point_load::{ForwardColumn, SparseRows};
+pub use product::BandRows;

@@ -95,10 +95,7 @@ impl ForwardColumn {
 
     /// out_i += k · self_i, with `out` indexed by row.
     pub fn add_scaled_to(&self, k: f64, out: &mut [f64]) {
-        let r = self.rows();
-        for (o, v) in out[r].iter_mut().zip(&self.values) {
-            *o += k * v;
-        }
+        crate::simd::axpy(k, &self.values, &mut out[self.rows()]);
     }
 }
 

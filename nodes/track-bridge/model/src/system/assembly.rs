@@ -6,7 +6,7 @@ use crate::bridge::BridgeModes;
 use crate::rail::{BeamSection, Element};
 use crate::TrackError;
 use railcosim_coupling::WheelState;
-use railcosim_dynamics::{BorderedSpd, Newmark, SparseRows};
+use railcosim_dynamics::{BandRows, BorderedSpd, Newmark, SparseRows};
 use railcosim_scenario::{Scenario, TrackModel};
 
 impl TrackBridge {
@@ -158,6 +158,7 @@ impl TrackBridge {
             j_lin,
             k_lin: stiff,
             damp_rows: SparseRows::of(&damp.band),
+            mass_rows: BandRows::of(&mass.band),
             mass,
             damp,
             cubic,

@@ -6,6 +6,7 @@ use super::stepper::Answer;
 use super::{TrackBridge, TrackState};
 use crate::TrackError;
 use railcosim_coupling::TrackReport;
+use railcosim_dynamics::simd;
 
 impl TrackBridge {
     /// Remember the committed state as a coupling window's start.
@@ -98,11 +99,8 @@ impl TrackBridge {
         let mut u_next = std::mem::take(&mut self.committed.u);
         let cf = &self.coeffs;
         for (r, u1) in [(rows.clone(), top), (n..n + m, modes)] {
-            let va = v_new[r.clone()].iter_mut().zip(&mut a_new[r.clone()]);
-            for ((u, (v, a)), u1) in u_next[r].iter_mut().zip(va).zip(u1) {
-                (*v, *a) = cf.update(*u, *v, *a, *u1);
-                *u = *u1;
-            }
+            let (v, a) = (&mut v_new[r.clone()], &mut a_new[r.clone()]);
+            simd::newmark_update(cf, &mut u_next[r], v, a, u1);
         }
         let u = match new {
             New::Whole(u) => {

@@ -31,7 +31,7 @@ mod cubic;
 mod stepper;
 mod window;
 
-use railcosim_dynamics::{BorderedSpd, NewmarkCoeffs, SparseRows};
+use railcosim_dynamics::{BandRows, BorderedSpd, NewmarkCoeffs, SparseRows};
 use railcosim_scenario::Scenario;
 
 /// Modified-Newton iterations before the contact-space path refreshes its
@@ -139,6 +139,9 @@ pub struct TrackBridge {
     j_lin: BorderedSpd,
     k_lin: BorderedSpd,
     mass: BorderedSpd,
+    /// `mass`'s band by diagonals (the right-hand side's product; the
+    /// track's half-bandwidth only).
+    mass_rows: Option<BandRows>,
     damp: BorderedSpd,
     /// `damp`'s band by its non-zeros (for the right-hand side).
     damp_rows: SparseRows,

@@ -5,7 +5,7 @@
 use super::{Location, TrackBridge};
 use crate::TrackError;
 use railcosim_coupling::WheelState;
-use railcosim_dynamics::{BorderedCholesky, BorderedSpd};
+use railcosim_dynamics::{simd, BorderedCholesky, BorderedSpd};
 use std::ops::Range;
 
 /// A step's factorised iteration matrix and the committed state's
@@ -58,16 +58,20 @@ impl TrackBridge {
         let (mut xm, mut xc) = (self.buffers.stale(n + m), self.buffers.stale(n + m));
         for r in [self.near(rows), self.j_lin.border_rows(), n..n + m] {
             let (u, v, a) = (&st.u[r.clone()], &st.v[r.clone()], &st.a[r.clone()]);
-            for (((x, u), v), a) in xm[r.clone()].iter_mut().zip(u).zip(v).zip(a) {
-                *x = c.a0 * u + c.a2 * v + c.a3 * a;
-            }
-            for (((x, u), v), a) in xc[r].iter_mut().zip(u).zip(v).zip(a) {
-                *x = c.a1 * u + c.a4 * v + c.a5 * a;
-            }
+            simd::combine3([c.a0, c.a2, c.a3], u, v, a, &mut xm[r.clone()]);
+            simd::combine3([c.a1, c.a4, c.a5], u, v, a, &mut xc[r]);
         }
         let (mut rt, mut rb) = (self.product_buffer(rows), vec![0.0; m]);
-        self.mass
-            .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone());
+        match &self.mass_rows {
+            Some(band) => {
+                band.mul_add_rows(&xm[..n], &mut rt, rows.clone());
+                self.mass
+                    .mul_add_border(&xm[..n], &xm[n..], &mut rt, &mut rb);
+            }
+            None => self
+                .mass
+                .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone()),
+        }
         // The damping's band is pads and ballast only: by its non-zeros.
         self.damp_rows.mul_add_rows(&xc, &mut rt, rows.clone());
         self.damp

@@ -4,7 +4,7 @@
 use super::super::Location;
 use super::Columns;
 use nalgebra::DMatrix;
-use railcosim_dynamics::{BorderedCholesky, ForwardColumn};
+use railcosim_dynamics::{simd, BorderedCholesky, ForwardColumn};
 /// The wheels seen through a step's factor.
 #[derive(Default)]
 pub(in crate::system) struct ContactBasis {
@@ -255,9 +255,7 @@ fn combine(l: &Location, columns: &Columns, out: ForwardColumn) -> ForwardColumn
     values.resize(end - start, 0.0);
     for (c, w) in l.top.iter().map(|&(d, w)| (col(d), w)) {
         let off = c.start - start;
-        for (v, x) in values[off..off + c.values.len()].iter_mut().zip(&c.values) {
-            *v += w * x;
-        }
+        simd::axpy(w, &c.values, &mut values[off..off + c.values.len()]);
     }
     ForwardColumn { start, values }
 }
