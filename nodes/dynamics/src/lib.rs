@@ -196,9 +196,9 @@ impl LinearNewmark {
         let s = self.map.as_slice();
         // The vehicles' sizes with the loops unrolled (same sums, same order).
         let u_new = match self.m.nrows() {
-            10 => DVector::from_column_slice(&map_product(s, parts, [0.0; 10])),
-            2 => DVector::from_column_slice(&map_product(s, parts, [0.0; 2])),
-            n => DVector::from_vec(map_product(s, parts, vec![0.0; n])),
+            10 => DVector::from_column_slice(&map_product_dispatch(s, parts, [0.0; 10])),
+            2 => DVector::from_column_slice(&map_product_dispatch(s, parts, [0.0; 2])),
+            n => DVector::from_vec(map_product_dispatch(s, parts, vec![0.0; n])),
         };
         state.advanced_to(&self.coeffs, u_new)
     }
@@ -215,6 +215,23 @@ impl LinearNewmark {
         e[i] = 1.0;
         self.k_eff.solve(&e).expect("factorised effective matrix")[i]
     }
+}
+
+/// `map_product` compiled with AVX where the CPU has it (its column sums
+/// are elementwise: the same bits, fewer instructions; simd.rs).
+fn map_product_dispatch<U: AsMut<[f64]>>(s: &[f64], parts: [&[f64]; 4], u: U) -> U {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU has the feature `map_product_avx` is compiled for.
+        return unsafe { map_product_avx(s, parts, u) };
+    }
+    map_product(s, parts, u)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn map_product_avx<U: AsMut<[f64]>>(s: &[f64], parts: [&[f64]; 4], u: U) -> U {
+    map_product(s, parts, u)
 }
 
 /// u += [S_f S_u S_v S_a]·[f; u; v; a] for n = u's length unknowns (`s`

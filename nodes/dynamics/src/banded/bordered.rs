@@ -288,10 +288,11 @@ impl BorderedSpd {
         let es = self.border.as_slice();
         for c in 0..m {
             let col = &es[c * n + r0..c * n + r1];
+            // The axpy and the sum apart: the axpy then runs side by side
+            // (crate::simd), the sum keeps its order (the same bits).
+            crate::simd::axpy(x_bottom[c], col, &mut y_top[r0..r1]);
             let mut acc = 0.0;
-            let xb = x_bottom[c];
-            for ((yt, xt), e) in y_top[r0..r1].iter_mut().zip(&x_top[r0..r1]).zip(col) {
-                *yt += e * xb;
+            for (xt, e) in x_top[r0..r1].iter().zip(col) {
                 acc += e * xt;
             }
             y_bottom[c] += acc;
