@@ -78,7 +78,7 @@ impl Buffers {
 }
 
 /// Where a wheel acts: weights on the banded DOFs and on the modes.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Location {
     pub top: Vec<(usize, f64)>,
     pub bottom: Vec<f64>,
@@ -231,6 +231,16 @@ impl TrackBridge {
     /// Where the running surface under x is: the rail (track present), the
     /// bridge beam (no track, on the bridge) or rigid ground.
     pub fn location(&self, x: f64) -> Result<Location, TrackError> {
+        let mut l = Location::default();
+        self.locate(x, &mut l)?;
+        Ok(l)
+    }
+
+    /// [`TrackBridge::location`] into `out`'s storage (a step moves every
+    /// wheel: its 40 locations were as many allocations).
+    pub(super) fn locate(&self, x: f64, out: &mut Location) -> Result<(), TrackError> {
+        out.top.clear();
+        out.bottom.clear();
         if let Some(el) = &self.element {
             let x0 = self.node_x[0];
             let last = self.node_x.len() - 1;
@@ -245,24 +255,18 @@ impl TrackBridge {
             let k = (s.floor() as usize).min(last - 1);
             let xi = s - k as f64;
             let nsh = el.shape(xi);
-            return Ok(Location {
-                top: vec![
-                    (self.dof_w[k], nsh[0]),
-                    (self.dof_t[k], nsh[1]),
-                    (self.dof_w[k + 1], nsh[2]),
-                    (self.dof_t[k + 1], nsh[3]),
-                ],
-                bottom: vec![],
-            });
+            out.top.extend([
+                (self.dof_w[k], nsh[0]),
+                (self.dof_t[k], nsh[1]),
+                (self.dof_w[k + 1], nsh[2]),
+                (self.dof_t[k + 1], nsh[3]),
+            ]);
+            return Ok(());
         }
-        Ok(Location {
-            top: vec![],
-            bottom: self
-                .bridge
-                .as_ref()
-                .map(|b| b.deflections(x))
-                .unwrap_or_default(),
-        })
+        if let Some(b) = &self.bridge {
+            out.bottom.extend(b.deflections(x));
+        }
+        Ok(())
     }
 
     /// Rail-surface deflection at x of the committed state (m).

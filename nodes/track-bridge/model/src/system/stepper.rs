@@ -185,16 +185,22 @@ impl TrackBridge {
         let step = self.committed.step + 1;
         // A step's requests put the wheels at the same places: where they
         // act and the roughness under them are looked up once.
-        let xs: Vec<f64> = wheels.iter().map(|w| w.x_m).collect();
-        let (locs, rough) = match self.places.take() {
-            Some((x, locs, rough)) if x == xs => (locs, rough),
-            _ => (
-                wheels
-                    .iter()
-                    .map(|w| self.location(w.x_m))
-                    .collect::<Result<Vec<Location>, _>>()?,
-                wheels.iter().map(|w| self.profile.at(w.x_m)).collect(),
-            ),
+        let same = |xs: &[f64]| xs.iter().copied().eq(wheels.iter().map(|w| w.x_m));
+        let (xs, locs, rough) = match self.places.take() {
+            Some((xs, locs, rough)) if same(&xs) => (xs, locs, rough),
+            // Elsewhere: looked up into the last places' storage.
+            old => {
+                let (mut xs, mut locs, mut rough) = old.unwrap_or_default();
+                xs.clear();
+                xs.extend(wheels.iter().map(|w| w.x_m));
+                locs.resize_with(wheels.len(), Location::default);
+                for (l, w) in locs.iter_mut().zip(wheels) {
+                    self.locate(w.x_m, l)?;
+                }
+                rough.clear();
+                rough.extend(wheels.iter().map(|w| self.profile.at(w.x_m)));
+                (xs, locs, rough)
+            }
         };
         // A track's contact problem is solved on the contact forces (not
         // so with wheels on the beam): the linear track's alone, the
