@@ -203,6 +203,41 @@ impl LinearNewmark {
         state.advanced_to(&self.coeffs, u_new)
     }
 
+    /// [`LinearNewmark::step`] into `out`'s storage (its vectors resized
+    /// to the system's), with the load as a slice: the same arithmetic.
+    pub fn step_into(&self, state: &Kinematics, f_next: &[f64], out: &mut Kinematics) {
+        let n = self.m.nrows();
+        let parts = [
+            f_next,
+            state.u.as_slice(),
+            state.v.as_slice(),
+            state.a.as_slice(),
+        ];
+        let s = self.map.as_slice();
+        for x in [&mut out.u, &mut out.v, &mut out.a] {
+            if x.len() != n {
+                *x = DVector::zeros(n);
+            }
+        }
+        match n {
+            10 => out
+                .u
+                .copy_from_slice(&map_product_dispatch(s, parts, [0.0; 10])),
+            2 => out
+                .u
+                .copy_from_slice(&map_product_dispatch(s, parts, [0.0; 2])),
+            _ => {
+                out.u.fill(0.0);
+                map_product_dispatch(s, parts, out.u.as_mut_slice());
+            }
+        }
+        for i in 0..n {
+            (out.v[i], out.a[i]) = self
+                .coeffs
+                .update(state.u[i], state.v[i], state.a[i], out.u[i]);
+        }
+    }
+
     pub fn coeffs(&self) -> &NewmarkCoeffs {
         &self.coeffs
     }

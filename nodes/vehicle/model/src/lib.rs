@@ -64,6 +64,17 @@ pub trait VehicleModel {
         committed: &Self::State,
         contact_forces_n: &[f64],
     ) -> Result<Self::State, VehicleError>;
+    /// [`VehicleModel::advance`] into `out`, whose storage a model may
+    /// reuse (a state from an earlier advance; the same answer).
+    fn advance_into(
+        &self,
+        committed: &Self::State,
+        contact_forces_n: &[f64],
+        out: &mut Self::State,
+    ) -> Result<(), VehicleError> {
+        *out = self.advance(committed, contact_forces_n)?;
+        Ok(())
+    }
     fn wheels(&self, state: &Self::State) -> Vec<WheelState>;
     fn car_accelerations(&self, state: &Self::State) -> Vec<CarAcceleration>;
     /// Groups of wheelsets (first, count) whose displacements respond to
@@ -175,6 +186,8 @@ pub struct Participant<M: VehicleModel> {
     pub model: M,
     committed: M::State,
     pending: Vec<M::State>,
+    /// States done with, whose storage the next advances reuse.
+    spare: Vec<M::State>,
     response: Option<AffineResponse>,
     /// Accelerations of the last commit, until the master collects them.
     committed_cars: Option<Vec<Vec<CarAcceleration>>>,
@@ -188,6 +201,7 @@ impl<M: VehicleModel> Participant<M> {
             model,
             committed,
             pending: Vec::new(),
+            spare: Vec::new(),
             response: None,
             committed_cars: None,
             name: name.into(),
@@ -208,15 +222,19 @@ impl<M: VehicleModel> Participant<M> {
         ParticipantError::model(&self.name, e.to_string())
     }
 
-    /// The states of the window's steps from the committed one.
-    fn run(&self, forces: &[Vec<f64>]) -> Result<Vec<M::State>, ParticipantError> {
-        let mut states: Vec<M::State> = Vec::with_capacity(forces.len());
+    /// The states of the window's steps from the committed one, into
+    /// `pending` (the states it held go to the spares first).
+    fn run(&mut self, forces: &[Vec<f64>]) -> Result<(), ParticipantError> {
+        self.spare.append(&mut self.pending);
         for f in forces {
-            let from = states.last().unwrap_or(&self.committed);
-            let next = self.model.advance(from, f).map_err(|e| self.fail(e))?;
-            states.push(next);
+            let mut next = self.spare.pop().unwrap_or_else(|| self.committed.clone());
+            let from = self.pending.last().unwrap_or(&self.committed);
+            if let Err(e) = self.model.advance_into(from, f, &mut next) {
+                return Err(self.fail(e));
+            }
+            self.pending.push(next);
         }
-        Ok(states)
+        Ok(())
     }
 }
 
@@ -243,7 +261,7 @@ impl<M: VehicleModel> VehicleParticipant for Participant<M> {
         &mut self,
         contact_forces_n: &[Vec<f64>],
     ) -> Result<Option<Vec<Vec<WheelState>>>, ParticipantError> {
-        self.pending = self.run(contact_forces_n)?;
+        self.run(contact_forces_n)?;
         Ok(Some(
             self.pending.iter().map(|s| self.model.wheels(s)).collect(),
         ))
@@ -259,17 +277,22 @@ impl<M: VehicleModel> VehicleParticipant for Participant<M> {
             if f.is_empty() {
                 return Err(self.fail(VehicleError::NothingToCommit));
             }
-            self.pending = self.run(f)?;
+            self.run(f)?;
         }
-        let Some(last) = self.pending.last().cloned() else {
+        if self.pending.is_empty() {
             return Err(self.fail(VehicleError::NothingToCommit));
-        };
+        }
         let cars = self
             .pending
-            .drain(..)
-            .map(|s| self.model.car_accelerations(&s))
+            .iter()
+            .map(|s| self.model.car_accelerations(s))
             .collect();
-        self.committed = last;
+        // The last state becomes the committed one (moved, not copied); the
+        // old committed state and the rest are spares.
+        let last = self.pending.pop().expect("not empty");
+        self.spare
+            .push(std::mem::replace(&mut self.committed, last));
+        self.spare.append(&mut self.pending);
         self.committed_cars = Some(cars);
         Ok(())
     }

@@ -324,6 +324,41 @@ impl VehicleModel for Sks300Train {
         })
     }
 
+    /// As `advance`, in `out`'s storage where the cars are linear (no
+    /// vector allocated a car: they were half a step's allocations).
+    fn advance_into(
+        &self,
+        committed: &TrainState,
+        forces: &[f64],
+        out: &mut TrainState,
+    ) -> Result<(), VehicleError> {
+        let Some(lin) = &self.linear else {
+            *out = self.advance(committed, forces)?;
+            return Ok(());
+        };
+        check_forces(self.wheel_count(), forces)?;
+        out.cars.truncate(self.cars);
+        while out.cars.len() < self.cars {
+            out.cars.push(CarState {
+                kin: Kinematics::zeros(DOF),
+                berg: Vec::new(),
+            });
+        }
+        for (i, (cs, next)) in committed.cars.iter().zip(&mut out.cars).enumerate() {
+            let mut f = [0.0; DOF];
+            for j in 0..4 {
+                // As in `advance`.
+                f[6 + j] = -(forces[4 * i + j] - self.static_force_n);
+            }
+            lin.step_into(&cs.kin, &f, &mut next.kin);
+            next.berg.clear();
+        }
+        out.step = committed.step + 1;
+        out.contact_forces_n.clear();
+        out.contact_forces_n.extend_from_slice(forces);
+        Ok(())
+    }
+
     fn wheels(&self, s: &TrainState) -> Vec<WheelState> {
         let mut w = Vec::with_capacity(self.wheel_count());
         for (i, c) in s.cars.iter().enumerate() {

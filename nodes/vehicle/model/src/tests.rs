@@ -518,3 +518,27 @@ fn the_markov_parameters_predict_the_linear_response() {
         );
     }
 }
+
+#[test]
+fn advancing_into_a_used_state_gives_advances_bits() {
+    // The linear cars write into a state's storage; the rubber ones fall
+    // back to `advance`. A used state (another step's, other cars' count)
+    // must not leak into the answer.
+    for suspension in ["1", "2"] {
+        let s = scenario(&[&format!("train.suspension={suspension}"), "train.cars=3"]);
+        let train = Sks300Train::new(&s).unwrap();
+        let mut f = train.static_contact_forces();
+        let mut st = train.initial_state();
+        let mut used = Sks300Train::new(&scenario(&["train.cars=1"]))
+            .unwrap()
+            .initial_state();
+        for step in 0..20 {
+            let k = (step * 5) % f.len();
+            f[k] += 3e3 * (step as f64).sin();
+            let want = train.advance(&st, &f).unwrap();
+            train.advance_into(&st, &f, &mut used).unwrap();
+            assert_eq!(used, want, "suspension {suspension}, step {step}");
+            st = want;
+        }
+    }
+}
