@@ -245,8 +245,8 @@ impl BorderedSpd {
                 .sum::<f64>();
         }
         if let Some(s) = &self.schur {
-            let z = s.solve(&DVector::from_column_slice(bottom));
-            bottom.copy_from_slice(z.as_slice());
+            // In place (`solve` is a copy and this): no vector allocated.
+            s.solve_mut(&mut nalgebra::DVectorViewMut::from_slice(bottom, bottom.len()));
         }
     }
 
@@ -456,8 +456,7 @@ impl BorderedCholesky {
     /// g ← S⁻¹ g with the Schur complement (m entries; nothing without a border).
     pub fn schur_solve_in_place(&self, g: &mut [f64]) {
         if let Some(s) = &self.0.schur {
-            let z = s.solve(&DVector::from_column_slice(g));
-            g.copy_from_slice(z.as_slice());
+            s.solve_mut(&mut nalgebra::DVectorViewMut::from_slice(g, g.len()));
         }
     }
 

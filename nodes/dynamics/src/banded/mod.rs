@@ -8,7 +8,7 @@
 //! nalgebra's dense Cholesky.
 
 use crate::DynamicsError;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 /// A point load's forward substitution is cut where it has decayed below
 /// this fraction of its peak (rows past it would change a product with it
