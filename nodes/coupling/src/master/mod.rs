@@ -351,7 +351,7 @@ impl<T: TrackParticipant> Master<T> {
             }
             for b in &self.blocks {
                 for r in 0..b.wheels {
-                    let shift = b.shift(r, i, 1..=i, None, |m, j| ft[m][j], f);
+                    let shift = b.shift(r, i, 1..=i, None, |m| &ft[m], f);
                     let w = &mut base[b.first + r];
                     w.w_m += shift;
                     w.compliance_m_per_n = b.h(0, r, r);
@@ -377,7 +377,7 @@ impl<T: TrackParticipant> Master<T> {
                 if self.coupled {
                     for b in &self.blocks {
                         for r in 0..b.wheels {
-                            let shift = b.shift(r, i, 0..=0, Some(r), |_, j| guess[j], f);
+                            let shift = b.shift(r, i, 0..=0, Some(r), |_| &guess, f);
                             wheels[b.first + r].w_m += shift;
                         }
                     }
@@ -646,7 +646,13 @@ impl<T: TrackParticipant> Master<T> {
         let (f_new, w_new) = next;
         let p = prefix.len();
         // The forces behind `next`'s steps: the committed prefix, then its own.
-        let actual = |i: usize, j: usize| if i < p { prefix[i][j] } else { f_new[i - p][j] };
+        let actual = |i: usize| -> &[f64] {
+            if i < p {
+                &prefix[i]
+            } else {
+                &f_new[i - p]
+            }
+        };
         for (i, w_here) in w_new.iter().enumerate().take(solved.len()) {
             let at = p + i;
             for b in &self.blocks {
