@@ -246,7 +246,10 @@ impl BorderedSpd {
         }
         if let Some(s) = &self.schur {
             // In place (`solve` is a copy and this): no vector allocated.
-            s.solve_mut(&mut nalgebra::DVectorViewMut::from_slice(bottom, bottom.len()));
+            s.solve_mut(&mut nalgebra::DVectorViewMut::from_slice(
+                bottom,
+                bottom.len(),
+            ));
         }
     }
 

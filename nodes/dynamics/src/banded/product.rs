@@ -32,9 +32,21 @@ impl BandRows {
         Some(BandRows { n, diag })
     }
 
+    /// y_j = Σ_i A(j, i) x_i for the rows j in `rows`, summed onto 0.0 as
+    /// [`BandRows::mul_add_rows`] sums onto y_j (the bits of a zeroed y and
+    /// that, without the zeroing pass); y elsewhere untouched.
+    pub fn assign_rows(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
+        self.rows::<false>(x, y, rows);
+    }
+
     /// y_j += Σ_i A(j, i) x_i for the rows j in `rows`, exactly as
     /// [`BandedSpd::mul_add_rows`] sums them; y elsewhere untouched.
     pub fn mul_add_rows(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
+        self.rows::<true>(x, y, rows);
+    }
+
+    /// The rows' sums onto y_j (`ADD`) or onto 0.0.
+    fn rows<const ADD: bool>(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
         let n = self.n;
         assert!(
             rows.end <= n && x.len() >= n && y.len() >= n,
@@ -46,9 +58,9 @@ impl BandRows {
         let lo = rows.start.max(4).min(rows.end);
         let hi = rows.end.min(n.saturating_sub(4)).max(lo);
         for j in (rows.start..lo).chain(hi..rows.end) {
-            y[j] = self.row(x, y[j], j);
+            y[j] = self.row(x, if ADD { y[j] } else { 0.0 }, j);
         }
-        self.inner_rows(x, y, lo..hi);
+        self.inner_rows::<ADD>(x, y, lo..hi);
     }
 
     /// Row j's sum on y_j = `y` (any j).
@@ -66,24 +78,34 @@ impl BandRows {
     }
 
     /// `inner_rows_body` compiled with AVX where the CPU has it.
-    fn inner_rows(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
+    fn inner_rows<const ADD: bool>(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx") {
             // SAFETY: the CPU has the feature `inner_rows_avx` is compiled for.
-            return unsafe { self.inner_rows_avx(x, y, rows) };
+            return unsafe { self.inner_rows_avx::<ADD>(x, y, rows) };
         }
-        self.inner_rows_body(x, y, rows)
+        self.inner_rows_body::<ADD>(x, y, rows)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    fn inner_rows_avx(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
-        self.inner_rows_body(x, y, rows)
+    fn inner_rows_avx<const ADD: bool>(
+        &self,
+        x: &[f64],
+        y: &mut [f64],
+        rows: std::ops::Range<usize>,
+    ) {
+        self.inner_rows_body::<ADD>(x, y, rows)
     }
 
     /// Rows 4 ≤ j < n − 4 (every entry present).
     #[inline(always)]
-    fn inner_rows_body(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
+    fn inner_rows_body<const ADD: bool>(
+        &self,
+        x: &[f64],
+        y: &mut [f64],
+        rows: std::ops::Range<usize>,
+    ) {
         let (lo, hi) = (rows.start, rows.end);
         if lo >= hi {
             return;
@@ -112,12 +134,9 @@ impl BandRows {
                 + d1[j] * xs[1][j]
                 + d2[j] * xs[2][j]
                 + d3[j] * xs[3][j];
-            y[j] = y[j]
-                + s
-                + u3[j] * xs[5][j]
-                + u2[j] * xs[6][j]
-                + u1[j] * xs[7][j]
-                + u0[j] * xs[8][j];
+            let y0 = if ADD { y[j] } else { 0.0 };
+            y[j] =
+                y0 + s + u3[j] * xs[5][j] + u2[j] * xs[6][j] + u1[j] * xs[7][j] + u0[j] * xs[8][j];
         }
     }
 }

@@ -61,16 +61,27 @@ impl TrackBridge {
             simd::combine3([c.a0, c.a2, c.a3], u, v, a, &mut xm[r.clone()]);
             simd::combine3([c.a1, c.a4, c.a5], u, v, a, &mut xc[r]);
         }
-        let (mut rt, mut rb) = (self.product_buffer(rows), vec![0.0; m]);
+        let mut rb = vec![0.0; m];
+        let mut rt = self.buffers.stale(n);
         match &self.mass_rows {
             Some(band) => {
-                band.mul_add_rows(&xm[..n], &mut rt, rows.clone());
+                // Summed onto zero on `rows` (no zeroing pass over them);
+                // zeroed where only the border adds.
+                let b = self.j_lin.border_rows();
+                for r in [b.start..b.end.min(rows.start), b.start.max(rows.end)..b.end] {
+                    if r.start < r.end {
+                        rt[r].iter_mut().for_each(|x| *x = 0.0);
+                    }
+                }
+                band.assign_rows(&xm[..n], &mut rt, rows.clone());
                 self.mass
                     .mul_add_border(&xm[..n], &xm[n..], &mut rt, &mut rb);
             }
-            None => self
-                .mass
-                .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone()),
+            None => {
+                rt = self.product_buffer(rows);
+                self.mass
+                    .mul_add_rows(&xm[..n], &xm[n..], &mut rt, &mut rb, rows.clone())
+            }
         }
         // The damping's band is pads and ballast only: by its non-zeros.
         self.damp_rows.mul_add_rows(&xc, &mut rt, rows.clone());

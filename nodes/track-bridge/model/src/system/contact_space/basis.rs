@@ -77,7 +77,11 @@ impl ContactBasis {
         old: ContactBasis,
     ) -> ContactBasis {
         let (w, m) = (locs.len(), a.m());
-        let mut p = zeros_in(old.p, m, w);
+        // Every entry of P is written below: no zeroing.
+        let mut p = old.p;
+        if p.shape() != (m, w) {
+            p = DMatrix::zeros(m, w);
+        }
         for (j, yj) in y.iter().enumerate() {
             a.border_dots(yj, &mut p.as_mut_slice()[j * m..(j + 1) * m]);
         }
@@ -96,7 +100,18 @@ impl ContactBasis {
         for j in (0..w).filter(|&j| on_border[j]) {
             a.schur_solve_in_place(&mut q.as_mut_slice()[j * m..(j + 1) * m]);
         }
-        let mut g = zeros_in(old.g, w, w);
+        // G zeroed where the old basis wrote it (its g_cols hold every
+        // non-zero), not entry by entry: most of G is zero.
+        let mut g = old.g;
+        if g.shape() == (w, w) {
+            for (j, col) in old.g_cols.iter().enumerate() {
+                for &(i, _) in col {
+                    g[(i, j)] = 0.0;
+                }
+            }
+        } else {
+            g = DMatrix::zeros(w, w);
+        }
         // G's non-zeros by column as the pairs are found (each column's rows
         // ascending: those above the diagonal come from earlier rows' passes).
         let mut g_cols = old.g_cols;
@@ -176,17 +191,6 @@ impl ContactBasis {
                 s[i] += gij * xj;
             }
         }
-    }
-}
-
-/// `m` zeroed, r × c: in its own storage when it has that shape.
-fn zeros_in(mut m: DMatrix<f64>, r: usize, c: usize) -> DMatrix<f64> {
-    if m.shape() == (r, c) {
-        // The slice's fill is a memset; nalgebra's goes entry by entry.
-        m.as_mut_slice().fill(0.0);
-        m
-    } else {
-        DMatrix::zeros(r, c)
     }
 }
 

@@ -267,7 +267,9 @@ impl TrackBridge {
         let rail = self.rail.as_ref().expect("just factored");
         let (mut q, mut b_modes) = self.committed_rhs(&rows);
         self.subtract_held(&rows, &mut q, &mut b_modes);
-        rail.forward_in_place(&mut q);
+        // On the window's rows only: nothing reads q elsewhere (the
+        // surface, the border and the commit take the window's rows).
+        rail.forward_active_in_place(&mut q);
         let mut z = b_modes.clone();
         rail.border_answer(&q, &mut z);
         let mut umax: f64 = 1e-3;
