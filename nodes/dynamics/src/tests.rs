@@ -603,6 +603,13 @@ fn the_band_by_diagonals_gives_the_bands_product_bits_on_the_rows_asked() {
         for j in (0..n).filter(|j| !r.contains(j)) {
             assert_eq!(got[j].to_bits(), y0[j].to_bits(), "row {j} outside {r:?}");
         }
+        // Onto zero: a zeroed buffer's bits, whatever the buffer held.
+        let (mut zeroed, mut junk) = (vec![0.0; n], vec![f64::NAN; n]);
+        a.mul_add_rows(&x, &mut zeroed, r.clone());
+        rows.assign_rows(&x, &mut junk, r.clone());
+        for j in r.clone() {
+            assert_eq!(junk[j].to_bits(), zeroed[j].to_bits(), "row {j} of {r:?} onto zero");
+        }
     }
     assert!(BandRows::of(&BandedSpd::zeros(10, 3)).is_none());
 }
