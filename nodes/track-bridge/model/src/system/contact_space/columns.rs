@@ -12,6 +12,8 @@ pub(in crate::system) struct Columns {
     by_dof: Vec<Option<ForwardColumn>>,
     lo: usize,
     hi: usize,
+    /// The most rows a column formed here has had.
+    longest: usize,
     spare: Vec<ForwardColumn>,
 }
 
@@ -33,6 +35,7 @@ impl Columns {
         if self.by_dof[d].is_none() {
             let mut c = self.spare.pop().unwrap_or_default();
             form(&mut c);
+            self.longest = self.longest.max(c.values.len());
             self.by_dof[d] = Some(c);
             if self.lo == self.hi {
                 (self.lo, self.hi) = (d, d + 1);
@@ -46,6 +49,23 @@ impl Columns {
     pub fn retain(&mut self, keep: impl Fn(usize, &ForwardColumn) -> bool) {
         for d in self.lo..self.hi {
             if self.by_dof[d].as_ref().is_some_and(|c| !keep(d, c)) {
+                let c = self.by_dof[d].take().expect("present");
+                self.spare.push(c);
+            }
+        }
+        self.shrink();
+    }
+
+    /// Keep the columns that lie within the rows `kept` (a column that
+    /// reaches its end may have been cut there: it goes too). Only the
+    /// columns near its two ends are looked at: one starting past
+    /// `kept.start` and a column's length before `kept.end` lies within.
+    pub fn keep_within(&mut self, kept: std::ops::Range<usize>) {
+        let inside = |c: &ForwardColumn| kept.contains(&c.start) && c.rows().end < kept.end;
+        let head = self.lo..kept.start.min(self.hi);
+        let tail = kept.end.saturating_sub(self.longest).max(head.end)..self.hi;
+        for d in head.chain(tail) {
+            if self.by_dof[d].as_ref().is_some_and(|c| !inside(c)) {
                 let c = self.by_dof[d].take().expect("present");
                 self.spare.push(c);
             }

@@ -259,9 +259,7 @@ impl TrackBridge {
             .map_err(TrackError::Solver)?;
             // A column that reaches the kept rows' end may have been cut
             // by the old window's end: it goes too.
-            self.columns
-                .borrow_mut()
-                .retain(|_, c| kept.contains(&c.start) && c.rows().end < kept.end);
+            self.columns.borrow_mut().keep_within(kept);
             self.rail = Some(rail);
         }
         let rail = self.rail.as_ref().expect("just factored");
