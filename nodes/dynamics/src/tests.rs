@@ -608,7 +608,11 @@ fn the_band_by_diagonals_gives_the_bands_product_bits_on_the_rows_asked() {
         a.mul_add_rows(&x, &mut zeroed, r.clone());
         rows.assign_rows(&x, &mut junk, r.clone());
         for j in r.clone() {
-            assert_eq!(junk[j].to_bits(), zeroed[j].to_bits(), "row {j} of {r:?} onto zero");
+            assert_eq!(
+                junk[j].to_bits(),
+                zeroed[j].to_bits(),
+                "row {j} of {r:?} onto zero"
+            );
         }
     }
     assert!(BandRows::of(&BandedSpd::zeros(10, 3)).is_none());

@@ -343,6 +343,8 @@ impl<T: TrackParticipant> Master<T> {
         let mut used = Vec::with_capacity(k);
         let mut reports = Vec::with_capacity(k);
         let mut residual: f64 = 0.0;
+        // Each block's shifts (its wheelsets'), one block at a time.
+        let mut shift = vec![0.0; self.blocks.iter().map(|b| b.wheels).max().unwrap_or(0)];
         for i in p..p + k {
             let step = self.step + 1 + (i - p) as u64;
             let mut base = free[i].clone();
@@ -350,10 +352,10 @@ impl<T: TrackParticipant> Master<T> {
                 w.compliance_m_per_n = 0.0;
             }
             for b in &self.blocks {
+                b.shifts(i, 1..=i, false, |m| &ft[m], f, &mut shift);
                 for r in 0..b.wheels {
-                    let shift = b.shift(r, i, 1..=i, None, |m| &ft[m], f);
                     let w = &mut base[b.first + r];
-                    w.w_m += shift;
+                    w.w_m += shift[r];
                     w.compliance_m_per_n = b.h(0, r, r);
                     w.assumed_force_n = f[i][b.first + r];
                 }
@@ -376,9 +378,9 @@ impl<T: TrackParticipant> Master<T> {
                 wheels = base.clone();
                 if self.coupled {
                     for b in &self.blocks {
+                        b.shifts(i, 0..=0, true, |_| &guess, f, &mut shift);
                         for r in 0..b.wheels {
-                            let shift = b.shift(r, i, 0..=0, Some(r), |_| &guess, f);
-                            wheels[b.first + r].w_m += shift;
+                            wheels[b.first + r].w_m += shift[r];
                         }
                     }
                 }
@@ -653,14 +655,18 @@ impl<T: TrackParticipant> Master<T> {
                 &f_new[i - p]
             }
         };
+        let widest = self.blocks.iter().map(|b| b.wheels).max().unwrap_or(0);
+        let (mut shift, mut size) = (vec![0.0; widest], vec![0.0; widest]);
         for (i, w_here) in w_new.iter().enumerate().take(solved.len()) {
             let at = p + i;
             for b in &self.blocks {
+                b.shifts(at, 0..=at, false, actual, f_old, &mut shift);
+                b.shift_magnitudes(at, actual, f_old, &mut size);
                 for r in 0..b.wheels {
                     let before = w_old[at][b.first + r].w_m;
-                    let predicted = before + b.shift(r, at, 0..=at, None, actual, f_old);
+                    let predicted = before + shift[r];
                     let got = w_here[b.first + r].w_m;
-                    let scale = before.abs() + got.abs() + b.shift_magnitude(r, at, actual, f_old);
+                    let scale = before.abs() + got.abs() + size[r];
                     if (got - predicted).abs() > EXACT_TOLERANCE * scale {
                         let j = b.first + r;
                         let who = self.vehicle_of(j);
