@@ -22,6 +22,10 @@ pub(in crate::system) struct ContactBasis {
     /// between two groups): a bogie, or the wheels on the bridge with
     /// their bogies. Newton's full step is solved group by group.
     pub(super) blocks: Vec<Vec<usize>>,
+    /// The wheels whose column of P (and of Q) is not zero, ascending.
+    pub(super) on_border: Vec<usize>,
+    /// The rows of each yⱼ.
+    rows: Vec<std::ops::Range<usize>>,
     /// P = Yᵀ [y₁ … y_w] (m × w).
     p: DMatrix<f64>,
     /// Q = S⁻¹ P (m × w): the modal coordinates of A⁻¹ L c are −Q c.
@@ -117,9 +121,12 @@ impl ContactBasis {
         let mut g_cols = old.g_cols;
         g_cols.resize_with(w, Vec::new);
         g_cols.iter_mut().for_each(Vec::clear);
+        let mut rows = old.rows;
+        rows.clear();
+        rows.extend(y.iter().map(ForwardColumn::rows));
         for i in 0..w {
             for j in i..w {
-                let (a, b) = (y[i].rows(), y[j].rows());
+                let (a, b) = (&rows[i], &rows[j]);
                 let overlap = a.start < b.end && b.start < a.end;
                 let both_on_border = on_border[i] && on_border[j];
                 if !(overlap || both_on_border) {
@@ -139,6 +146,9 @@ impl ContactBasis {
             }
         }
         let blocks = coupled_blocks(&g_cols, old.blocks);
+        let mut border_wheels = old.on_border;
+        border_wheels.clear();
+        border_wheels.extend((0..w).filter(|&j| on_border[j]));
         let mut kept = old.locs;
         copy_locations(&mut kept, locs);
         ContactBasis {
@@ -147,6 +157,8 @@ impl ContactBasis {
             g,
             g_cols,
             blocks,
+            on_border: border_wheels,
+            rows,
             p,
             q,
         }

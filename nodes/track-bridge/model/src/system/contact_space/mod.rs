@@ -189,9 +189,15 @@ impl TrackBridge {
                     inc = inc.max(ds[j].abs());
                 }
             }
-            // The modes' increment, −Q Δc, by their midspan deflection.
+            // The modes' increment, −Q Δc, by their midspan deflection (Q's
+            // other columns are zero: their terms would add zeros).
             for mode in 0..m {
-                let dq: f64 = (0..nw).map(|j| cs.basis.q[(mode, j)] * dc[j]).sum();
+                let dq: f64 = cs
+                    .basis
+                    .on_border
+                    .iter()
+                    .map(|&j| cs.basis.q[(mode, j)] * dc[j])
+                    .sum();
                 inc = inc.max((dq * self.mode_scale(mode)).abs());
             }
             if inc <= tol {
