@@ -617,3 +617,37 @@ fn the_band_by_diagonals_gives_the_bands_product_bits_on_the_rows_asked() {
     }
     assert!(BandRows::of(&BandedSpd::zeros(10, 3)).is_none());
 }
+
+#[test]
+fn sparse_rows_sum_each_row_onto_zero_in_column_order_to_the_bit() {
+    // A damping-like band: pads between a rail DOF and a sleeper DOF
+    // (rows of two entries), ballast under the sleeper, one row of three.
+    let n = 60;
+    let mut a = BandedSpd::zeros(n, 4);
+    for k in (0..n - 3).step_by(5) {
+        let (w, s) = (k, k + 2);
+        a.add(w, w, 1.3e4 + k as f64);
+        a.add(s, w, -1.3e4 - k as f64);
+        a.add(s, s, 2.9e4 + 0.5 * k as f64);
+    }
+    a.add(31, 30, 7.0);
+    let sr = SparseRows::of(&a);
+    let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.61).cos() * 1e-4).collect();
+    for rows in [0..n, 5..41, 30..33] {
+        let mut y: Vec<f64> = (0..n).map(|i| 0.01 * i as f64).collect();
+        let mut want = y.clone();
+        sr.mul_add_rows(&x, &mut y, rows.clone());
+        for i in rows.clone() {
+            let mut s = 0.0;
+            for j in i.saturating_sub(4)..(i + 5).min(n) {
+                let v = a.get(i, j);
+                if v != 0.0 {
+                    s += v * x[j];
+                }
+            }
+            want[i] += s;
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&y), bits(&want), "rows {rows:?}");
+    }
+}

@@ -6,40 +6,53 @@ use super::*;
 
 /// A [`BandedSpd`]'s band by rows, its non-zeros only (both triangles), for
 /// a product with a band that is mostly zeros: the track's damping (pads
-/// and ballast only) has ~1 non-zero a row of the band's 9.
+/// and ballast only) has ~1 non-zero a row of the band's 9, two in each
+/// row that has any.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SparseRows {
-    /// The rows with non-zeros, ascending, and where their entries start
-    /// in `col`/`val` (one more: the end).
+    /// The rows with other than two non-zeros, ascending, and where their
+    /// entries start in `col`/`val` (one more: the end).
     rows: Vec<usize>,
     start: Vec<usize>,
     col: Vec<usize>,
     val: Vec<f64>,
+    /// The rows with two, ascending: (row, columns, values), summed without
+    /// the general rows' indirection (a pad's rail and sleeper rows).
+    two: Vec<(usize, [usize; 2], [f64; 2])>,
 }
 
 impl SparseRows {
     pub fn of(a: &BandedSpd) -> SparseRows {
         let (n, bw) = (a.n(), a.half_bandwidth());
         let mut out = SparseRows::default();
+        let mut entries = Vec::new();
         for i in 0..n {
-            let first = out.col.len();
+            entries.clear();
             for j in i.saturating_sub(bw)..(i + bw + 1).min(n) {
                 let v = a.get(i, j);
                 if v != 0.0 {
-                    out.col.push(j);
-                    out.val.push(v);
+                    entries.push((j, v));
                 }
             }
-            if out.col.len() > first {
-                out.rows.push(i);
-                out.start.push(first);
+            match entries[..] {
+                [] => {}
+                [(j0, v0), (j1, v1)] => out.two.push((i, [j0, j1], [v0, v1])),
+                _ => {
+                    out.rows.push(i);
+                    out.start.push(out.col.len());
+                    for &(j, v) in &entries {
+                        out.col.push(j);
+                        out.val.push(v);
+                    }
+                }
             }
         }
         out.start.push(out.col.len());
         out
     }
 
-    /// y_i += Σ_j A(i, j) x_j (j ascending) for the rows i in `rows`.
+    /// y_i += Σ_j A(i, j) x_j (j ascending, onto 0.0, then added to y_i)
+    /// for the rows i in `rows`.
     pub fn mul_add_rows(&self, x: &[f64], y: &mut [f64], rows: std::ops::Range<usize>) {
         let first = self.rows.partition_point(|&i| i < rows.start);
         let last = self.rows.partition_point(|&i| i < rows.end);
@@ -50,6 +63,13 @@ impl SparseRows {
                 s += v * x[*j];
             }
             y[self.rows[r]] += s;
+        }
+        let first = self.two.partition_point(|e| e.0 < rows.start);
+        let last = self.two.partition_point(|e| e.0 < rows.end);
+        for &(i, [j0, j1], [v0, v1]) in &self.two[first..last] {
+            // The general rows' sum written out: ((0 + v₀x₀) + v₁x₁).
+            let s = 0.0 + v0 * x[j0] + v1 * x[j1];
+            y[i] += s;
         }
     }
 }
