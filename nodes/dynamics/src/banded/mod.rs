@@ -297,12 +297,19 @@ impl BandedSpd {
         }
         let limit = old_hi.min(rows.end);
         let (mut i, mut same) = (rows.start, 0);
-        let mut was = vec![0.0f64; w + 2 + 2 * bw];
+        // A row's state on the stack at the track's half-bandwidth.
+        let (mut on_stack, mut on_heap) = ([0.0f64; 5 + 2 + 2 * TRACK_BW], Vec::new());
+        let was: &mut [f64] = if w + 2 + 2 * bw <= on_stack.len() {
+            &mut on_stack[..w + 2 + 2 * bw]
+        } else {
+            on_heap.resize(w + 2 + 2 * bw, 0.0);
+            &mut on_heap
+        };
         while i < limit && same < bw.max(1) {
-            self.row_state(i, &mut was);
+            self.row_state(i, was);
             copy(self, i..i + 1);
             self.factor_range(i..i + 1)?;
-            same = if self.row_is(i, &was) { same + 1 } else { 0 };
+            same = if self.row_is(i, was) { same + 1 } else { 0 };
             i += 1;
         }
         let kept = if same >= bw.max(1) {
@@ -392,7 +399,13 @@ impl BandedSpd {
     fn factor_rows(&mut self, rows: std::ops::Range<usize>) -> Result<(), DynamicsError> {
         let (bw, lo) = (self.bw, self.lo);
         let w = bw + 1;
-        let mut srow = vec![0.0f64; bw];
+        let (mut on_stack, mut on_heap) = ([0.0f64; 8], Vec::new());
+        let srow: &mut [f64] = if bw <= on_stack.len() {
+            &mut on_stack[..bw]
+        } else {
+            on_heap.resize(bw, 0.0);
+            &mut on_heap
+        };
         for i in rows {
             let j0 = i.saturating_sub(bw).max(lo);
             let mut d = self.data[i * w + bw];

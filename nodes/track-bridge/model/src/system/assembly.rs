@@ -184,6 +184,7 @@ impl TrackBridge {
             cubic_step: None,
             places: None,
             columns: Default::default(),
+            newton_scratch: Default::default(),
             buffers: Default::default(),
             midspan,
             moving: 0..n,

@@ -191,6 +191,9 @@ pub struct TrackBridge {
     places: Option<(Vec<f64>, Vec<Location>, Vec<f64>)>,
     /// L⁻¹e_d of the rail's factor for the DOFs under the wheels.
     columns: std::cell::RefCell<contact_space::Columns>,
+    /// The contact Newton's vectors (s, forces, stiffnesses, residual, ds,
+    /// Δc), kept across solves: contents never outlive one.
+    newton_scratch: std::cell::RefCell<[Vec<f64>; 6]>,
     /// The step seen from the contacts (contact_space.rs).
     contact_step: Option<contact_space::ContactStep>,
     /// The nonlinear track's step seen from the contacts (contact_cubic.rs).

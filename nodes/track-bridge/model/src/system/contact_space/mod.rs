@@ -149,10 +149,16 @@ impl TrackBridge {
         let (m, nw) = (self.m, wheels.len());
         let g = &cs.basis.g;
         let tol = (CONTACT_TIGHTER * self.newton_tol).max(1e-14) * cs.umax;
-        let mut s = cs.s_r.clone();
-        cs.basis.add_g(c, &mut s);
-        let (mut forces, mut k) = (vec![0.0; nw], vec![0.0; nw]);
-        let (mut rho, mut ds) = (vec![0.0; nw], vec![0.0; nw]);
+        // The iteration's vectors in storage kept across solves.
+        let mut scratch = self.newton_scratch.borrow_mut();
+        let [s, forces, k, rho, ds, dc] = &mut *scratch;
+        for v in [&mut *forces, &mut *k, &mut *rho, &mut *ds, &mut *dc] {
+            v.clear();
+            v.resize(nw, 0.0);
+        }
+        s.clear();
+        s.extend_from_slice(&cs.s_r);
+        cs.basis.add_g(c, s);
         // The LU of I + K G, one per block of G.
         let mut full: Option<Vec<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>>> = None;
         let mut iterations = 0;
@@ -163,9 +169,9 @@ impl TrackBridge {
                 rho[j] = forces[j] - c[j];
             }
             // (I + K G) Δc = ρ: with G's diagonal, or all of it.
-            let dc: Vec<f64> = match &full {
+            match &full {
                 Some(lus) => {
-                    let mut dc = vec![0.0; nw];
+                    dc.iter_mut().for_each(|x| *x = 0.0);
                     for (block, lu) in cs.basis.blocks.iter().zip(lus) {
                         let r = DVector::from_iterator(block.len(), block.iter().map(|&j| rho[j]));
                         let x = lu
@@ -175,12 +181,15 @@ impl TrackBridge {
                             dc[j] = *xj;
                         }
                     }
-                    dc
                 }
-                None => (0..nw).map(|j| rho[j] / (1.0 + k[j] * g[(j, j)])).collect(),
-            };
+                None => {
+                    for j in 0..nw {
+                        dc[j] = rho[j] / (1.0 + k[j] * g[(j, j)]);
+                    }
+                }
+            }
             ds.iter_mut().for_each(|x| *x = 0.0);
-            cs.basis.add_g(&dc, &mut ds);
+            cs.basis.add_g(dc, ds);
             let mut inc: f64 = 0.0;
             for j in 0..nw {
                 c[j] += dc[j];
