@@ -487,15 +487,16 @@ impl BandedSpd {
         }
         let (mut q0, mut q1, mut q2, mut q3) =
             (b[split - 4], b[split - 3], b[split - 2], b[split - 1]);
-        for i in split..self.hi {
-            let f = &self.fwd[i * 4..i * 4 + 4];
+        // The rows' slices zipped (no bounds check a row).
+        let rows = self.fwd[split * 4..self.hi * 4]
+            .chunks_exact(4)
+            .zip(&self.inv_diag[split..self.hi])
+            .zip(&mut b[split..self.hi]);
+        for ((f, inv), bi) in rows {
             // Only the last multiply-add waits for the row before.
-            let t = (-f[2]).mul_add(
-                q2,
-                (-f[1]).mul_add(q1, (-f[0]).mul_add(q0, b[i] * self.inv_diag[i])),
-            );
+            let t = (-f[2]).mul_add(q2, (-f[1]).mul_add(q1, (-f[0]).mul_add(q0, *bi * inv)));
             let y = (-f[3]).mul_add(q3, t);
-            b[i] = y;
+            *bi = y;
             (q0, q1, q2, q3) = (q1, q2, q3, y);
         }
     }
@@ -528,6 +529,9 @@ impl BandedSpd {
             for (k, pk) in p.iter_mut().enumerate() {
                 *pk = b[hi - 1 - k] * self.inv_diag[hi - 1 - k];
             }
+            // Bounds stated once, so that the loop checks none a row.
+            assert!(hi <= b.len() && hi <= self.inv_diag.len() && hi * B <= self.bwd.len());
+            assert!(split >= B);
             for i in (split..hi).rev() {
                 let x = p[0];
                 b[i] = x;
