@@ -192,15 +192,9 @@ impl LinearNewmark {
 
     /// One step from `state` under the load `f_next` at t_{n+1}.
     pub fn step(&self, state: &Kinematics, f_next: &DVector<f64>) -> Kinematics {
-        let parts = [f_next, &state.u, &state.v, &state.a].map(|x| x.as_slice());
-        let s = self.map.as_slice();
-        // The vehicles' sizes with the loops unrolled (same sums, same order).
-        let u_new = match self.m.nrows() {
-            10 => DVector::from_column_slice(&map_product_dispatch(s, parts, [0.0; 10])),
-            2 => DVector::from_column_slice(&map_product_dispatch(s, parts, [0.0; 2])),
-            n => DVector::from_vec(map_product_dispatch(s, parts, vec![0.0; n])),
-        };
-        state.advanced_to(&self.coeffs, u_new)
+        let mut out = Kinematics::zeros(self.m.nrows());
+        self.step_into(state, f_next.as_slice(), &mut out);
+        out
     }
 
     /// [`LinearNewmark::step`] into `out`'s storage (its vectors resized

@@ -299,12 +299,7 @@ impl BandedSpd {
         let (mut i, mut same) = (rows.start, 0);
         // A row's state on the stack at the track's half-bandwidth.
         let (mut on_stack, mut on_heap) = ([0.0f64; 5 + 2 + 2 * TRACK_BW], Vec::new());
-        let was: &mut [f64] = if w + 2 + 2 * bw <= on_stack.len() {
-            &mut on_stack[..w + 2 + 2 * bw]
-        } else {
-            on_heap.resize(w + 2 + 2 * bw, 0.0);
-            &mut on_heap
-        };
+        let was = scratch(&mut on_stack, &mut on_heap, w + 2 + 2 * bw);
         while i < limit && same < bw.max(1) {
             self.row_state(i, was);
             copy(self, i..i + 1);
@@ -400,12 +395,7 @@ impl BandedSpd {
         let (bw, lo) = (self.bw, self.lo);
         let w = bw + 1;
         let (mut on_stack, mut on_heap) = ([0.0f64; 8], Vec::new());
-        let srow: &mut [f64] = if bw <= on_stack.len() {
-            &mut on_stack[..bw]
-        } else {
-            on_heap.resize(bw, 0.0);
-            &mut on_heap
-        };
+        let srow = scratch(&mut on_stack, &mut on_heap, bw);
         for i in rows {
             let j0 = i.saturating_sub(bw).max(lo);
             let mut d = self.data[i * w + bw];
@@ -570,6 +560,17 @@ impl BandedSpd {
 
     pub fn to_dense(&self) -> DMatrix<f64> {
         DMatrix::from_fn(self.n, self.n, |i, j| self.get(i, j))
+    }
+}
+
+/// `len` zeros in `stack` when it is long enough (no allocation), else in
+/// `heap`.
+fn scratch<'a>(stack: &'a mut [f64], heap: &'a mut Vec<f64>, len: usize) -> &'a mut [f64] {
+    if len <= stack.len() {
+        &mut stack[..len]
+    } else {
+        heap.resize(len, 0.0);
+        heap
     }
 }
 

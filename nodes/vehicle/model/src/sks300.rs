@@ -261,6 +261,19 @@ impl Sks300Train {
     }
 }
 
+impl Sks300Train {
+    /// Car i's load vector (N) under the contact forces: on its wheelsets'
+    /// DOFs, the contact pushing the wheel up (negative direction) less
+    /// the static part that balances the preload.
+    fn car_load(&self, forces: &[f64], i: usize) -> [f64; DOF] {
+        let mut f = [0.0; DOF];
+        for j in 0..4 {
+            f[6 + j] = -(forces[4 * i + j] - self.static_force_n);
+        }
+        f
+    }
+}
+
 impl VehicleModel for Sks300Train {
     type State = TrainState;
 
@@ -290,12 +303,7 @@ impl VehicleModel for Sks300Train {
         check_forces(self.wheel_count(), forces)?;
         let mut cars = Vec::with_capacity(self.cars);
         for (i, cs) in committed.cars.iter().enumerate() {
-            let mut f = DVector::zeros(DOF);
-            for j in 0..4 {
-                // The contact pushes the wheel up (negative direction); the
-                // static part balances the preload.
-                f[6 + j] = -(forces[4 * i + j] - self.static_force_n);
-            }
+            let f = DVector::from_column_slice(&self.car_load(forces, i));
             let next = match &self.linear {
                 Some(lin) => CarState {
                     kin: lin.step(&cs.kin, &f),
@@ -345,12 +353,7 @@ impl VehicleModel for Sks300Train {
             });
         }
         for (i, (cs, next)) in committed.cars.iter().zip(&mut out.cars).enumerate() {
-            let mut f = [0.0; DOF];
-            for j in 0..4 {
-                // As in `advance`.
-                f[6 + j] = -(forces[4 * i + j] - self.static_force_n);
-            }
-            lin.step_into(&cs.kin, &f, &mut next.kin);
+            lin.step_into(&cs.kin, &self.car_load(forces, i), &mut next.kin);
             next.berg.clear();
         }
         out.step = committed.step + 1;

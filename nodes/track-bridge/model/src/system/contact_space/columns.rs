@@ -45,17 +45,6 @@ impl Columns {
         }
     }
 
-    /// Keep the columns for which `keep(d, column)` holds.
-    pub fn retain(&mut self, keep: impl Fn(usize, &ForwardColumn) -> bool) {
-        for d in self.lo..self.hi {
-            if self.by_dof[d].as_ref().is_some_and(|c| !keep(d, c)) {
-                let c = self.by_dof[d].take().expect("present");
-                self.spare.push(c);
-            }
-        }
-        self.shrink();
-    }
-
     /// Keep the columns that lie within the rows `kept` (a column that
     /// reaches its end may have been cut there: it goes too). Only the
     /// columns near its two ends are looked at: one starting past
@@ -84,7 +73,7 @@ impl Columns {
     }
 
     pub fn clear(&mut self) {
-        self.retain(|_, _| false);
+        self.drop_before(self.hi);
     }
 
     /// The columns present, by DOF.
