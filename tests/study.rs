@@ -224,7 +224,11 @@ fn figures_and_conclusion_checks_come_from_the_runs() {
     assert_eq!(wz.len(), 4);
     assert!(wz.windows(2).all(|p| p[1].1 > p[0].1), "{wz:?}");
     let c8 = conclusion(&d, "8");
-    assert_eq!(c8["verdict"], "confirmed");
+    assert_eq!(
+        (&c8["holds"], &c8["samples"]),
+        (&1.into(), &1.into()),
+        "{c8}"
+    );
     let n = wz.len();
     let slope = (wz[n - 1].1 - wz[n - 2].1) / (wz[n - 1].0 - wz[n - 2].0);
     assert!(
@@ -266,7 +270,7 @@ fn figures_and_conclusion_checks_come_from_the_runs() {
         "{c10}"
     );
     // The earlier study's check is still there: conclusions accumulate.
-    assert_eq!(conclusion(&d, "8")["verdict"], "confirmed");
+    assert_eq!(conclusion(&d, "8")["holds"], 1);
     assert_eq!(conclusion(&d, "7")["verdict"], "not run");
     // Every CSV the studies wrote reads strictly.
     assert!(all_csv_strict(&d) >= 5);
@@ -335,7 +339,7 @@ fn resonance_and_ballast_checks_come_from_the_runs() {
     );
     // The grid's only interior point (200 km/h) is far from that speed, so
     // the check cannot confirm a resonance peak here.
-    assert_ne!(c3["verdict"], "confirmed", "{c3}");
+    assert_eq!(c3["holds"], 0, "{c3}");
 
     // Conclusion 9 (one car, class 5, ξ_B = 0.25, 1, 4, 8): the change of
     // W_z per doubling of ξ_B at the first and last interval, recomputed.
@@ -355,9 +359,143 @@ fn resonance_and_ballast_checks_come_from_the_runs() {
         .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
     let saturated = last < 0.5 * first;
     assert_eq!(
-        c9["verdict"] == "confirmed",
+        c9["holds"] == 1,
         saturated,
         "{c9}; spread {}",
         (hi - lo) / lo
     );
+}
+
+/// The type-7 quantile (numpy's default) of sorted values, written out here.
+fn type7(sorted: &[f64], p: f64) -> f64 {
+    let h = (sorted.len() - 1) as f64 * p;
+    let (i, f) = (h.floor() as usize, h - h.floor());
+    if i + 1 < sorted.len() {
+        sorted[i] * (1.0 - f) + sorted[i + 1] * f
+    } else {
+        sorted[i]
+    }
+}
+
+#[test]
+fn bands_and_fractions_over_seeds_come_from_the_single_seed_runs() {
+    // Conclusion 9 on the quick ballast grid (one car, class 5): it holds
+    // in some seeds and not in others. The study over six seeds against
+    // six single-seed studies, one per seed, read back here.
+    let d = tmp("study-seeds");
+    let many = d.join("many").to_string_lossy().into_owned();
+    ok(&[
+        "study", "fig19", "--quick", "--seeds", "6", "--out", &many, "--quiet",
+    ]);
+    let mut per_point: std::collections::BTreeMap<(String, u64), Vec<f64>> = Default::default();
+    let mut holds = 0;
+    let mut evidence = Vec::new();
+    for seed in 1..=6 {
+        let one = d.join(format!("seed{seed}")).to_string_lossy().into_owned();
+        let s = seed.to_string();
+        ok(&[
+            "study", "fig19", "--quick", "--seed", &s, "--out", &one, "--quiet",
+        ]);
+        for (c, x, y) in csv_curves(&Path::new(&one).join("fig19.csv")) {
+            per_point.entry((c, x.to_bits())).or_default().push(y);
+        }
+        let c9 = conclusion(Path::new(&one), "9");
+        assert_eq!(c9["samples"], 1);
+        holds += c9["holds"].as_u64().unwrap();
+        evidence.push(c9["evidence"].clone());
+    }
+    // The band: median, 5 % and 95 % of the six values of each point.
+    let rows = strict_rows(&Path::new(&many).join("fig19.csv"));
+    assert_eq!(
+        rows[0],
+        [
+            "curve",
+            "xi_b",
+            "sperling_wz",
+            "sperling_wz_p05",
+            "sperling_wz_p95",
+            "samples"
+        ]
+    );
+    assert_eq!(rows.len() - 1, per_point.len());
+    for r in &rows[1..] {
+        let x: f64 = r[1].parse().unwrap();
+        let mut v = per_point[&(r[0].clone(), x.to_bits())].clone();
+        v.sort_by(f64::total_cmp);
+        assert_eq!(v.len(), 6);
+        assert_eq!(r[5], "6");
+        for (col, p) in [(2, 0.5), (3, 0.05), (4, 0.95)] {
+            let got: f64 = r[col].parse().unwrap();
+            let want = type7(&v, p);
+            assert!(
+                (got - want).abs() <= 1e-12 * want.abs(),
+                "{r:?}: {got} vs {want}"
+            );
+        }
+        assert!(
+            r[3].parse::<f64>().unwrap() < r[4].parse::<f64>().unwrap(),
+            "{r:?}"
+        );
+    }
+    // The fraction: the seeds in which the single-seed study confirms it.
+    let c9 = conclusion(Path::new(&many), "9");
+    assert_eq!(c9["samples"], 6, "{c9}");
+    assert_eq!(c9["holds"].as_u64().unwrap(), holds, "{c9}");
+    assert!(0 < holds && holds < 6, "a mixed case: {c9}");
+    let verdict = c9["verdict"].as_str().unwrap();
+    assert!(
+        verdict.starts_with(&format!("holds in {holds} of 6 samples")),
+        "{verdict}"
+    );
+    let seeds: Vec<serde_json::Value> = c9["per_seed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["evidence"].clone())
+        .collect();
+    assert_eq!(seeds, evidence);
+    // Wilson's 95 % interval (z = 1.96) of holds/6, from its formula.
+    let (n, z) = (6.0, 1.96);
+    let p = holds as f64 / n;
+    let centre = (p + z * z / (2.0 * n)) / (1.0 + z * z / n);
+    let half = z / (1.0 + z * z / n) * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt();
+    let got: Vec<f64> = c9["interval_95"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        (got[0] - (centre - half)).abs() < 1e-12 && (got[1] - (centre + half)).abs() < 1e-12,
+        "{got:?}"
+    );
+}
+
+#[test]
+fn a_smooth_curve_runs_once_for_all_seeds() {
+    // Fig. 9 is on smooth track: the seeds of its points are one crossing,
+    // so every seed's row is the first's, wall time included.
+    let d = tmp("study-smooth-seeds");
+    let out = d.to_string_lossy().into_owned();
+    ok(&[
+        "study", "fig9", "--quick", "--seeds", "3", "--out", &out, "--quiet",
+    ]);
+    let rows = strict_rows(&d.join("passing.csv"));
+    let seed = rows[0].iter().position(|h| h == "seed").unwrap();
+    let body: Vec<Vec<String>> = rows[1..]
+        .iter()
+        .map(|r| {
+            let mut r = r.clone();
+            assert!(["1", "2", "3"].contains(&r[seed].as_str()), "{r:?}");
+            r.remove(seed);
+            r.remove(0);
+            r
+        })
+        .collect();
+    assert_eq!(body.len(), 2 * 2 * 3);
+    for chunk in body.chunks(3) {
+        assert!(chunk.iter().all(|r| r == &chunk[0]), "{chunk:?}");
+    }
+    let c = conclusion(&d, "1");
+    assert_eq!(c["verdict"], "not run");
 }

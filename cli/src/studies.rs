@@ -80,6 +80,7 @@ impl SweepRun {
             jobs: self.jobs,
             shard: self.shard.clone(),
             quiet: self.quiet,
+            progress: None,
         }
     }
 }
@@ -145,9 +146,15 @@ pub struct StudyArgs {
     /// Speed resolution of the speed studies (km/h).
     #[arg(long, default_value_t = 20.0)]
     pub speed_step_kmh: f64,
-    /// Reduced grids (one car, short runs, few points): for tests and a first look.
+    /// Reduced grids (one car, short runs, few points, one seed): for tests and a first look.
     #[arg(long)]
     pub quick: bool,
+    /// Irregularity profiles per point (seeds from the scenario's on); each
+    /// figure shows their median and 5-95 % band, each conclusion the
+    /// fraction of seeds in which it holds. Default: 20 (docs/validation.md
+    /// "Bands over seeds"), 1 with --quick, 60 for `convergence`.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10000))]
+    pub seeds: Option<u32>,
     /// Only these curves of the study (comma-separated values of its curve
     /// axis, e.g. smooth/linear,5/linear for fig7/fig8).
     #[arg(long, value_delimiter = ',')]
@@ -225,6 +232,7 @@ pub fn study(a: StudyArgs) -> Result<(), CliError> {
         curves: a.curves.clone(),
         jobs: a.jobs,
         quiet: a.quiet,
+        seeds: seeds_of(&a),
     };
     if let Some(o) = a.cluster.options()? {
         return study_on_slurm(&a, &base, &spec, &o);
@@ -243,9 +251,27 @@ pub fn study(a: StudyArgs) -> Result<(), CliError> {
         a.out
     );
     for c in run {
-        outln!("  {}: {} — {}", c.id, c.verdict, c.evidence);
+        let odds = if c.samples > 1 && !c.profile_independent {
+            format!(
+                " (95 % interval of the fraction {:.2}-{:.2})",
+                c.interval_95[0], c.interval_95[1]
+            )
+        } else {
+            String::new()
+        };
+        outln!("  {}: {}{odds} — {}", c.id, c.verdict, c.evidence);
     }
     Ok(())
+}
+
+/// The seeds a study runs: as asked, or its default.
+fn seeds_of(a: &StudyArgs) -> usize {
+    match (a.seeds, a.quick, a.name.as_str()) {
+        (Some(n), ..) => n as usize,
+        (None, _, "convergence") => railcosim_studies::seeds::CONVERGENCE_SEEDS,
+        (None, true, _) => 1,
+        (None, false, _) => railcosim_studies::seeds::DEFAULT_SEEDS,
+    }
 }
 
 fn status(out: &str, json: bool) -> Result<(), CliError> {
@@ -320,6 +346,7 @@ fn study_on_slurm(
     if a.quick {
         draw.push("--quick".into());
     }
+    draw.extend(["--seeds".into(), seeds_of(a).to_string()]);
     if let Some(f) = &base.scenario {
         let f = std::path::absolute(f).map_err(|e| CliError::Failed(anyhow!("{f}: {e}")))?;
         draw.extend(["--scenario".into(), f.to_string_lossy().into_owned()]);

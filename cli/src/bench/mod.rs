@@ -490,6 +490,7 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
         jobs: None,
         shard: None,
         quiet: true,
+        progress: None,
     };
     let mut by_jobs = Vec::new();
     let mut per_run: Vec<(f64, f64)> = Vec::new();
@@ -509,7 +510,7 @@ fn sweep_bench(a: &BenchArgs, speeds: &str) -> Result<(), CliError> {
         let plan = railcosim_studies::sweep::plan(&run).map_err(crate::studies::study_error)?;
         let t0 = Instant::now();
         let mut runs = Vec::new();
-        railcosim_studies::sweep::execute(plan.points, jobs, true, |p, r| {
+        railcosim_studies::sweep::execute(plan.points, jobs, true, None, |p, r| {
             let s = r.map_err(|e| {
                 railcosim_studies::StudyError::Failed(format!("run {}: {e}", p.index))
             })?;

@@ -530,7 +530,7 @@ fn cosimulated(
     }
     let mut out: Vec<Option<Row>> = vec![None; keep.len()];
     let mut failures = Vec::new();
-    crate::sweep::execute(points, jobs, spec.quiet, |p, r| {
+    crate::sweep::execute(points, jobs, spec.quiet, None, |p, r| {
         let mut row = keep[p.index].clone();
         match r {
             Ok(sum) => {

@@ -302,12 +302,12 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
         .map(|tb| curves(tb, "sperling_wz"))
         .filter(|w| !w.is_empty())
     {
-        let opt: Vec<(f64, f64)> = w
+        let opt: Vec<(f64, f64, f64)> = w
             .iter()
             .filter_map(|(k, v)| {
                 let sp: f64 = k.parse().ok()?;
                 let m = v.iter().min_by(|a, b| a.1.total_cmp(&b.1))?;
-                Some((sp, m.0))
+                Some((sp, m.0, m.1))
             })
             .collect();
         let near = opt.iter().all(|o| (0.5..=2.0).contains(&o.1));
@@ -315,7 +315,7 @@ pub fn evaluate(s: &Scenario, t: &BTreeMap<&'static str, Table>) -> Vec<Check> {
         c.verdict = verdict(near && rising, near || rising);
         c.evidence = opt
             .iter()
-            .map(|(sp, b)| format!("{sp} km/h: W_z least at β_D = {b}"))
+            .map(|(sp, b, wz)| format!("{sp} km/h: W_z least ({wz:.3}) at β_D = {b}"))
             .collect::<Vec<_>>()
             .join("; ");
     }

@@ -10,6 +10,7 @@ pub mod grid;
 pub mod plot;
 pub mod rubber;
 pub mod run_figures;
+pub mod seeds;
 pub mod slurm;
 pub mod study;
 pub mod sweep;

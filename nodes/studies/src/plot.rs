@@ -69,6 +69,9 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// None: the palette colour of its position, solid.
     pub style: Option<Style>,
+    /// A spread about the curve, (x, low, high), shaded in its colour (the
+    /// 5-95 % band over seeds); empty: none.
+    pub band: Vec<(f64, f64, f64)>,
 }
 
 impl Series {
@@ -77,7 +80,14 @@ impl Series {
             name: name.into(),
             points,
             style: None,
+            band: Vec::new(),
         }
+    }
+
+    /// The curve with a shaded spread (x, low, high) about it.
+    pub fn with_band(mut self, band: Vec<(f64, f64, f64)>) -> Series {
+        self.band = band;
+        self
     }
 
     pub fn styled(mut self, s: Style) -> Series {
@@ -125,9 +135,14 @@ pub struct Chart<'a> {
 /// The data's extent, with the limits (so that a limit is always in view)
 /// but not the bands (a band only shades the part that is in view).
 fn bounds(c: &Chart) -> ((f64, f64), (f64, f64)) {
-    let pts = c.series.iter().flat_map(|s| s.points.iter());
+    let pts = c.series.iter().flat_map(|s| {
+        s.points
+            .iter()
+            .copied()
+            .chain(s.band.iter().flat_map(|&(x, lo, hi)| [(x, lo), (x, hi)]))
+    });
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(x, y) in pts {
+    for (x, y) in pts {
         if x.is_finite() && y.is_finite() && (!c.log_y || y > 0.0) {
             x0 = x0.min(x);
             x1 = x1.max(x);
@@ -295,6 +310,29 @@ where
             .map_err(err)?;
         let y = chart.backend_coord(&(x1, mid(lo, hi))).1;
         labels.push((y, band.name.clone(), darker(band.color)));
+    }
+    // The spreads under every curve, each in its curve's colour, light.
+    for (i, s) in c.series.iter().enumerate() {
+        let keep = |y: f64| y.is_finite() && (!c.log_y || y > 0.0);
+        let band: Vec<&(f64, f64, f64)> = s
+            .band
+            .iter()
+            .filter(|b| b.0.is_finite() && keep(b.1) && keep(b.2))
+            .collect();
+        if band.iter().all(|b| b.2 <= b.1) {
+            continue;
+        }
+        let outline: Vec<(f64, f64)> = band
+            .iter()
+            .map(|b| (b.0, b.1))
+            .chain(band.iter().rev().map(|b| (b.0, b.2)))
+            .collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                outline,
+                style_of(c, i).color.mix(0.18).filled(),
+            )))
+            .map_err(err)?;
     }
     // Solid curves first, broken ones over them: where a model's curve
     // lies on another's, the dashes show on the wider, lighter line.

@@ -28,6 +28,10 @@ pub struct SweepSpec {
     pub shard: Option<String>,
     /// No progress bar.
     pub quiet: bool,
+    /// A bar shared with other sweeps (a study's one bar over all its
+    /// sweeps and seeds), its length set by the caller: this sweep adds its
+    /// steps to it instead of drawing its own.
+    pub progress: Option<indicatif::ProgressBar>,
 }
 
 /// The indicators of a run, in CSV column order.
@@ -143,6 +147,7 @@ pub fn execute(
     points: Vec<(Point, Scenario)>,
     jobs: usize,
     quiet: bool,
+    shared_bar: Option<&indicatif::ProgressBar>,
     mut row: impl FnMut(&Point, Result<Summary, String>) -> Result<(), StudyError>,
 ) -> Result<usize, StudyError> {
     let total: u64 = points.iter().map(|(_, s)| s.run_steps()).sum();
@@ -180,11 +185,16 @@ pub fn execute(
         }));
     }
     drop(tx);
-    let bar = crate::progress_bar(
-        total,
-        quiet,
-        "{spinner} [{elapsed_precise}] {bar:40} {msg} ({eta} left)",
-    );
+    let own = shared_bar.is_none().then(|| {
+        crate::progress_bar(
+            total,
+            quiet,
+            "{spinner} [{elapsed_precise}] {bar:40} {msg} ({eta} left)",
+        )
+    });
+    let bar = shared_bar.or(own.as_ref()).expect("a bar");
+    // A shared bar started elsewhere: this sweep's steps go on top of it.
+    let start = if own.is_some() { 0 } else { bar.position() };
     let mut finished = 0usize;
     let mut failed = 0usize;
     bar.set_message(format!("0/{n} runs"));
@@ -201,9 +211,11 @@ pub fn execute(
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
         }
-        bar.set_position(done_steps.load(Ordering::Relaxed).min(total));
+        bar.set_position(start + done_steps.load(Ordering::Relaxed).min(total));
     }
-    bar.finish_and_clear();
+    if let Some(b) = own {
+        b.finish_and_clear();
+    }
     for h in handles {
         let _ = h.join();
     }
@@ -219,13 +231,26 @@ pub struct SweepOutcome {
     pub kept: usize,
 }
 
-/// Finished crossings by their whole scenario (its TOML text: equality,
-/// not a hash): a crossing is deterministic, so a point whose scenario is
-/// here takes the indicators found for it (the [`COLUMNS`] cells, its wall
-/// time included) instead of running again. A study shares one across its
-/// sweeps, whose curves meet (type 1 on class 5 is in fig7, fig10 and
-/// fig12; β_D = 1, β_S = 1, ξ_B = 1 and γ_sup = 0 are points of it).
+/// Finished crossings by their whole scenario (its TOML text, see
+/// [`memo_key`]: equality, not a hash): a crossing is deterministic, so a
+/// point whose scenario is here takes the indicators found for it (the
+/// [`COLUMNS`] cells, its wall time included) instead of running again. A
+/// study shares one across its sweeps, whose curves meet (type 1 on class 5
+/// is in fig7, fig10 and fig12; β_D = 1, β_S = 1, ξ_B = 1 and γ_sup = 0 are
+/// points of it), and across its seeds where the seed is not used.
 pub type Memo = std::collections::BTreeMap<String, Vec<String>>;
+
+/// What a crossing depends on, as text: the whole scenario, but with the
+/// seed of the random phases cleared where no profile is drawn (a smooth
+/// track), so that the seeds of a smooth curve are one crossing.
+pub fn memo_key(s: &Scenario) -> String {
+    if s.track.irregularity.psd_a().is_some() {
+        return s.to_toml_string();
+    }
+    let mut seedless = s.clone();
+    seedless.track.seed = 0;
+    seedless.to_toml_string()
+}
 
 /// Run (or resume) the sweep `a` into the CSV file `out`.
 pub fn run(a: &SweepSpec, out: &str) -> Result<SweepOutcome, StudyError> {
@@ -233,7 +258,8 @@ pub fn run(a: &SweepSpec, out: &str) -> Result<SweepOutcome, StudyError> {
 }
 
 /// [`run`], taking what it can from `memo` and adding every crossing it
-/// holds when it ends to it.
+/// holds when it ends to it. Points of one crossing (the same
+/// [`memo_key`]) run once.
 pub fn run_with_memo(
     a: &SweepSpec,
     out: &str,
@@ -243,7 +269,7 @@ pub fn run_with_memo(
     let scenarios: std::collections::BTreeMap<usize, String> = plan
         .points
         .iter()
-        .map(|(p, s)| (p.index, s.to_toml_string()))
+        .map(|(p, s)| (p.index, memo_key(s)))
         .collect();
     // Resume: rows already in the file (of the same sweep) are not run again.
     let mut table = Table {
@@ -265,12 +291,23 @@ pub fn run_with_memo(
         .iter()
         .position(|h| h == "status")
         .expect("status");
+    let row_of = |p: &Point, cells: &[String]| {
+        let mut row = vec![p.index.to_string()];
+        row.extend(p.labels.iter().cloned());
+        row.extend(cells.iter().cloned());
+        row
+    };
     let mut todo = Vec::new();
-    let mut kept = 0;
-    let mut shared = 0;
+    // Points waiting for a crossing another point of this sweep runs.
+    let mut waiting: std::collections::BTreeMap<&str, Vec<Point>> = Default::default();
+    let (mut kept, mut shared, mut kept_steps) = (0, 0, 0);
     for (p, s) in plan.points {
+        let key = scenarios[&p.index].as_str();
         match table.rows.get(&p.index) {
-            Some(r) if r[1..=naxes] == p.labels[..] && r[status_col] == "ok" => kept += 1,
+            Some(r) if r[1..=naxes] == p.labels[..] && r[status_col] == "ok" => {
+                kept += 1;
+                kept_steps += s.run_steps();
+            }
             Some(r) if r[1..=naxes] != p.labels[..] => {
                 return Err(StudyError::Input(format!(
                 "{out}: run {} has other values ({}) than this sweep's ({}); choose another --out",
@@ -279,17 +316,27 @@ pub fn run_with_memo(
                 p.labels.join(",")
             )))
             }
-            _ => match memo.get(&scenarios[&p.index]) {
+            _ => match memo.get(key) {
                 Some(cells) => {
-                    let mut row = vec![p.index.to_string()];
-                    row.extend(p.labels.iter().cloned());
-                    row.extend(cells.iter().cloned());
-                    table.rows.insert(p.index, row);
+                    table.rows.insert(p.index, row_of(&p, cells));
                     shared += 1;
+                    kept_steps += s.run_steps();
                 }
-                None => todo.push((p, s)),
+                None => match waiting.get_mut(key) {
+                    Some(w) => {
+                        w.push(p);
+                        kept_steps += s.run_steps();
+                    }
+                    None => {
+                        waiting.insert(key, Vec::new());
+                        todo.push((p, s));
+                    }
+                },
             },
         }
+    }
+    if let Some(bar) = &a.progress {
+        bar.inc(kept_steps);
     }
     // Rewrite what is kept (drops cut-off and failed rows), then append.
     table.rows.retain(|_, r| r[status_col] == "ok");
@@ -320,34 +367,42 @@ pub fn run_with_memo(
             .map(|n| n.get())
             .unwrap_or(1)
     });
-    let failed = execute(todo, jobs, a.quiet, |p, r| {
-        let mut row = vec![p.index.to_string()];
-        row.extend(p.labels.iter().cloned());
-        match r {
-            Ok(s) => row.extend(cells(&s)),
+    let failed = execute(todo, jobs, a.quiet, a.progress.as_ref(), |p, r| {
+        let cells = match r {
+            Ok(s) => cells(&s),
             Err(e) => {
                 eprintln!(
                     "sweep: run {} ({}) failed: {e}",
                     p.index,
                     p.labels.join(", ")
                 );
-                row.extend(std::iter::repeat_n(String::new(), width - 2));
-                row.push("failed".into());
-                row.push(String::new());
+                let mut c = vec![String::new(); width - 2];
+                c.push("failed".into());
+                c.push(String::new());
+                c
             }
+        };
+        // This point's row and those of the points that wait for its
+        // crossing; each reaches the file as its run ends: a stopped sweep
+        // resumes.
+        let same = waiting
+            .get_mut(scenarios[&p.index].as_str())
+            .map(std::mem::take)
+            .unwrap_or_default();
+        for q in std::iter::once(p).chain(same.iter()) {
+            let row = row_of(q, &cells);
+            csv.write_record(&row).map_err(|e| io(out, e))?;
+            table.rows.insert(q.index, row);
         }
-        // Each row reaches the file as its run ends: a stopped sweep resumes.
-        csv.write_record(&row).map_err(|e| io(out, e))?;
         csv.flush().map_err(|e| io(out, e))?;
-        table.rows.insert(p.index, row);
         Ok(())
     })?;
     drop(csv);
     // The final file in grid order, the same whatever order the runs ended in.
     std::fs::write(out, table.to_csv()).map_err(|e| io(out, e))?;
     for (i, r) in &table.rows {
-        if let Some(toml) = scenarios.get(i).filter(|_| r[status_col] == "ok") {
-            memo.entry(toml.clone())
+        if let Some(key) = scenarios.get(i).filter(|_| r[status_col] == "ok") {
+            memo.entry(key.clone())
                 .or_insert_with(|| r[1 + naxes..].to_vec());
         }
     }

@@ -122,6 +122,9 @@ pub(super) fn curve_style(study: &str, label: &str) -> Style {
     Style { color, dash }
 }
 
+/// A sweep's figures: each curve its median over the seeds, the 5-95 %
+/// band shaded about it where there are several; the figure's CSV gives
+/// median, band and samples per point.
 pub(super) fn draw_sweep(
     sw: &Sweep,
     t: &Table,
@@ -130,44 +133,63 @@ pub(super) fn draw_sweep(
 ) -> Result<Vec<String>, StudyError> {
     let mut made = Vec::new();
     for f in sw.figures {
-        let c = crate::conclusions::curves(t, f.y);
+        let c = crate::seeds::spread_curves(t, f.y);
         if c.is_empty() {
             // An older table without this column (a resumed study).
             continue;
         }
+        let samples = c
+            .values()
+            .flat_map(|v| v.iter().map(|p| p.1.n))
+            .max()
+            .unwrap_or(0);
+        let title = if samples > 1 {
+            format!("{} — median of {samples} profiles, 5-95 % shaded", f.title)
+        } else {
+            f.title.to_string()
+        };
         let (limits, bands) = references(f.y, deck_limit_ms2);
+        let mut rows = Vec::new();
+        let mut series = Vec::new();
+        for (name, points) in c {
+            let style = curve_style(sw.id, &name);
+            // `5/linear` → `class 5, linear`; `smooth/linear` stays.
+            let mut n = name.replace('/', ", ");
+            if sw.id == "speed-type1" && n.starts_with(|c: char| c.is_ascii_digit()) {
+                n = format!("class {n}");
+            }
+            let legend = sw.legend.replace("{}", &n);
+            for (x, p) in &points {
+                rows.push(vec![
+                    legend.clone(),
+                    x.to_string(),
+                    format!("{:e}", p.median),
+                    format!("{:e}", p.p05),
+                    format!("{:e}", p.p95),
+                    p.n.to_string(),
+                ]);
+            }
+            let band = points.iter().map(|(x, p)| (*x, p.p05, p.p95)).collect();
+            let median = points.iter().map(|(x, p)| (*x, p.median)).collect();
+            series.push(Series::new(legend, median).styled(style).with_band(band));
+        }
         let chart = Chart {
-            title: f.title,
+            title: &title,
             x_label: sw.x_label,
             y_label: f.label,
-            series: c
-                .into_iter()
-                .map(|(name, points)| {
-                    let style = curve_style(sw.id, &name);
-                    // `5/linear` → `class 5, linear`; `smooth/linear` stays.
-                    let mut n = name.replace('/', ", ");
-                    if sw.id == "speed-type1" && n.starts_with(|c: char| c.is_ascii_digit()) {
-                        n = format!("class {n}");
-                    }
-                    Series::new(sw.legend.replace("{}", &n), points).styled(style)
-                })
-                .collect(),
+            series,
             limits,
             bands,
             log_y: f.log_y,
             marks: vec![],
         };
         plot::write(&dir.join(f.id), &chart)?;
-        // The figure's own CSV: curve, x, y (a legend with a comma is quoted).
+        // The figure's own CSV (a legend with a comma is quoted).
         let x_name = t.header.get(2).cloned().unwrap_or_default();
-        let rows = chart.series.iter().flat_map(|s| {
-            s.points
-                .iter()
-                .map(|(x, v)| vec![s.name.clone(), x.to_string(), format!("{v:e}")])
-        });
+        let (p05, p95) = (format!("{}_p05", f.y), format!("{}_p95", f.y));
         write_csv(
             &dir.join(format!("{}.csv", f.id)),
-            &["curve", &x_name, f.y],
+            &["curve", &x_name, f.y, &p05, &p95, "samples"],
             rows,
         )?;
         made.push(f.id.to_string());

@@ -4,12 +4,13 @@
 //! (DIR/conclusions.json). Parameter studies are sweeps written to
 //! DIR/<study>.csv as they run, so a stopped study resumes where it was.
 
+mod convergence;
 mod figures;
 use figures::{draw_sweep, fig2, fig3};
 
-use crate::conclusions::Check;
 use crate::grid::{Table, ALIASES};
 use crate::plot::{self, Band, Chart, Dash, Limit, Series, Style, PALETTE};
+use crate::seeds::{Conclusion, SEED_COLUMN};
 use crate::sweep::SweepSpec;
 use crate::{io, write_csv, StudyError};
 use plotters::style::RGBColor;
@@ -36,13 +37,16 @@ pub struct StudySpec {
     pub curves: Vec<String>,
     pub jobs: Option<usize>,
     pub quiet: bool,
+    /// Irregularity profiles per point: seeds s₀ … s₀+N−1 with s₀ the base
+    /// scenario's `track.seed` (0 is taken as 1).
+    pub seeds: usize,
 }
 
-/// What a study made, and the checks of the paper's conclusions.
+/// What a study made, and the paper's conclusions judged over its seeds.
 #[derive(Debug, Clone)]
 pub struct StudyOutcome {
     pub made: Vec<String>,
-    pub checks: Vec<Check>,
+    pub checks: Vec<Conclusion>,
 }
 
 type StudyArgs = StudySpec;
@@ -304,12 +308,29 @@ fn wanted(a: &StudyArgs, sw: &Sweep) -> bool {
         || (a.name == "dominant" && sw.id == "speed-type1")
 }
 
-/// The sweeps of a study, one per curve: (curve label, its CSV, the sweep).
+/// The seed axis of every sweep: `seed=s₀,…,s₀+N−1`.
+fn seed_axis(a: &StudyArgs) -> Result<String, StudyError> {
+    let s0 = Scenario::load(a.scenario_file.as_deref(), &a.overrides)
+        .map_err(|e| StudyError::Input(e.to_string()))?
+        .track
+        .seed;
+    let seeds: Vec<String> = (0..a.seeds.max(1) as u64)
+        .map(|i| s0.checked_add(i).map(|s| s.to_string()))
+        .collect::<Option<_>>()
+        .ok_or_else(|| {
+            StudyError::Input(format!("--seeds {} from seed {s0}: past 2^64", a.seeds))
+        })?;
+    Ok(format!("{SEED_COLUMN}={}", seeds.join(",")))
+}
+
+/// The sweeps of a study, one per curve: (curve label, its CSV, the sweep
+/// over x and the seeds).
 fn parts(
     a: &StudyArgs,
     sw: &Sweep,
     dir: &Path,
 ) -> Result<Vec<(String, String, SweepSpec)>, StudyError> {
+    let seeds = seed_axis(a)?;
     let mut out = Vec::new();
     for (label, overrides) in expand_curves(&sw.curves)? {
         if !a.curves.is_empty() && !a.curves.contains(&label) {
@@ -322,10 +343,11 @@ fn parts(
         let run = SweepSpec {
             scenario_file: a.scenario_file.clone(),
             overrides: o,
-            vary: vec![sw.x.clone()],
+            vary: vec![sw.x.clone(), seeds.clone()],
             jobs: a.jobs,
             shard: None,
             quiet: a.quiet,
+            progress: None,
         };
         out.push((label, part.to_string_lossy().into_owned(), run));
     }
@@ -333,15 +355,15 @@ fn parts(
 }
 
 fn run_sweep(
-    a: &StudyArgs,
-    sw: &Sweep,
-    dir: &Path,
+    parts: Vec<(String, String, SweepSpec)>,
+    csv: &Path,
     memo: &mut crate::sweep::Memo,
+    bar: &indicatif::ProgressBar,
 ) -> Result<Table, StudyError> {
-    let csv = dir.join(format!("{}.csv", sw.id));
     let mut all = Table::default();
-    for (label, part_name, run) in parts(a, sw, dir)? {
+    for (label, part_name, mut run) in parts {
         let part = PathBuf::from(&part_name);
+        run.progress = Some(bar.clone());
         let done = crate::sweep::run_with_memo(&run, &part_name, memo)?;
         if done.failed > 0 {
             return Err(StudyError::Failed(format!(
@@ -366,7 +388,7 @@ fn run_sweep(
         }
         all.rows.extend(rows);
     }
-    std::fs::write(&csv, all.to_csv()).map_err(|e| io(csv.display(), e))?;
+    std::fs::write(csv, all.to_csv()).map_err(|e| io(csv.display(), e))?;
     Ok(all)
 }
 
@@ -380,7 +402,7 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
     let (_, deck_limit) = railcosim_run::deck_cutoff_and_limit(&s);
     let mut made: Vec<String> = Vec::new();
     let mut tables: BTreeMap<&'static str, Table> = BTreeMap::new();
-    let known: Vec<&str> = ["fig2", "fig3", "fig5", "dominant"]
+    let known: Vec<&str> = ["fig2", "fig3", "fig5", "dominant", "convergence"]
         .into_iter()
         .chain(
             sweeps(a)
@@ -407,13 +429,41 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
         crate::rubber::write(&s, &dir.join("fig5"))?;
         made.push("fig5 (fig5/)".into());
     }
-    // Crossings that several sweeps share run once.
-    let mut memo = crate::sweep::Memo::new();
+    if a.name == "convergence" {
+        made.extend(convergence::run(a, &dir)?);
+        return Ok(StudyOutcome {
+            made,
+            checks: Vec::new(),
+        });
+    }
+    // Every sweep planned first: one progress bar over all of them and
+    // all their seeds.
+    let mut planned = Vec::new();
+    let mut steps = 0;
     for sw in sweeps(a).into_iter().filter(|sw| wanted(a, sw)) {
-        let t = run_sweep(a, &sw, &dir, &mut memo)?;
+        let p = parts(a, &sw, &dir)?;
+        for (_, _, spec) in &p {
+            steps += crate::sweep::plan(spec)?
+                .points
+                .iter()
+                .map(|(_, s)| s.run_steps())
+                .sum::<u64>();
+        }
+        planned.push((sw, p));
+    }
+    let bar = crate::progress_bar(
+        steps,
+        a.quiet,
+        "{spinner} [{elapsed_precise}] {bar:40} {msg} ({eta} left)",
+    );
+    // Crossings that several sweeps (or seeds of a smooth curve) share run once.
+    let mut memo = crate::sweep::Memo::new();
+    for (sw, p) in planned {
+        let t = run_sweep(p, &dir.join(format!("{}.csv", sw.id)), &mut memo, &bar)?;
         made.extend(draw_sweep(&sw, &t, &dir, deck_limit)?);
         tables.insert(sw.id, t);
     }
+    bar.finish_and_clear();
     // Every study's table in DIR counts (studies run one at a time add up).
     for sw in sweeps(a) {
         if tables.contains_key(sw.id) {
@@ -426,11 +476,38 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
             }
         }
     }
-    let checks = crate::conclusions::evaluate(&s, &tables);
+    let checks = judge(&s, &tables);
     let json = serde_json::to_string_pretty(&checks).map_err(|e| io("conclusions", e))?;
     std::fs::write(dir.join("conclusions.json"), json + "\n")
         .map_err(|e| io("conclusions.json", e))?;
     Ok(StudyOutcome { made, checks })
+}
+
+/// The conclusions judged in each seed that any table holds (a table
+/// without that seed leaves its conclusions unjudged there), then counted.
+fn judge(s: &Scenario, tables: &BTreeMap<&'static str, Table>) -> Vec<Conclusion> {
+    let split: BTreeMap<&'static str, BTreeMap<u64, Table>> = tables
+        .iter()
+        .map(|(id, t)| (*id, crate::seeds::by_seed(t)))
+        .collect();
+    let mut seeds: Vec<u64> = split.values().flat_map(|m| m.keys().copied()).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    if seeds.is_empty() {
+        // Nothing run: every conclusion "not run", once.
+        seeds.push(s.track.seed);
+    }
+    let per_seed: Vec<(u64, Vec<crate::conclusions::Check>)> = seeds
+        .into_iter()
+        .map(|seed| {
+            let of_seed: BTreeMap<&'static str, Table> = split
+                .iter()
+                .filter_map(|(id, m)| m.get(&seed).map(|t| (*id, t.clone())))
+                .collect();
+            (seed, crate::conclusions::evaluate(s, &of_seed))
+        })
+        .collect();
+    crate::seeds::over_seeds(&per_seed)
 }
 
 /// What `study --slurm` submitted.
