@@ -12,6 +12,15 @@ use railcosim_scenario::{Psd, TrackClass};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rustfft::{num_complex::Complex, FftPlanner};
+
+thread_local! {
+    /// rustfft's plans by length, kept per thread: the sweeps and studies
+    /// draw a profile per crossing, and planning the transform (its twiddle
+    /// factors) was half of a crossing's set-up, the same for every seed
+    /// (issue 33). A plan depends on the length and the CPU only, so a kept
+    /// one gives the bits a fresh one would.
+    static PLANNER: std::cell::RefCell<FftPlanner<f64>> = std::cell::RefCell::new(FftPlanner::new());
+}
 use std::f64::consts::PI;
 
 /// Shortest period of the generated profile (m): longer than any rail a
@@ -105,8 +114,9 @@ impl Profile {
             let theta = rng.random::<f64>() * 2.0 * PI;
             *c = Complex::from_polar(amp, -theta);
         }
-        let mut planner = FftPlanner::new();
-        planner.plan_fft_inverse(n).process(&mut spec);
+        PLANNER
+            .with(|p| p.borrow_mut().plan_fft_inverse(n))
+            .process(&mut spec);
         Profile {
             x0_m: x_start - 4.0 * dx,
             dx_m: dx,
