@@ -215,10 +215,13 @@ fn a_sweep_on_slurm_equals_the_sweep_run_here_and_a_failed_array_resumes() {
     }
     assert_eq!(a.len(), b.len());
 
-    // A study's sweeps as arrays, then the job that draws: its figure CSV
+    // A study over three seeds as arrays (each shard a mix of points and
+    // seeds), then the job that draws: its figure CSV, medians and bands,
     // equals the study run here.
     let st_dir = dir.join("study").to_string_lossy().into_owned();
-    let o = cluster.railcosim(&["study", "fig9", "--quick", "--out", &st_dir, "--slurm", "2"]);
+    let o = cluster.railcosim(&[
+        "study", "fig17", "--quick", "--seeds", "3", "--out", &st_dir, "--slurm", "2",
+    ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let said = text(&o.stdout);
     let job = said
@@ -235,14 +238,21 @@ fn a_sweep_on_slurm_equals_the_sweep_run_here_and_a_failed_array_resumes() {
     );
     let here = dir.join("study-here").to_string_lossy().into_owned();
     let o = common::cmd(BIN)
-        .args(["study", "fig9", "--quick", "--quiet", "--out", &here])
+        .args([
+            "study", "fig17", "--quick", "--seeds", "3", "--quiet", "--out", &here,
+        ])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", text(&o.stderr));
+    let slurm_csv = std::fs::read_to_string(dir.join("study/fig17.csv")).unwrap();
     assert_eq!(
-        std::fs::read_to_string(dir.join("study/fig9.csv")).unwrap(),
-        std::fs::read_to_string(dir.join("study-here/fig9.csv")).unwrap(),
-        "fig9.csv from Slurm differs from the one made here"
+        slurm_csv,
+        std::fs::read_to_string(dir.join("study-here/fig17.csv")).unwrap(),
+        "fig17.csv from Slurm differs from the one made here"
+    );
+    assert!(
+        slurm_csv.lines().skip(1).all(|l| l.ends_with(",3")),
+        "every point over three seeds: {slurm_csv}"
     );
 }
 
