@@ -243,7 +243,9 @@ where
     let (plot_area, legend_area) = root.split_horizontally(w.saturating_sub(lw));
     let ((x0, x1), (y0, y1)) = bounds(c);
     let mut b = ChartBuilder::on(&plot_area);
-    b.caption(c.title, ("sans-serif", 22))
+    // A long title (a figure over seeds says so) in a smaller font, to fit.
+    let chars = c.title.chars().count().max(1) as u32;
+    b.caption(c.title, ("sans-serif", (22 * 72 / chars.max(72)).max(14)))
         .margin(12)
         .margin_right(label_width(c))
         .x_label_area_size(45)
@@ -501,6 +503,17 @@ mod tests {
     fn a_limit_is_always_in_view() {
         let (_, (y0, y1)) = bounds(&chart(vec![(0.0, 0.1), (1.0, 0.2)], vec![1.0], false));
         assert!(y0 < 0.1 && y1 > 1.0, "{y0} {y1}");
+    }
+
+    #[test]
+    fn a_band_is_in_view() {
+        let c = Chart {
+            series: vec![Series::new("a", vec![(0.0, 1.0), (1.0, 1.0)])
+                .with_band(vec![(0.0, 0.5, 1.5), (1.0, 0.8, 3.0)])],
+            ..Default::default()
+        };
+        let (_, (y0, y1)) = bounds(&c);
+        assert!(y0 < 0.5 && y1 > 3.0, "{y0} {y1}");
     }
 
     #[test]

@@ -144,7 +144,7 @@ pub(super) fn draw_sweep(
             .max()
             .unwrap_or(0);
         let title = if samples > 1 {
-            format!("{} — median of {samples} profiles, 5-95 % shaded", f.title)
+            format!("{} (median, 5-95 % of {samples} seeds)", f.title)
         } else {
             f.title.to_string()
         };
