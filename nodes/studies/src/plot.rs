@@ -475,6 +475,11 @@ fn write_png(path: &Path, rgb: &[u8]) -> std::result::Result<(), String> {
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), WIDTH, HEIGHT);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
+    // Shaded bands over the grid compress poorly with the defaults (a
+    // figure over seeds was 430 kB); per-row filters and the best deflate
+    // level make it about half.
+    enc.set_compression(png::Compression::Best);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
     let mut w = enc.write_header().map_err(|e| e.to_string())?;
     w.write_image_data(rgb).map_err(|e| e.to_string())?;
     w.finish().map_err(|e| e.to_string())
