@@ -499,3 +499,44 @@ fn a_smooth_curve_runs_once_for_all_seeds() {
     let c = conclusion(&d, "1");
     assert_eq!(c["verdict"], "not run");
 }
+
+#[test]
+fn the_convergence_study_is_the_running_spread_of_its_seeds() {
+    // Four seeds of the quick default point: row n of convergence-wz.csv
+    // is the median and 5-95 % of the first n seeds' W_z in convergence.csv.
+    let d = tmp("study-convergence");
+    let out = d.to_string_lossy().into_owned();
+    let said = ok(&[
+        "study",
+        "convergence",
+        "--quick",
+        "--seeds",
+        "4",
+        "--out",
+        &out,
+        "--quiet",
+    ]);
+    assert!(said.contains("4 seeds"), "{said}");
+    let runs = strict_rows(&d.join("convergence.csv"));
+    let col = runs[0].iter().position(|h| h == "sperling_wz").unwrap();
+    let wz: Vec<f64> = runs[1..].iter().map(|r| r[col].parse().unwrap()).collect();
+    assert_eq!(wz.len(), 4);
+    let rows = strict_rows(&d.join("convergence-wz.csv"));
+    assert_eq!(rows.len(), 1 + 4);
+    for (n, r) in rows[1..].iter().enumerate().map(|(i, r)| (i + 1, r)) {
+        assert_eq!(r[0], n.to_string());
+        let mut v = wz[..n].to_vec();
+        v.sort_by(f64::total_cmp);
+        for (c, p) in [(1, 0.5), (2, 0.05), (3, 0.95)] {
+            let got: f64 = r[c].parse().unwrap();
+            assert!((got - type7(&v, p)).abs() <= 1e-12 * got.abs(), "{r:?}");
+        }
+        // One seed has no spread to bootstrap; more have a positive error.
+        assert_eq!(r[5].is_empty(), n == 1, "{r:?}");
+    }
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("convergence.json")).unwrap())
+            .unwrap();
+    assert_eq!(j["seeds"], 4);
+    assert!(std::fs::metadata(d.join("convergence.png")).unwrap().len() > 1000);
+}

@@ -244,12 +244,15 @@ pub fn study(a: StudyArgs) -> Result<(), CliError> {
         .iter()
         .filter(|c| c.verdict != "not run")
         .collect();
-    outln!(
-        "  conclusions.json: {} of the paper's {} conclusions checked against the runs in {}",
-        run.len(),
-        done.checks.len(),
-        a.out
-    );
+    // `study convergence` judges no conclusion and writes no conclusions.json.
+    if !done.checks.is_empty() {
+        outln!(
+            "  conclusions.json: {} of the paper's {} conclusions checked against the runs in {}",
+            run.len(),
+            done.checks.len(),
+            a.out
+        );
+    }
     for c in run {
         let odds = if c.samples > 1 && !c.profile_independent {
             format!(

@@ -203,14 +203,18 @@ pub(super) fn run(a: &StudyArgs, dir: &Path) -> Result<Vec<String>, StudyError> 
     Ok(vec![
         "convergence".into(),
         "convergence-error".into(),
-        format!(
-            "{} seeds; the band's half-width is known to ±{:.0} % from {} seeds on",
-            wz.len(),
-            100.0 * TARGET_REL_SE,
-            r.recommended
-                .map(|n| n.to_string())
-                .unwrap_or_else(|| "more seeds than were run".into())
-        ),
+        match r.recommended {
+            Some(n) => format!(
+                "{} seeds; the band's half-width is known to ±{:.0} % from {n} seeds on",
+                wz.len(),
+                100.0 * TARGET_REL_SE
+            ),
+            None => format!(
+                "{} seeds; not enough for the band's half-width to ±{:.0} %: run more",
+                wz.len(),
+                100.0 * TARGET_REL_SE
+            ),
+        },
     ])
 }
 
