@@ -185,16 +185,24 @@ pub fn execute(
         }));
     }
     drop(tx);
-    let own = shared_bar.is_none().then(|| {
-        crate::progress_bar(
-            total,
-            quiet,
-            "{spinner} [{elapsed_precise}] {bar:40} {msg} ({eta} left)",
-        )
-    });
-    let bar = shared_bar.or(own.as_ref()).expect("a bar");
+    let own;
+    let bar = match shared_bar {
+        Some(b) => b,
+        None => {
+            own = crate::progress_bar(
+                total,
+                quiet,
+                "{spinner} [{elapsed_precise}] {bar:40} {msg} ({eta} left)",
+            );
+            &own
+        }
+    };
     // A shared bar started elsewhere: this sweep's steps go on top of it.
-    let start = if own.is_some() { 0 } else { bar.position() };
+    let start = if shared_bar.is_some() {
+        bar.position()
+    } else {
+        0
+    };
     let mut finished = 0usize;
     let mut failed = 0usize;
     bar.set_message(format!("0/{n} runs"));
@@ -213,8 +221,8 @@ pub fn execute(
         }
         bar.set_position(start + done_steps.load(Ordering::Relaxed).min(total));
     }
-    if let Some(b) = own {
-        b.finish_and_clear();
+    if shared_bar.is_none() {
+        bar.finish_and_clear();
     }
     for h in handles {
         let _ = h.join();
@@ -265,7 +273,16 @@ pub fn run_with_memo(
     out: &str,
     memo: &mut Memo,
 ) -> Result<SweepOutcome, StudyError> {
-    let plan = plan(a)?;
+    run_plan_with_memo(a, plan(a)?, out, memo)
+}
+
+/// [`run_with_memo`] of a sweep already planned (`plan` = [`plan`]`(a)`).
+pub fn run_plan_with_memo(
+    a: &SweepSpec,
+    plan: Plan,
+    out: &str,
+    memo: &mut Memo,
+) -> Result<SweepOutcome, StudyError> {
     let scenarios: std::collections::BTreeMap<usize, String> = plan
         .points
         .iter()

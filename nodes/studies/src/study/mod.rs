@@ -354,17 +354,20 @@ fn parts(
     Ok(out)
 }
 
+/// A curve's sweep, planned: (curve label, its CSV, the sweep, its plan).
+type PlannedPart = (String, String, SweepSpec, crate::sweep::Plan);
+
 fn run_sweep(
-    parts: Vec<(String, String, SweepSpec)>,
+    parts: Vec<PlannedPart>,
     csv: &Path,
     memo: &mut crate::sweep::Memo,
     bar: &indicatif::ProgressBar,
 ) -> Result<Table, StudyError> {
     let mut all = Table::default();
-    for (label, part_name, mut run) in parts {
+    for (label, part_name, mut run, plan) in parts {
         let part = PathBuf::from(&part_name);
         run.progress = Some(bar.clone());
-        let done = crate::sweep::run_with_memo(&run, &part_name, memo)?;
+        let done = crate::sweep::run_plan_with_memo(&run, plan, &part_name, memo)?;
         if done.failed > 0 {
             return Err(StudyError::Failed(format!(
                 "{} runs of {part_name} failed",
@@ -441,13 +444,11 @@ pub fn study(a: &StudySpec) -> Result<StudyOutcome, StudyError> {
     let mut planned = Vec::new();
     let mut steps = 0;
     for sw in sweeps(a).into_iter().filter(|sw| wanted(a, sw)) {
-        let p = parts(a, &sw, &dir)?;
-        for (_, _, spec) in &p {
-            steps += crate::sweep::plan(spec)?
-                .points
-                .iter()
-                .map(|(_, s)| s.run_steps())
-                .sum::<u64>();
+        let mut p = Vec::new();
+        for (label, part, spec) in parts(a, &sw, &dir)? {
+            let plan = crate::sweep::plan(&spec)?;
+            steps += plan.points.iter().map(|(_, s)| s.run_steps()).sum::<u64>();
+            p.push((label, part, spec, plan));
         }
         planned.push((sw, p));
     }
